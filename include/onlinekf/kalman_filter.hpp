@@ -1,0 +1,143 @@
+// onlinekf: the steady-state Kalman filter in predictor form (eq. 3):
+//   x^_{k+1} = A x^_k + B u_k + K e_k,   x^_0 = 0
+//   y^_k     = C x^_k,                   e_k = y_k - y^_k
+// with K = A P C^T (C P C^T + R)^{-1} (Proposition 1) and P the stabilizing
+// solution of the filter DARE (eq. 6), obtained from solve_dare by duality.
+#pragma once
+
+#include <Eigen/Dense>
+
+#include "onlinekf/error.hpp"
+#include "onlinekf/linalg.hpp"
+#include "onlinekf/linear_system.hpp"
+#include "onlinekf/riccati.hpp"
+
+namespace onlinekf {
+
+/// The Kalman filter oracle of the paper: knows the model, runs in steady state.
+template <typename Scalar_, int N = Eigen::Dynamic, int M = Eigen::Dynamic, int U = Eigen::Dynamic>
+class SteadyStateKalmanFilter {
+ public:
+  using Scalar = Scalar_;
+  using System = LinearSystem<Scalar, N, M, U>;
+  using StateMatrix = typename System::StateMatrix;
+  using GainMatrix = Eigen::Matrix<Scalar, N, M>;
+  using OutputCovariance = typename System::OutputCovariance;
+  using StateVector = typename System::StateVector;
+  using OutputVector = typename System::OutputVector;
+  using InputVector = typename System::InputVector;
+
+  /// Solves the filter DARE for `system`.  Throws DareError when (A, C) is not
+  /// detectable, (A, Q^{1/2}) not stabilizable, or no stabilizing P exists.
+  explicit SteadyStateKalmanFilter(const System& system) : system_(system) {
+    const auto& A = system.A();
+    const auto& C = system.C();
+    // P = A P A^T - A P C^T (C P C^T + R)^{-1} C P A^T + Q: the dual of the
+    // control DARE with (A^T, C^T).
+    P_ = solve_dare(A.transpose(), C.transpose(), system.Q(), system.R());
+    // R_bar = C P C^T + R (eq. 23).
+    Rbar_ = C * P_ * C.transpose() + system.R();
+    // K = A P C^T R_bar^{-1}, i.e. K^T = R_bar^{-1} C P A^T: a Cholesky solve.
+    K_ = Rbar_.llt().solve(C * P_ * A.transpose()).transpose();
+    closed_loop_ = A - K_ * C;
+    rho_closed_ = detail::spectral_radius(closed_loop_);
+    xhat_ = StateVector::Zero(system.n());
+    tmp_ = StateVector::Zero(system.n());
+    yhat_ = OutputVector::Zero(system.m());
+  }
+
+  /// The model the filter was built for.
+  const System& system() const { return system_; }
+  /// Steady-state prediction error covariance P (eq. 6).
+  const StateMatrix& error_covariance() const { return P_; }
+  /// Kalman gain K = A P C^T (C P C^T + R)^{-1} (Proposition 1).
+  const GainMatrix& gain() const { return K_; }
+  /// Innovation covariance R_bar = C P C^T + R (eq. 23).
+  const OutputCovariance& innovation_covariance() const { return Rbar_; }
+  /// Closed-loop matrix A - K C.
+  const StateMatrix& closed_loop_matrix() const { return closed_loop_; }
+  /// rho(A - K C) < 1 (Proposition 1).
+  Scalar closed_loop_spectral_radius() const { return rho_closed_; }
+
+  /// Current state prediction x^_k.
+  const StateVector& state() const { return xhat_; }
+  /// Number of observations consumed so far (k).
+  std::size_t n_observed() const { return k_; }
+
+  /// Prediction y^_k = C x^_k of the next observation (eq. 3).
+  OutputVector predict() const { return system_.C() * xhat_; }
+
+  /// Allocation-free prediction: writes y^_k = C x^_k into `out` (size m).
+  void predict(Eigen::Ref<OutputVector> out) const {
+    check_out(out);
+    out.noalias() = system_.C() * xhat_;
+  }
+
+  /// Consumes y_k: x^_{k+1} = A x^_k + K (y_k - C x^_k) (eq. 3).  Throws
+  /// std::invalid_argument (and changes nothing) if y has the wrong size or a
+  /// non-finite entry.
+  template <typename DY>
+  void update(const Eigen::MatrixBase<DY>& y) {
+    check_y(y);
+    // With inputs and none given, u_k = 0.
+    yhat_.noalias() = y - system_.C() * xhat_;
+    advance(yhat_);
+  }
+
+  /// Consumes y_k and the input u_k: x^_{k+1} = A x^_k + B u_k + K e_k
+  /// (Section VI, prediction with inputs).
+  template <typename DY, typename DU>
+  void update(const Eigen::MatrixBase<DY>& y, const Eigen::MatrixBase<DU>& u) {
+    check_y(y);
+    if (u.size() != system_.q())
+      detail::throw_invalid_argument("SteadyStateKalmanFilter::update: u must have " + std::to_string(system_.q()) +
+                                     " entries, got " + std::to_string(u.size()));
+    if (!u.allFinite())
+      detail::throw_invalid_argument("SteadyStateKalmanFilter::update: u has a NaN or infinite entry");
+    yhat_.noalias() = y - system_.C() * xhat_;
+    advance(yhat_);
+    xhat_.noalias() += system_.B() * u;
+  }
+
+  /// Restarts from x^_0 = 0.
+  void reset() {
+    xhat_.setZero();
+    k_ = 0;
+  }
+
+ private:
+  template <typename DY>
+  void check_y(const Eigen::MatrixBase<DY>& y) const {
+    if (y.size() != system_.m())
+      detail::throw_invalid_argument("SteadyStateKalmanFilter::update: y must have " + std::to_string(system_.m()) +
+                                     " entries, got " + std::to_string(y.size()));
+    if (!y.allFinite())
+      detail::throw_invalid_argument("SteadyStateKalmanFilter::update: y has a NaN or infinite entry");
+  }
+  template <typename DO>
+  void check_out(const DO& out) const {
+    if (out.size() != system_.m())
+      detail::throw_invalid_argument("SteadyStateKalmanFilter::predict: out must have " +
+                                     std::to_string(system_.m()) + " entries, got " + std::to_string(out.size()));
+  }
+  // x^ <- A x^ + K e, without a temporary.
+  void advance(const OutputVector& e) {
+    tmp_.noalias() = system_.A() * xhat_;
+    tmp_.noalias() += K_ * e;
+    xhat_.swap(tmp_);
+    ++k_;
+  }
+
+  System system_;
+  StateMatrix P_;
+  OutputCovariance Rbar_;
+  GainMatrix K_;
+  StateMatrix closed_loop_;
+  Scalar rho_closed_{};
+  StateVector xhat_;
+  StateVector tmp_;
+  OutputVector yhat_;  // scratch: the innovation e_k
+  std::size_t k_ = 0;
+};
+
+}  // namespace onlinekf

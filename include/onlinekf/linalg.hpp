@@ -1,0 +1,177 @@
+// onlinekf: small numerical helpers shared by the headers (validation of
+// user matrices, spectral radius, rank tests).  Nothing here is on a hot path.
+#pragma once
+
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <limits>
+#include <sstream>
+#include <string>
+
+#include "onlinekf/error.hpp"
+
+namespace onlinekf {
+namespace detail {
+
+/// Machine epsilon of Scalar.
+template <typename Scalar>
+constexpr Scalar eps() {
+  return std::numeric_limits<Scalar>::epsilon();
+}
+
+/// Throws std::invalid_argument unless M is rows x cols (a negative expected
+/// size means "any").
+template <typename Derived>
+void check_shape(const char* who, const char* name, const Eigen::MatrixBase<Derived>& M, Eigen::Index rows,
+                 Eigen::Index cols) {
+  if ((rows >= 0 && M.rows() != rows) || (cols >= 0 && M.cols() != cols)) {
+    std::ostringstream os;
+    os << who << ": " << name << " must be " << (rows >= 0 ? std::to_string(rows) : std::string("any")) << "x"
+       << (cols >= 0 ? std::to_string(cols) : std::string("any")) << ", got " << shape_string(M.rows(), M.cols());
+    throw_invalid_argument(os.str());
+  }
+}
+
+/// Throws std::invalid_argument if M is empty.
+template <typename Derived>
+void check_nonempty(const char* who, const char* name, const Eigen::MatrixBase<Derived>& M) {
+  if (M.size() == 0) throw_invalid_argument(std::string(who) + ": " + name + " must not be empty");
+}
+
+/// Throws std::invalid_argument if M has a NaN or infinite entry.
+template <typename Derived>
+void check_finite(const char* who, const char* name, const Eigen::MatrixBase<Derived>& M) {
+  if (!M.allFinite()) throw_invalid_argument(std::string(who) + ": " + name + " has a NaN or infinite entry");
+}
+
+/// Largest absolute entry, 0 for an empty matrix.
+template <typename Derived>
+typename Derived::RealScalar max_abs(const Eigen::MatrixBase<Derived>& M) {
+  return M.size() == 0 ? typename Derived::RealScalar(0) : M.cwiseAbs().maxCoeff();
+}
+
+/// Symmetry test: max |M - M^T| <= 100 eps max |M|.  Nothing is symmetrised
+/// silently; a matrix that fails is rejected.
+template <typename Derived>
+bool is_symmetric(const Eigen::MatrixBase<Derived>& M) {
+  using Scalar = typename Derived::Scalar;
+  if (M.rows() != M.cols()) return false;
+  const Scalar scale = max_abs(M);
+  return max_abs(M - M.transpose()) <= Scalar(100) * eps<Scalar>() * scale;
+}
+
+/// Eigenvalues of a symmetric matrix, ascending.
+template <typename Derived>
+Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, 1> symmetric_eigenvalues(
+    const Eigen::MatrixBase<Derived>& M) {
+  using Mat = Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  Eigen::SelfAdjointEigenSolver<Mat> es{Mat(M), Eigen::EigenvaluesOnly};
+  return es.eigenvalues();
+}
+
+/// Throws std::invalid_argument unless M is square, symmetric and positive
+/// semidefinite (smallest eigenvalue >= -n eps * largest |eigenvalue| * 10).
+template <typename Derived>
+void check_symmetric_psd(const char* who, const char* name, const Eigen::MatrixBase<Derived>& M) {
+  using Scalar = typename Derived::Scalar;
+  if (M.rows() != M.cols()) throw_invalid_argument(std::string(who) + ": " + name + " must be square");
+  if (!is_symmetric(M)) throw_invalid_argument(std::string(who) + ": " + name + " must be symmetric");
+  if (M.size() == 0) return;
+  const auto ev = symmetric_eigenvalues(M);
+  const Scalar scale = std::max(std::abs(ev(0)), std::abs(ev(ev.size() - 1)));
+  if (ev(0) < -Scalar(10) * Scalar(M.rows()) * eps<Scalar>() * scale) {
+    std::ostringstream os;
+    os << who << ": " << name << " must be positive semidefinite (smallest eigenvalue " << ev(0) << ")";
+    throw_invalid_argument(os.str());
+  }
+}
+
+/// Throws std::invalid_argument unless M is square, symmetric and positive
+/// definite (smallest eigenvalue > n eps * largest eigenvalue * 10).
+template <typename Derived>
+void check_symmetric_pd(const char* who, const char* name, const Eigen::MatrixBase<Derived>& M) {
+  using Scalar = typename Derived::Scalar;
+  if (M.rows() != M.cols()) throw_invalid_argument(std::string(who) + ": " + name + " must be square");
+  if (!is_symmetric(M)) throw_invalid_argument(std::string(who) + ": " + name + " must be symmetric");
+  if (M.size() == 0) throw_invalid_argument(std::string(who) + ": " + name + " must not be empty");
+  const auto ev = symmetric_eigenvalues(M);
+  if (!(ev(0) > Scalar(10) * Scalar(M.rows()) * eps<Scalar>() * std::abs(ev(ev.size() - 1)))) {
+    std::ostringstream os;
+    os << who << ": " << name << " must be positive definite (smallest eigenvalue " << ev(0) << ")";
+    throw_invalid_argument(os.str());
+  }
+}
+
+/// Spectral radius max |lambda_i(A)| of a square matrix (0 if empty).
+template <typename Derived>
+typename Derived::RealScalar spectral_radius(const Eigen::MatrixBase<Derived>& A) {
+  using Scalar = typename Derived::Scalar;
+  using Mat = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  if (A.size() == 0) return Scalar(0);
+  Eigen::EigenSolver<Mat> es{Mat(A), false};
+  return es.eigenvalues().cwiseAbs().maxCoeff();
+}
+
+/// Numerical rank from the singular values.  Default tolerance, as in
+/// numpy.linalg.matrix_rank: max(rows, cols) * sigma_max * eps.
+template <typename Derived>
+Eigen::Index numerical_rank(const Eigen::MatrixBase<Derived>& M, typename Derived::RealScalar tol = -1) {
+  using Real = typename Derived::RealScalar;
+  using Mat = Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  if (M.size() == 0) return 0;
+  Eigen::JacobiSVD<Mat> svd{Mat(M)};
+  const auto& s = svd.singularValues();
+  if (tol < 0) tol = Real(std::max(M.rows(), M.cols())) * s(0) * eps<Real>();
+  return static_cast<Eigen::Index>((s.array() > tol).count());
+}
+
+/// Popov-Belevitch-Hautus test of (A, B): returns an eigenvalue lambda of A
+/// with |lambda| >= 1 - sqrt(eps) for which [lambda I - A, B] loses rank, or
+/// nothing (as a bool) when every such mode is controllable.  The rank
+/// tolerance is sqrt(eps) * max(1, ||[A B]||): eigenvalues of a defective A
+/// (a Jordan block) are only accurate to about sqrt(eps), so a tighter
+/// tolerance would call uncontrollable modes controllable.
+template <typename DA, typename DB>
+bool find_uncontrollable_unstable_mode(const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B,
+                                       std::complex<typename DA::RealScalar>* mode) {
+  using Real = typename DA::RealScalar;
+  using Mat = Eigen::Matrix<Real, Eigen::Dynamic, Eigen::Dynamic>;
+  using CMat = Eigen::Matrix<std::complex<Real>, Eigen::Dynamic, Eigen::Dynamic>;
+  const Eigen::Index n = A.rows();
+  if (n == 0) return false;
+  Eigen::EigenSolver<Mat> es{Mat(A), false};
+  const Real root_eps = std::sqrt(eps<Real>());
+  Real scale = std::max(Real(1), max_abs(A));
+  if (B.size() > 0) scale = std::max(scale, max_abs(B));
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const std::complex<Real> lambda = es.eigenvalues()(i);
+    if (std::abs(lambda) < Real(1) - root_eps) continue;
+    CMat M(n, n + B.cols());
+    M.leftCols(n) = -A.template cast<std::complex<Real>>();
+    M.leftCols(n).diagonal().array() += lambda;
+    M.rightCols(B.cols()) = B.template cast<std::complex<Real>>();
+    Eigen::JacobiSVD<CMat> svd(M);
+    if (svd.singularValues()(n - 1) <= root_eps * scale * Real(n)) {
+      if (mode) *mode = lambda;
+      return true;
+    }
+  }
+  return false;
+}
+
+/// Principal square root of a symmetric PSD matrix (negative rounding-level
+/// eigenvalues are clamped to 0: the caller has validated PSD already).
+template <typename Derived>
+Eigen::Matrix<typename Derived::Scalar, Derived::RowsAtCompileTime, Derived::ColsAtCompileTime> psd_sqrt(
+    const Eigen::MatrixBase<Derived>& M) {
+  using Mat = Eigen::Matrix<typename Derived::Scalar, Derived::RowsAtCompileTime, Derived::ColsAtCompileTime>;
+  if (M.size() == 0) return Mat(M.rows(), M.cols());
+  Eigen::SelfAdjointEigenSolver<Mat> es{Mat(M)};
+  return es.eigenvectors() * es.eigenvalues().cwiseMax(0).cwiseSqrt().asDiagonal() * es.eigenvectors().transpose();
+}
+
+}  // namespace detail
+}  // namespace onlinekf

@@ -1,0 +1,128 @@
+// onlinekf: the state-space model (eq. 1 of Tsiamis & Pappas, with the input
+// term of Section VI):
+//   x_{k+1} = A x_k + B u_k + w_k,   w_k ~ N(0, Q)
+//   y_k     = C x_k + v_k,           v_k ~ N(0, R)
+#pragma once
+
+#include <Eigen/Dense>
+
+#include "onlinekf/error.hpp"
+#include "onlinekf/linalg.hpp"
+
+namespace onlinekf {
+
+/// A linear Gaussian state-space system, validated on construction.
+///
+/// Template parameters: the scalar type, and optionally the compile-time state
+/// dimension N, output dimension M and input dimension U (Eigen::Dynamic by
+/// default).  A system built without B has U = 0 inputs.
+///
+/// The constructor checks that the shapes are consistent, that every entry is
+/// finite, that Q is symmetric positive semidefinite and R symmetric positive
+/// definite; it throws std::invalid_argument naming the argument otherwise.
+/// Nothing is symmetrised or otherwise "fixed" silently.
+template <typename Scalar_, int N = Eigen::Dynamic, int M = Eigen::Dynamic, int U = Eigen::Dynamic>
+class LinearSystem {
+ public:
+  using Scalar = Scalar_;
+  using StateMatrix = Eigen::Matrix<Scalar, N, N>;   ///< n x n
+  using InputMatrix = Eigen::Matrix<Scalar, N, U>;   ///< n x q
+  using OutputMatrix = Eigen::Matrix<Scalar, M, N>;  ///< m x n
+  using OutputCovariance = Eigen::Matrix<Scalar, M, M>;
+  using StateVector = Eigen::Matrix<Scalar, N, 1>;
+  using OutputVector = Eigen::Matrix<Scalar, M, 1>;
+  using InputVector = Eigen::Matrix<Scalar, U, 1>;
+
+  /// Autonomous system (no inputs): x_{k+1} = A x_k + w_k, y_k = C x_k + v_k.
+  template <typename DA, typename DC, typename DQ, typename DR>
+  LinearSystem(const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DC>& C, const Eigen::MatrixBase<DQ>& Q,
+               const Eigen::MatrixBase<DR>& R)
+      : LinearSystem(A, InputMatrix::Zero(A.rows(), U == Eigen::Dynamic ? 0 : U), C, Q, R) {}
+
+  /// System with inputs: x_{k+1} = A x_k + B u_k + w_k, y_k = C x_k + v_k.
+  template <typename DA, typename DB, typename DC, typename DQ, typename DR>
+  LinearSystem(const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B, const Eigen::MatrixBase<DC>& C,
+               const Eigen::MatrixBase<DQ>& Q, const Eigen::MatrixBase<DR>& R) {
+    const char* who = "LinearSystem";
+    detail::check_nonempty(who, "A", A);
+    detail::check_shape(who, "A", A, A.rows(), A.rows());
+    const Eigen::Index n = A.rows();
+    detail::check_nonempty(who, "C", C);
+    detail::check_shape(who, "C", C, -1, n);
+    const Eigen::Index m = C.rows();
+    detail::check_shape(who, "B", B, n, -1);
+    detail::check_shape(who, "Q", Q, n, n);
+    detail::check_shape(who, "R", R, m, m);
+    if (N != Eigen::Dynamic && n != N) detail::check_shape(who, "A", A, N, N);
+    if (M != Eigen::Dynamic && m != M) detail::check_shape(who, "C", C, M, n);
+    if (U != Eigen::Dynamic && B.cols() != U) detail::check_shape(who, "B", B, n, U);
+    detail::check_finite(who, "A", A);
+    detail::check_finite(who, "B", B);
+    detail::check_finite(who, "C", C);
+    detail::check_finite(who, "Q", Q);
+    detail::check_finite(who, "R", R);
+    detail::check_symmetric_psd(who, "Q", Q);
+    detail::check_symmetric_pd(who, "R", R);
+    A_ = A;
+    B_ = B;
+    C_ = C;
+    Q_ = Q;
+    R_ = R;
+  }
+
+  /// State dimension n.
+  Eigen::Index n() const { return A_.rows(); }
+  /// Output dimension m.
+  Eigen::Index m() const { return C_.rows(); }
+  /// Input dimension q (0 for an autonomous system).
+  Eigen::Index q() const { return B_.cols(); }
+
+  /// System matrix A (n x n).
+  const StateMatrix& A() const { return A_; }
+  /// Input matrix B (n x q).
+  const InputMatrix& B() const { return B_; }
+  /// Observation matrix C (m x n).
+  const OutputMatrix& C() const { return C_; }
+  /// Process-noise covariance Q (n x n).
+  const StateMatrix& Q() const { return Q_; }
+  /// Measurement-noise covariance R (m x m).
+  const OutputCovariance& R() const { return R_; }
+
+  /// Spectral radius rho(A); Assumption 1 of the paper asks rho(A) <= 1.
+  Scalar spectral_radius() const { return detail::spectral_radius(A_); }
+
+  /// Whether (A, C) is observable (Assumption 2): the observability matrix
+  /// O_n = [C; CA; ...; CA^{n-1}] (eq. 5) has rank n.  The rank is numerical,
+  /// from the SVD; tol < 0 selects numpy's default n m sigma_max eps.
+  bool is_observable(Scalar tol = Scalar(-1)) const {
+    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> O(m() * n(), n());
+    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> block = C_;
+    for (Eigen::Index i = 0; i < n(); ++i) {
+      O.middleRows(i * m(), m()) = block;
+      block = block * A_;
+    }
+    return detail::numerical_rank(O, tol) == n();
+  }
+
+  /// Whether (A, Q^{1/2}) is controllable (Assumption 2): the matrix
+  /// [Q^{1/2}, A Q^{1/2}, ..., A^{n-1} Q^{1/2}] has numerical rank n.
+  bool is_noise_controllable(Scalar tol = Scalar(-1)) const {
+    const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> Qh = detail::psd_sqrt(Q_);
+    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> K(n(), n() * n());
+    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> block = Qh;
+    for (Eigen::Index i = 0; i < n(); ++i) {
+      K.middleCols(i * n(), n()) = block;
+      block = A_ * block;
+    }
+    return detail::numerical_rank(K, tol) == n();
+  }
+
+ private:
+  StateMatrix A_;
+  InputMatrix B_;
+  OutputMatrix C_;
+  StateMatrix Q_;
+  OutputCovariance R_;
+};
+
+}  // namespace onlinekf

@@ -1,0 +1,36 @@
+// onlinekf: the Markov parameters of the innovation form (eq. 8):
+//   G_p = [C (A - K C)^{p-1} K, ..., C (A - K C) K, C K]   (m x m p),
+// ordered oldest first to match Z_{k,p} = [y_{k-p}; ...; y_{k-1}] (eq. 7), so
+// that y_k = G_p Z_{k,p} + C (A - K C)^p x^_{k-p} + e_k (eq. 9).
+#pragma once
+
+#include <Eigen/Dense>
+
+#include <cstddef>
+
+#include "onlinekf/error.hpp"
+#include "onlinekf/kalman_filter.hpp"
+
+namespace onlinekf {
+
+/// G_p of eq. (8) for a steady-state Kalman filter; p >= 1.
+template <typename Scalar, int N, int M, int U>
+Eigen::Matrix<Scalar, M, Eigen::Dynamic> markov_parameters(const SteadyStateKalmanFilter<Scalar, N, M, U>& filter,
+                                                           std::size_t p) {
+  if (p < 1) detail::throw_invalid_argument("markov_parameters: p must be >= 1, got 0");
+  const auto& C = filter.system().C();
+  const auto& K = filter.gain();
+  const auto& F = filter.closed_loop_matrix();
+  const Eigen::Index m = C.rows();
+  const Eigen::Index pp = static_cast<Eigen::Index>(p);
+  Eigen::Matrix<Scalar, M, Eigen::Dynamic> G(m, m * pp);
+  // Block j (0-based, from the right) is C F^j K; the newest lag is last.
+  Eigen::Matrix<Scalar, N, M> FjK = K;
+  for (Eigen::Index j = 0; j < pp; ++j) {
+    G.middleCols((pp - 1 - j) * m, m).noalias() = C * FjK;
+    FjK = F * FjK;
+  }
+  return G;
+}
+
+}  // namespace onlinekf
