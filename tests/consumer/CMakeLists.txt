@@ -1,0 +1,28 @@
+# A minimal downstream project, used by the ctests installed_package_consumer
+# and subdirectory_consumer (see tests/CMakeLists.txt and run.cmake).
+#
+#   cmake -S tests/consumer -B b -DCMAKE_PREFIX_PATH=<onlinekf install prefix>
+#   cmake -S tests/consumer -B b -DONLINEKF_SOURCE_DIR=<onlinekf source tree>
+cmake_minimum_required(VERSION 3.16...3.31)
+project(onlinekf_consumer LANGUAGES CXX)
+
+set(ONLINEKF_SOURCE_DIR "" CACHE PATH
+    "If set, use add_subdirectory() on this onlinekf source tree instead of find_package()")
+
+if(ONLINEKF_SOURCE_DIR)
+  add_subdirectory("${ONLINEKF_SOURCE_DIR}" "${CMAKE_CURRENT_BINARY_DIR}/onlinekf")
+  message(STATUS "onlinekf_consumer: using add_subdirectory(${ONLINEKF_SOURCE_DIR})")
+else()
+  find_package(onlinekf 0.1 CONFIG REQUIRED)
+  message(STATUS "onlinekf_consumer: using find_package, onlinekf_DIR=${onlinekf_DIR}")
+endif()
+
+if(NOT TARGET onlinekf::onlinekf)
+  message(FATAL_ERROR "onlinekf_consumer: target onlinekf::onlinekf is missing")
+endif()
+
+add_executable(onlinekf_consumer main.cpp)
+target_link_libraries(onlinekf_consumer PRIVATE onlinekf::onlinekf)
+# $<1:...> keeps multi-config generators from adding a per-config subdirectory.
+set_target_properties(onlinekf_consumer PROPERTIES
+  RUNTIME_OUTPUT_DIRECTORY "$<1:${CMAKE_CURRENT_BINARY_DIR}/bin>")

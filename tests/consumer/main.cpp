@@ -1,0 +1,33 @@
+// Downstream smoke test: only the umbrella header of onlinekf is included.
+#include <onlinekf/onlinekf.hpp>
+
+#include <iostream>
+
+int main() {
+  Eigen::MatrixXd A(3, 3);
+  A << 1, 1, 0,
+       0, 1, 1,
+       0, 0, 0.9;
+  Eigen::MatrixXd C(1, 3);
+  C << 1, 0, 0;
+  Eigen::MatrixXd Q = Eigen::MatrixXd::Identity(3, 3);
+  Eigen::MatrixXd R(1, 1);
+  R << 1;
+
+  onlinekf::LinearSystem<double> sys(A, C, Q, R);
+  onlinekf::SteadyStateKalmanFilter<double> kf(sys);
+  const double rho = kf.closed_loop_spectral_radius();
+  if (!(rho < 1)) {
+    std::cerr << "consumer: closed-loop spectral radius " << rho << " is not < 1\n";
+    return 1;
+  }
+
+  onlinekf::OnlinePredictor<double> pred(1, onlinekf::OnlinePredictorOptions{});
+  if (pred.predict().has_value()) {
+    std::cerr << "consumer: OnlinePredictor::predict() is not empty before any update\n";
+    return 1;
+  }
+
+  std::cout << "consumer: OK (closed-loop spectral radius " << rho << ")\n";
+  return 0;
+}
