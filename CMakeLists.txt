@@ -1,6 +1,11 @@
 cmake_minimum_required(VERSION 3.16...3.31)
 
-project(onlinekf VERSION 0.1.0 LANGUAGES CXX)
+# The version has one source: include/onlinekf/version.hpp (pyproject.toml
+# reads it too).
+file(STRINGS "${CMAKE_CURRENT_LIST_DIR}/include/onlinekf/version.hpp" _onlinekf_version_line
+     REGEX "#define ONLINEKF_VERSION_STRING \"[0-9.]+\"")
+string(REGEX MATCH "[0-9]+\\.[0-9]+\\.[0-9]+" _onlinekf_version "${_onlinekf_version_line}")
+project(onlinekf VERSION ${_onlinekf_version} LANGUAGES CXX)
 
 # ---------------------------------------------------------------------------
 # Are we the top-level project (vs. pulled in with add_subdirectory /
@@ -55,7 +60,12 @@ if(NOT TARGET Eigen3::Eigen)
       list(APPEND _onlinekf_eigen_hints "${_onlinekf_prefix}/cmeel.prefix")
     endif()
   endforeach()
-  find_package(Eigen3 3.4 CONFIG REQUIRED HINTS ${_onlinekf_eigen_hints})
+  # A system or conda Eigen is preferred; cmeel-eigen (pip's isolated build
+  # environment) is the fallback.
+  find_package(Eigen3 3.4 CONFIG QUIET)
+  if(NOT Eigen3_FOUND)
+    find_package(Eigen3 3.4 CONFIG REQUIRED HINTS ${_onlinekf_eigen_hints})
+  endif()
   unset(_onlinekf_eigen_hints)
   unset(_onlinekf_prefixes)
   unset(_onlinekf_env_prefixes)
@@ -70,7 +80,8 @@ target_compile_features(onlinekf INTERFACE cxx_std_17)
 target_include_directories(onlinekf INTERFACE
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(onlinekf INTERFACE Eigen3::Eigen)
+find_package(Threads REQUIRED)  # monte_carlo.hpp runs on std::thread
+target_link_libraries(onlinekf INTERFACE Eigen3::Eigen Threads::Threads)
 
 # ---------------------------------------------------------------------------
 # Warning (and optional sanitizer) flags for our own tests and benchmarks.

@@ -14,3 +14,4 @@
 #include "onlinekf/recursive_least_squares.hpp"
 #include "onlinekf/online_predictor.hpp"
 #include "onlinekf/regret.hpp"
+#include "onlinekf/monte_carlo.hpp"
