@@ -1,0 +1,36 @@
+"""onlinekf: online learning of the Kalman filter with logarithmic regret.
+
+Implements Algorithm 1 of Tsiamis & Pappas, "Online Learning of the Kalman Filter With
+Logarithmic Regret" (IEEE TAC 2023): an online predictor that, knowing nothing of the
+model, predicts the next observation of a linear Gaussian system with regret against the
+Kalman filter that grows only polylogarithmically.
+
+The compiled core (``onlinekf._core``) does every loop over time steps and Monte Carlo
+runs; this package adds the experiment runner and plotting (``onlinekf.plotting``, the
+only module that imports matplotlib).
+"""
+
+from ._core import (
+    LinearSystem,
+    OnlinePredictor,
+    SteadyStateKalmanFilter,
+    __version__,
+    markov_parameters,
+    paper_system,
+    regret,
+    solve_dare,
+)
+from ._experiments import MonteCarloResult, monte_carlo
+
+__all__ = [
+    "LinearSystem",
+    "MonteCarloResult",
+    "OnlinePredictor",
+    "SteadyStateKalmanFilter",
+    "__version__",
+    "markov_parameters",
+    "monte_carlo",
+    "paper_system",
+    "regret",
+    "solve_dare",
+]

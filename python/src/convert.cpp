@@ -1,0 +1,90 @@
+// onlinekf Python bindings: array conversion helpers.
+#include "convert.hpp"
+
+#include <cmath>
+
+namespace onlinekf_py {
+
+void value_error(const std::string& msg) { throw py::value_error(msg); }
+
+CArray as_real_array(py::handle obj, const char* name) {
+  if (obj.is_none()) value_error(std::string(name) + " must be a real numeric array, got None");
+  py::module_ np = py::module_::import("numpy");
+  py::object arr;
+  try {
+    arr = np.attr("asarray")(obj);
+  } catch (py::error_already_set& e) {
+    value_error(std::string(name) + " must be a real numeric array: " + e.what());
+  }
+  const std::string kind = py::str(arr.attr("dtype").attr("kind"));
+  // b: bool, i/u: integers, f: floating.  Complex, strings, objects refused.
+  if (kind != "b" && kind != "i" && kind != "u" && kind != "f")
+    value_error(std::string(name) + " must be a real numeric array, got dtype " +
+                std::string(py::str(arr.attr("dtype"))));
+  try {
+    return np.attr("ascontiguousarray")(arr, py::arg("dtype") = "float64").cast<CArray>();
+  } catch (py::error_already_set& e) {
+    value_error(std::string(name) + " could not be converted to float64: " + e.what());
+  }
+}
+
+namespace {
+void check_finite(const double* p, py::ssize_t n, const char* name) {
+  for (py::ssize_t i = 0; i < n; ++i)
+    if (!std::isfinite(p[i])) value_error(std::string(name) + " has a NaN or infinite entry");
+}
+}  // namespace
+
+Eigen::MatrixXd to_matrix(py::handle obj, const char* name, bool one_d_as_row) {
+  const CArray a = as_real_array(obj, name);
+  Eigen::MatrixXd M;
+  if (a.ndim() == 0) {
+    M.resize(1, 1);
+    M(0, 0) = *a.data();
+  } else if (a.ndim() == 1) {
+    const Eigen::Index n = a.shape(0);
+    Eigen::Map<const Eigen::VectorXd> v(a.data(), n);
+    if (one_d_as_row)
+      M = v.transpose();
+    else
+      M = v;
+  } else if (a.ndim() == 2) {
+    M = Eigen::Map<const RowMatrix>(a.data(), a.shape(0), a.shape(1));
+  } else {
+    value_error(std::string(name) + " must be 2-D, got " + std::to_string(a.ndim()) + " dimensions");
+  }
+  check_finite(M.data(), M.size(), name);
+  return M;
+}
+
+Eigen::VectorXd to_vector(py::handle obj, const char* name, Eigen::Index size) {
+  const CArray a = as_real_array(obj, name);
+  const bool ok = (a.ndim() == 1 && a.shape(0) == size) || (a.ndim() == 0 && size == 1) ||
+                  (a.ndim() == 2 && ((a.shape(0) == size && a.shape(1) == 1) || (a.shape(0) == 1 && a.shape(1) == size)));
+  if (!ok) {
+    std::string shape = "(";
+    for (py::ssize_t i = 0; i < a.ndim(); ++i) shape += std::to_string(a.shape(i)) + (i + 1 < a.ndim() ? ", " : "");
+    shape += a.ndim() == 1 ? ",)" : ")";
+    value_error(std::string(name) + " must have shape (" + std::to_string(size) + ",), got " + shape);
+  }
+  Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(a.data(), size);
+  check_finite(v.data(), v.size(), name);
+  return v;
+}
+
+CArray to_sequence(py::handle obj, const char* name, Eigen::Index m, bool allow_nan) {
+  CArray a = as_real_array(obj, name);
+  if (a.ndim() == 1 && m == 1) {
+    a = a.reshape({a.shape(0), py::ssize_t(1)}).cast<CArray>();
+  } else if (a.ndim() != 2 || a.shape(1) != m) {
+    std::string shape = "(";
+    for (py::ssize_t i = 0; i < a.ndim(); ++i) shape += std::to_string(a.shape(i)) + (i + 1 < a.ndim() ? ", " : "");
+    shape += a.ndim() == 1 ? ",)" : ")";
+    value_error(std::string(name) + " must have shape (N, " + std::to_string(m) + ")" +
+                (m == 1 ? " or (N,)" : "") + ", got " + shape);
+  }
+  if (!allow_nan) check_finite(a.data(), a.size(), name);
+  return a;
+}
+
+}  // namespace onlinekf_py
