@@ -7,6 +7,8 @@
 
 #include <Eigen/Dense>
 
+#include <string>
+
 #include "onlinekf/error.hpp"
 #include "onlinekf/linalg.hpp"
 #include "onlinekf/linear_system.hpp"
@@ -34,7 +36,24 @@ class SteadyStateKalmanFilter {
     const auto& C = system.C();
     // P = A P A^T - A P C^T (C P C^T + R)^{-1} C P A^T + Q: the dual of the
     // control DARE with (A^T, C^T).
-    P_ = solve_dare(A.transpose(), C.transpose(), system.Q(), system.R());
+    // The dual problem's failures are reworded in the filter's terms:
+    // (A^T, C^T) not stabilizable is (A, C) not detectable, and (A^T, Q) not
+    // detectable is (A, Q^{1/2}) not stabilizable.
+    try {
+      P_ = solve_dare(A.transpose(), C.transpose(), system.Q(), system.R());
+    } catch (const DareError& e) {
+      const std::string what = e.what();
+      const auto from = what.find("lambda = "), to = what.find(" is ", from);
+      const std::string mode = from == std::string::npos ? std::string() : what.substr(from, to - from);
+      const char* who = "SteadyStateKalmanFilter: ";
+      if (e.reason() == DareFailure::NotStabilizable)
+        detail::throw_dare_error(e.reason(), who + std::string("(A, C) is not detectable: the mode ") + mode +
+                                                 " is unobservable");
+      if (e.reason() == DareFailure::NotDetectable)
+        detail::throw_dare_error(e.reason(), who + std::string("(A, Q^{1/2}) is not stabilizable: the mode ") +
+                                                 mode + " is not excited by the noise");
+      detail::throw_dare_error(e.reason(), who + what);
+    }
     // R_bar = C P C^T + R (eq. 23).
     Rbar_ = C * P_ * C.transpose() + system.R();
     // K = A P C^T R_bar^{-1}, i.e. K^T = R_bar^{-1} C P A^T: a Cholesky solve.

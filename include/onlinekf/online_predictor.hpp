@@ -189,14 +189,23 @@ class OnlinePredictor {
   }
 
   /// Consumes y_k.  Throws std::invalid_argument if y does not have m finite
-  /// entries, std::domain_error if the update would overflow; in both cases
-  /// nothing changes (time does not advance, the statistics are untouched).
+  /// entries or one exceeds max_observation(), std::domain_error if the
+  /// re-fit overflows; in every case nothing changes (time does not advance,
+  /// the statistics are untouched).
   template <typename DY>
   void update(const Eigen::MatrixBase<DY>& y) {
     if (y.size() != m_)
       detail::throw_invalid_argument("OnlinePredictor::update: y must have " + std::to_string(m_) +
                                      " entries, got " + std::to_string(y.size()));
     if (!y.allFinite()) detail::throw_invalid_argument("OnlinePredictor::update: y has a NaN or infinite entry");
+    // Numerical choice: |y| <= sqrt(max) * 1e-6 (1.3e148 in double, 1.8e13 in
+    // float).  Then every square in the Givens rotations, the Gram products
+    // and the re-fit stays finite for up to 1e12 observations, so no update
+    // can overflow half-way and leave a corrupted state.
+    if (!(y.cwiseAbs().maxCoeff() <= max_observation()))
+      detail::throw_invalid_argument("OnlinePredictor::update: y has an entry larger than " +
+                                     std::to_string(double(max_observation())) +
+                                     " in magnitude; rescale the observations");
     const std::size_t k = k_;
     const bool boundary = (k + 1 == next_refit_);
     // In the epoch, the rank-one update reads Z_k from history before y_k is
@@ -224,6 +233,9 @@ class OnlinePredictor {
     }
     k_ = k + 1;
   }
+
+  /// Largest accepted |y| entry: sqrt(numeric max) * 1e-6 (see update()).
+  static Scalar max_observation() { return std::sqrt(std::numeric_limits<Scalar>::max()) * Scalar(1e-6); }
 
   /// How many times a Sherman-Morrison step broke down (P lost positive
   /// definiteness to rounding, or overflowed) and the epoch was re-fitted

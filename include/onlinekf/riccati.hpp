@@ -144,6 +144,34 @@ Eigen::Matrix<typename DA::Scalar, DA::RowsAtCompileTime, DA::RowsAtCompileTime>
     if (change <= tol * Hk.norm()) break;
   }
 
+  // Refinement: up to two Newton (Hewer) steps from the SDA result.  Each
+  // solves the Stein equation X = A_c^T X A_c + Q + K^T R K for the closed
+  // loop A_c = A - B K of the current X, by Smith doubling.  When G_0 =
+  // B R^{-1} B^T is large (small R) the doubling loses digits that this
+  // recovers; a step is kept only if it lowers the residual.
+  if (Hk.allFinite()) {
+    Scalar best = detail::dare_relative_residual(A, B, Q, R, Hk);
+    for (int step = 0; step < 2 && best > Scalar(10) * Scalar(n) * detail::eps<Scalar>(); ++step) {
+      const Mat BtX = B.transpose() * Hk;
+      const Mat Kc = (R + BtX * B).ldlt().solve(BtX * A);
+      Mat Ac = A - B * Kc;
+      if (!(detail::spectral_radius(Ac) < Scalar(1))) break;
+      Mat X = Q + Kc.transpose() * R * Kc;
+      for (int j = 0; j < 200; ++j) {  // Smith doubling: X <- X + Ac^T X Ac, Ac <- Ac^2
+        const Mat next = X + Ac.transpose() * X * Ac;
+        Ac = Ac * Ac;
+        const bool done = (next - X).norm() <= detail::eps<Scalar>() * next.norm();
+        X = Scalar(0.5) * (next + next.transpose());
+        if (done || !X.allFinite()) break;
+      }
+      if (!X.allFinite()) break;
+      const Scalar res = detail::dare_relative_residual(A, B, Q, R, X);
+      if (!(res < best)) break;
+      best = res;
+      Hk = X;
+    }
+  }
+
   // Verify: a finite, symmetric solution with a small residual that makes the
   // closed loop A - B (R + B^T X B)^{-1} B^T X A stable.
   const Scalar res_tol = Scalar(1000) * Scalar(n) * detail::eps<Scalar>();
