@@ -485,6 +485,15 @@ def monte_carlo(
 
     from . import _core
 
+    if not isinstance(system, _core.LinearSystem):
+        raise ValueError(f"system must be an onlinekf.LinearSystem, got {type(system).__name__}")
+    # Validate each predictor's settings up front so errors name the predictor.
+    for name, setting in zip(names, settings):
+        try:
+            _core.OnlinePredictor(system.m, **setting)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"predictors[{name!r}]: {exc}") from None
+
     report: Callable[[int, int], Any] | None = None
     if progress:
         report = progress if callable(progress) else _print_progress

@@ -33,12 +33,7 @@ System make_system(py::handle A, py::handle C, py::handle Q, py::handle R, py::h
   return System(a, b, c, q, r);
 }
 
-std::uint64_t to_seed(long long seed) {
-  if (seed < 0) value_error("seed must be a non-negative integer, got " + std::to_string(seed));
-  return static_cast<std::uint64_t>(seed);
-}
-
-py::object simulate(const System& sys, long long n_steps, long long seed, py::handle u, bool return_states) {
+py::object simulate(const System& sys, long long n_steps, py::handle seed, py::handle u, bool return_states) {
   if (n_steps < 0) value_error("n_steps must be >= 0, got " + std::to_string(n_steps));
   const py::ssize_t N = static_cast<py::ssize_t>(n_steps);
   std::optional<CArray> U;

@@ -99,14 +99,13 @@ CArray predict_sequence(Predictor& p, py::handle Yobj) {
 }
 
 py::list monte_carlo_raw(const System& sys, long long n_steps, long long runs, const py::list& predictors,
-                         long long seed, long long threads, long long first_run) {
+                         py::handle seed, long long threads, long long first_run) {
   onlinekf::MonteCarloOptions o;
   o.n_steps = positive_count("n_steps", n_steps);
   o.runs = positive_count("runs", runs);
-  if (seed < 0) value_error("seed must be a non-negative integer, got " + std::to_string(seed));
   if (threads < 0) value_error("threads must be a positive integer or None, got " + std::to_string(threads));
   if (first_run < 0) value_error("first_run must be >= 0");
-  o.seed = static_cast<std::uint64_t>(seed);
+  o.seed = to_seed(seed);
   o.threads = static_cast<unsigned>(threads);
   o.first_run = static_cast<std::size_t>(first_run);
   std::vector<onlinekf::OnlinePredictorOptions> opts;

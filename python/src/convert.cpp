@@ -7,6 +7,19 @@ namespace onlinekf_py {
 
 void value_error(const std::string& msg) { throw py::value_error(msg); }
 
+std::uint64_t to_seed(py::handle obj) {
+  py::object index;
+  try {
+    index = py::module_::import("operator").attr("index")(obj);
+  } catch (py::error_already_set&) {
+    value_error("seed must be an integer in [0, 2**64), got " + std::string(py::repr(obj)));
+  }
+  const py::int_ v = py::reinterpret_borrow<py::int_>(index);
+  if (v < py::int_(0) || v >= py::int_(py::module_::import("builtins").attr("pow")(2, 64)))
+    value_error("seed must be an integer in [0, 2**64), got " + std::string(py::repr(obj)));
+  return v.cast<std::uint64_t>();
+}
+
 CArray as_real_array(py::handle obj, const char* name) {
   if (obj.is_none()) value_error(std::string(name) + " must be a real numeric array, got None");
   py::module_ np = py::module_::import("numpy");

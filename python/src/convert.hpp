@@ -8,6 +8,7 @@
 
 #include <Eigen/Dense>
 
+#include <cstdint>
 #include <string>
 
 namespace onlinekf_py {
@@ -35,6 +36,9 @@ Eigen::VectorXd to_vector(py::handle obj, const char* name, Eigen::Index size);
 /// with finite entries unless allow_nan; the returned array owns or
 /// references the data.
 CArray to_sequence(py::handle obj, const char* name, Eigen::Index m, bool allow_nan = false);
+
+/// A seed: any Python integer in [0, 2^64); ValueError otherwise.
+std::uint64_t to_seed(py::handle obj);
 
 /// Raises ValueError(msg).
 [[noreturn]] void value_error(const std::string& msg);

@@ -1,0 +1,342 @@
+"""The ``onlinekf`` command line (onlinekf.cli) and the import-time contract.
+
+Expected values: the PNG file signature, matplotlib reading the image back,
+numpy statistics of a monte_carlo() run with the paper's Fig. 1 / Fig. 2
+settings (T_init = 20, lambda = 1, beta = 1, 2, 3 and p = 4, typed in from the
+paper), ln(t)^k computed in the test, and OnlinePredictor.predict_sequence on
+the CSV data parsed with Python's float().
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import onlinekf
+from onlinekf import cli
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+BETA = "\u03b2"
+
+
+def _check_png(path):
+    data = path.read_bytes()
+    assert len(data) > 1000
+    assert data[:8] == PNG_SIGNATURE
+    import matplotlib.image
+
+    image = matplotlib.image.imread(str(path))
+    assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100
+    assert image.shape[2] in (3, 4)
+    assert float(np.std(image[..., :3])) > 0.01  # not a blank canvas
+
+
+def _split_cells(line: str) -> list[str]:
+    return re.split(r"\s{2,}", line.strip())
+
+
+def _parse_pm(cell: str) -> tuple[float, float]:
+    mean, std = cell.split(" \u00b1 ")
+    return float(mean), float(std)
+
+
+def _within_rounding(printed: float, exact: float, decimals: int) -> bool:
+    return abs(printed - exact) <= 0.5 * 10.0**-decimals + 1e-9 * max(1.0, abs(exact))
+
+
+def _within_significant(printed: float, exact: float, digits: int) -> bool:
+    if exact == 0:
+        return printed == 0
+    ulp = 10.0 ** (math.floor(math.log10(abs(exact))) - (digits - 1))
+    return abs(printed - exact) <= 0.5 * ulp * (1 + 1e-9)
+
+
+# ---------------------------------------------------------------------------
+# figure1 / figure2
+
+
+def test_figure1_writes_png_and_prints_the_regret_table(tmp_path, capsys):
+    out = tmp_path / "f1.png"
+    assert cli.main(["figure1", "--runs", "20", "--n-steps", "200", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    _check_png(out)
+    assert f"wrote {out}" in captured.err
+    lines = captured.out.strip("\n").splitlines()
+    assert lines[0].startswith("Fig. 1")
+    header = _split_cells(lines[1])
+    names = [f"{BETA}=1", f"{BETA}=2", f"{BETA}=3", "p=4"]
+    assert header == ["t", *names]
+    rows = [_split_cells(line) for line in lines[2:]]
+    # Default checkpoints for 200 steps: 50, 100, 200.
+    assert [int(r[0]) for r in rows] == [50, 100, 200]
+    # The same experiment, computed here: the paper's Fig. 1 predictors.
+    predictors = {f"{BETA}={b}": {"beta": float(b), "lam": 1.0, "t_init": 20} for b in (1, 2, 3)}
+    predictors["p=4"] = {"past_horizon": 4, "lam": 1.0, "t_init": 20}
+    res = onlinekf.monte_carlo(onlinekf.paper_system(), 200, 20, predictors, seed=0)
+    for row in rows:
+        t = int(row[0])
+        assert len(row) == 5
+        for name, cell in zip(names, row[1:]):
+            mean, std = _parse_pm(cell)
+            column = res.regret[name][:, t - 1 - 20]  # regret after t observations
+            assert _within_rounding(mean, column.mean(), 1), (t, name, mean, column.mean())
+            assert _within_rounding(std, column.std(ddof=1), 1), (t, name, std)
+
+
+def test_figure2_writes_png_and_prints_the_normalized_table(tmp_path, capsys):
+    out = tmp_path / "f2.png"
+    assert cli.main(["figure2", "--runs", "20", "--n-steps", "200", "--out", str(out), "--seed", "3"]) == 0
+    captured = capsys.readouterr()
+    _check_png(out)
+    lines = captured.out.strip("\n").splitlines()
+    assert lines[0].startswith("Fig. 2")
+    assert _split_cells(lines[1]) == ["t", "R_t", *(f"R_t/log^{k} t" for k in (1, 2, 3, 4))]
+    res = onlinekf.monte_carlo(onlinekf.paper_system(), 200, 20, {"b2": {"beta": 2.0, "lam": 1.0, "t_init": 20}}, seed=3)
+    rows = [_split_cells(line) for line in lines[2:]]
+    assert [int(r[0]) for r in rows] == [50, 100, 200]
+    for row in rows:
+        t = int(row[0])
+        mean = res.regret["b2"][:, t - 1 - 20].mean()
+        assert _within_rounding(float(row[1]), mean, 1)
+        for k, cell in zip((1, 2, 3, 4), row[2:]):
+            assert _within_significant(float(cell), mean / math.log(t) ** k, 4), (t, k, cell)
+
+
+@pytest.mark.parametrize(
+    ("argv", "code"),
+    [
+        (["figure1", "--runs", "0"], 2),
+        (["figure1", "--n-steps", "-5"], 2),
+        (["figure1", "--runs", "two"], 2),
+        (["figure2", "--seed", "-1"], 2),
+        (["figure1", "--runs", "2", "--n-steps", "30", "--out", "OUT.unknownext"], 2),
+        (["figure1", "--runs", "2", "--n-steps", "30", "--out", "NODIR/sub/f.png"], 1),
+        (["nosuchcommand"], 2),
+        ([], 2),
+    ],
+)
+def test_figure_argument_errors(tmp_path, capsys, argv, code):
+    argv = [a.replace("OUT", str(tmp_path / "f")).replace("NODIR", str(tmp_path / "missing")) for a in argv]
+    assert cli.main(argv) == code
+    captured = capsys.readouterr()
+    assert "error" in captured.err
+    assert not (tmp_path / "missing").exists()
+
+
+# ---------------------------------------------------------------------------
+# predict
+
+
+def _write_csv(path, Y, header=None, delimiter=","):
+    with open(path, "w", encoding="utf-8", newline="") as f:
+        if header:
+            f.write(delimiter.join(header) + "\n")
+        for row in Y:
+            f.write(delimiter.join(repr(float(v)) for v in row) + "\n")
+
+
+def _parse_predictions(text, m, delimiter=","):
+    rows = []
+    for line in text.split("\n")[:-1]:  # output ends with a newline
+        fields = line.split(delimiter)
+        assert len(fields) == m, line
+        if all(f == "" for f in fields):
+            rows.append([np.nan] * m)
+        else:
+            rows.append([float(f) for f in fields])
+    return np.array(rows, dtype=np.float64).reshape(-1, m)
+
+
+def test_predict_round_trip_one_output(tmp_path, capsys):
+    Y = onlinekf.paper_system().simulate(120, seed=4)
+    path = tmp_path / "obs.csv"
+    _write_csv(path, Y)
+    assert cli.main(["predict", str(path)]) == 0
+    out = capsys.readouterr().out
+    expected = onlinekf.OnlinePredictor(1).predict_sequence(Y)  # defaults: beta 2, lam 1, auto
+    t_init = onlinekf.OnlinePredictor(1).t_init
+    lines = out.split("\n")[:-1]
+    assert len(lines) == 120
+    # Warm-up rows are empty lines (one output: no delimiter).
+    assert lines[:t_init] == [""] * t_init
+    assert all(lines[t_init:])
+    got = _parse_predictions(out, 1)
+    assert np.array_equal(got, expected, equal_nan=True)  # full precision round trip
+
+
+def test_predict_round_trip_with_header_options_and_delimiter(tmp_path, capsys):
+    A = np.array([[0.8, 0.3, 0.0], [-0.2, 0.7, 0.1], [0.0, 0.1, 0.5]])
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+    Y = onlinekf.LinearSystem(A, C, 0.5 * np.eye(3), 0.3 * np.eye(2)).simulate(150, seed=5)
+    for delimiter, flag in ((";", ";"), ("\t", "\\t")):
+        path = tmp_path / "obs2.csv"
+        _write_csv(path, Y, header=["first", "second"], delimiter=delimiter)
+        argv = ["predict", str(path), "--beta", "1", "--lam", "0.5", "--t-init", "20", "--method", "square_root", "--delimiter", flag]
+        assert cli.main(argv) == 0
+        out = capsys.readouterr().out
+        first, rest = out.split("\n", 1)
+        assert first == delimiter.join(["first", "second"])
+        expected = onlinekf.OnlinePredictor(2, beta=1.0, lam=0.5, t_init=20, method="square_root").predict_sequence(Y)
+        assert rest.split("\n")[:20] == [delimiter] * 20
+        assert np.array_equal(_parse_predictions(rest, 2, delimiter), expected, equal_nan=True)
+    # --past-horizon
+    path = tmp_path / "obs3.csv"
+    _write_csv(path, Y)
+    assert cli.main(["predict", str(path), "--past-horizon", "3", "--t-init", "10"]) == 0
+    expected = onlinekf.OnlinePredictor(2, past_horizon=3, t_init=10).predict_sequence(Y)
+    assert np.array_equal(_parse_predictions(capsys.readouterr().out, 2), expected, equal_nan=True)
+
+
+def test_predict_reads_stdin_and_loose_number_formats(monkeypatch, capsys):
+    # Integers, exponents, a leading '+', surrounding spaces, CRLF line ends,
+    # a byte order mark and trailing blank lines are all valid input.
+    cells = ["1", "+2.5", " -3e-1 ", "4.", "1E2", "0.125", "-7", "8", "9.75", "10", "11", "12", "13", "-14.5", "15"]
+    text = "\ufeff" + "\r\n".join(cells) + "\r\n\r\n"
+    monkeypatch.setattr(sys, "stdin", io.StringIO(text))
+    assert cli.main(["predict", "-", "--past-horizon", "2", "--t-init", "5"]) == 0
+    out = capsys.readouterr().out
+    Y = np.array([float(c) for c in cells])
+    expected = onlinekf.OnlinePredictor(1, past_horizon=2, t_init=5).predict_sequence(Y)
+    assert np.array_equal(_parse_predictions(out, 1), expected, equal_nan=True)
+
+
+MALFORMED = [
+    ("ragged", "1,2\n3\n"),
+    ("ragged-long", "1,2\n3,4,5\n"),
+    ("not-a-number", "1,2\n3,x\n"),
+    ("nan", "1,2\n3,nan\n"),
+    ("inf", "1,2\ninf,4\n"),
+    ("empty-file", ""),
+    ("empty-cell", "1,2\n,3\n"),
+    ("blank-inside", "1\n\n2\n"),
+    ("header-only", "a,b\n"),
+    ("second-header", "a,b\nc,d\n"),
+]
+
+
+@pytest.mark.parametrize(("label", "content"), MALFORMED, ids=[m[0] for m in MALFORMED])
+def test_predict_malformed_csv_exits_2_with_one_line(tmp_path, capsys, label, content):
+    path = tmp_path / f"{label}.csv"
+    path.write_text(content, encoding="utf-8")
+    assert cli.main(["predict", str(path)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.endswith("\n") and captured.err.count("\n") == 1, captured.err
+    assert str(path) in captured.err
+    assert "error" in captured.err
+
+
+def test_predict_missing_and_non_utf8_files_exit_2(tmp_path, capsys):
+    missing = tmp_path / "missing.csv"
+    assert cli.main(["predict", str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(missing) in err
+    binary = tmp_path / "latin1.csv"
+    binary.write_bytes(b"1.0\n\xe9\xff\n")
+    assert cli.main(["predict", str(binary)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1 and str(binary) in captured.err
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [["--beta", "-1"], ["--beta", "nan"], ["--lam", "0"], ["--t-init", "2"], ["--past-horizon", "30", "--t-init", "20"]],
+)
+def test_predict_invalid_predictor_settings_exit_2(tmp_path, capsys, extra):
+    path = tmp_path / "obs.csv"
+    _write_csv(path, np.arange(40.0)[:, None])
+    assert cli.main(["predict", str(path), *extra]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.count("\n") == 1 and "error" in captured.err
+
+
+def test_predict_through_a_subprocess(tmp_path, subprocess_env, capsys):
+    Y = onlinekf.paper_system().simulate(80, seed=6)
+    path = tmp_path / "obs.csv"
+    _write_csv(path, np.hstack([Y, 0.5 * Y + 1.0]), header=["y1", "y2"])
+    proc = subprocess.run(
+        [sys.executable, "-m", "onlinekf", "predict", str(path), "--t-init", "20", "--beta", "1"],
+        capture_output=True,
+        text=True,
+        env=subprocess_env,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    header, rest = proc.stdout.split("\n", 1)
+    assert header == "y1,y2"
+    expected = onlinekf.OnlinePredictor(2, beta=1.0, t_init=20).predict_sequence(np.hstack([Y, 0.5 * Y + 1.0]))
+    assert np.array_equal(_parse_predictions(rest, 2), expected, equal_nan=True)
+    # The same through main() in-process.
+    assert cli.main(["predict", str(path), "--t-init", "20", "--beta", "1"]) == 0
+    assert capsys.readouterr().out == proc.stdout
+    # A malformed file: the process exits with status 2 and one stderr line.
+    bad = tmp_path / "bad.csv"
+    bad.write_text("1,2\n3\n", encoding="utf-8")
+    proc = subprocess.run(
+        [sys.executable, "-m", "onlinekf", "predict", str(bad)],
+        capture_output=True,
+        text=True,
+        env=subprocess_env,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert proc.stderr.count("\n") == 1 and str(bad) in proc.stderr
+
+
+# ---------------------------------------------------------------------------
+# import-time contract
+
+
+def test_import_onlinekf_does_not_import_matplotlib(subprocess_env):
+    code = (
+        "import sys\n"
+        "import onlinekf\n"
+        "print('after onlinekf', 'matplotlib' in sys.modules)\n"
+        "import onlinekf.cli, onlinekf._experiments\n"
+        "print('after cli', 'matplotlib' in sys.modules)\n"
+        "import onlinekf.plotting\n"
+        "print('after plotting', 'matplotlib' in sys.modules)\n"
+        "onlinekf.plotting._pyplot()\n"
+        "print('after _pyplot', 'matplotlib' in sys.modules)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=subprocess_env, timeout=120, check=False
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == [
+        "after onlinekf False",
+        "after cli False",
+        "after plotting False",
+        "after _pyplot True",  # the check above has the power to see an import
+    ]
+
+
+def test_version_matches_version_header(capsys):
+    # The version string of include/onlinekf/version.hpp, read here with the
+    # same regex as pyproject.toml's scikit-build metadata provider.
+    from pathlib import Path
+
+    header = Path(__file__).resolve().parents[2] / "include" / "onlinekf" / "version.hpp"
+    version = re.search(r'#define ONLINEKF_VERSION_STRING "(?P<value>[^"]+)"', header.read_text()).group("value")
+    assert onlinekf.__version__ == version
+    assert cli.main(["--version"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("onlinekf ")
+    try:
+        from importlib.metadata import version as dist_version
+
+        installed = dist_version("onlinekf")
+    except Exception:  # not installed: the CLI falls back to __version__
+        installed = version
+    assert out.strip() in {f"onlinekf {version}", f"onlinekf {installed}"}

@@ -1,0 +1,372 @@
+"""regret(), monte_carlo() / MonteCarloResult, and the shape of the paper's Fig. 1.
+
+Expected values: numpy cumulative sums of the squared errors (eq. 4 and
+eq. 16), numpy mean / std(ddof=1) over runs, a reproduction of single runs
+from Python (LinearSystem.simulate with the documented per-run seed,
+OnlinePredictor.predict_sequence, SteadyStateKalmanFilter.predict_sequence and
+the eq. 4 sum), and for Fig. 1 the growth laws of log vs linear regret with a
+5-standard-error band estimated from the runs.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+import onlinekf
+
+# ---------------------------------------------------------------------------
+# regret
+
+
+def _regret_reference(Y, Yo, Yk, start):
+    """R_k = sum_{t=start}^{k} ||y_t - y~_t||^2 - ||y_t - y^_t||^2 (eq. 4)."""
+    Y, Yo, Yk = (np.asarray(a, dtype=float).reshape(len(a), -1) for a in (Y, Yo, Yk))
+    inc = np.sum((Y - Yo) ** 2, axis=1) - np.sum((Y - Yk) ** 2, axis=1)
+    return np.cumsum(inc[start:])
+
+
+@pytest.mark.parametrize("m", [1, 3])
+@pytest.mark.parametrize("start", [0, 1, 17, 49, 50])
+def test_regret_matches_numpy_cumsum(m, start):
+    rng = np.random.default_rng(100 + m)
+    Y = rng.standard_normal((50, m))
+    Yo = Y + 0.7 * rng.standard_normal((50, m))
+    Yk = Y + 0.3 * rng.standard_normal((50, m))
+    Yo[:start] = np.nan  # the warm-up rows may be NaN
+    r = onlinekf.regret(Y, Yo, Yk, start=start)
+    assert r.shape == (50 - start,) and r.dtype == np.float64
+    ref = _regret_reference(Y, np.nan_to_num(Yo), Yk, start)
+    # Same additions in the same order up to the grouping of the m terms.
+    np.testing.assert_allclose(r, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max(initial=1.0))
+    if m == 1:
+        assert np.array_equal(onlinekf.regret(Y[:, 0], Yo[:, 0], Yk[:, 0], start), r, equal_nan=True)
+        assert np.array_equal(onlinekf.regret(Y[:, 0].tolist(), Yo[:, 0].tolist(), Yk[:, 0].tolist(), start), r)
+    assert np.array_equal(onlinekf.regret(np.asfortranarray(Y), np.asfortranarray(Yo), np.asfortranarray(Yk), start), r)
+
+
+def test_regret_default_start_is_zero_and_perfect_predictor_has_zero_regret():
+    rng = np.random.default_rng(1)
+    Y = rng.standard_normal((20, 2))
+    Yk = Y + rng.standard_normal((20, 2))
+    assert np.array_equal(onlinekf.regret(Y, Yk, Yk), np.zeros(20))
+    # Predicting y exactly beats the Kalman filter by its cumulative loss.
+    np.testing.assert_allclose(onlinekf.regret(Y, Y, Yk), -np.cumsum(np.sum((Y - Yk) ** 2, axis=1)), rtol=1e-14)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("row", [5, 6, 19])
+def test_regret_rejects_non_finite_online_prediction_at_or_after_start(bad, row):
+    Y = np.arange(20.0)
+    Yo = Y + 1.0
+    Yo[:5] = np.nan
+    Yo[row] = bad
+    with pytest.raises(ValueError, match=rf"^Y_online\b.*\b{row}\b"):
+        onlinekf.regret(Y, Yo, Y, start=5)
+
+
+def test_regret_rejects_bad_arguments_naming_them():
+    Y = np.zeros((10, 2))
+    cases = [
+        ((Y, np.zeros((9, 2)), Y), {}, "Y_online"),
+        ((Y, Y, np.zeros((11, 2))), {}, "Y_kalman"),
+        ((Y, np.zeros((10, 3)), Y), {}, "Y_online"),
+        ((Y, Y, np.zeros((10, 1))), {}, "Y_kalman"),
+        ((Y, Y, Y), {"start": 11}, "start"),
+        ((Y, Y, Y), {"start": -1}, "start"),
+        ((np.where(np.eye(10, 2) > 0, np.nan, 0.0), Y, Y), {}, "Y"),
+        ((Y, Y, np.where(np.eye(10, 2) > 0, np.inf, 0.0)), {}, "Y_kalman"),
+        ((np.zeros((10, 2, 1)), Y, Y), {}, "Y"),
+        (([["a", "b"]] * 10, Y, Y), {}, "Y"),
+        ((Y + 0j, Y, Y), {}, "Y"),
+        ((Y, Y.astype(object), Y), {}, "Y_online"),
+    ]
+    for args, kwargs, name in cases:
+        with pytest.raises(ValueError, match=rf"^{name}\b"):
+            onlinekf.regret(*args, **kwargs)
+    assert onlinekf.regret(Y, Y, Y, start=10).shape == (0,)
+
+
+# ---------------------------------------------------------------------------
+# monte_carlo
+
+_MASK = 2**64 - 1
+
+
+def derive_seed(seed: int, run: int) -> int:
+    """Seed of run r: SplitMix64 hash of (seed, r), as documented in
+    include/onlinekf/monte_carlo.hpp (derive_seed)."""
+    z = (seed + 0x9E3779B97F4A7C15 * (run + 1)) & _MASK
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
+    return z ^ (z >> 31)
+
+
+PREDICTORS = {
+    "beta=2": {"beta": 2.0, "t_init": 20},
+    "p=4": {"past_horizon": 4, "t_init": 20, "method": "square_root"},
+    "default": {},  # beta = 2, T_init = ceil(4 ln 4) = 6
+    "sm": {"beta": 1.0, "lam": 0.5, "t_init": 12, "method": "sherman_morrison"},
+}
+
+
+def _reproduce_run(system, n_steps, seed, run, settings):
+    """One run from Python: simulate with the run's seed, score eq. (4) / (16)."""
+    Y = system.simulate(n_steps, seed=derive_seed(seed, run))
+    Yk = onlinekf.SteadyStateKalmanFilter(system).predict_sequence(Y)
+    p = onlinekf.OnlinePredictor(system.m, **settings)
+    Yo = p.predict_sequence(Y)
+    t0 = p.t_init
+    regret = onlinekf.regret(Y, Yo, Yk, start=t0)
+    loss = np.cumsum(np.sum((Yk - Yo)[t0:] ** 2, axis=1))
+    return t0, regret, loss, _regret_reference(Y, np.nan_to_num(Yo), Yk, t0)
+
+
+# Base seed 47: runs 0..5 have derived seeds < 2^63, which simulate() accepts
+# (see test_monte_carlo_accepts_the_full_uint64_seed_range for the rest).
+REPRO_SEED, REPRO_RUNS = 47, 6
+
+
+def test_monte_carlo_runs_are_reproducible_from_python():
+    assert all(derive_seed(REPRO_SEED, r) < 2**63 for r in range(REPRO_RUNS))
+    system = onlinekf.paper_system()
+    res = onlinekf.monte_carlo(system, 300, REPRO_RUNS, PREDICTORS, seed=REPRO_SEED, threads=2)
+    for name, settings in PREDICTORS.items():
+        for r in range(REPRO_RUNS):
+            t0, regret, loss, regret_np = _reproduce_run(system, 300, REPRO_SEED, r, settings)
+            assert res.t_init[name] == t0
+            # Same C++ arithmetic in the same order: bit-identical.
+            assert np.array_equal(res.regret[name][r], regret), (name, r)
+            np.testing.assert_allclose(res.square_loss[name][r], loss, rtol=1e-13)
+            np.testing.assert_allclose(res.regret[name][r], regret_np, rtol=1e-12, atol=1e-12 * np.abs(regret_np).max())
+
+
+def test_monte_carlo_shapes_and_metadata():
+    res = onlinekf.monte_carlo(onlinekf.paper_system(), 100, 5, PREDICTORS, seed=3, threads=1)
+    assert res.names == list(PREDICTORS)
+    assert res.t_init == {"beta=2": 20, "p=4": 20, "default": 6, "sm": 12}
+    assert (res.runs, res.n_steps, res.seed) == (5, 100, 3)
+    for name in PREDICTORS:
+        assert res.regret[name].shape == (5, 100 - res.t_init[name])
+        assert res.square_loss[name].shape == (5, 100 - res.t_init[name])
+        assert res.regret[name].dtype == np.float64
+        assert np.array_equal(res.times(name), np.arange(res.t_init[name], 100))
+        # Runs are different realisations.
+        assert len({float(v) for v in res.regret[name][:, -1]}) == 5
+        # Square loss is cumulative of non-negative terms.
+        assert np.all(np.diff(res.square_loss[name], axis=1) >= 0)
+    assert res.settings["p=4"] == {"past_horizon": 4, "t_init": 20, "method": "square_root"}
+    # T_init beyond n_steps: nothing is scored.
+    short = onlinekf.monte_carlo(onlinekf.paper_system(), 10, 2, {"a": {"t_init": 20}})
+    assert short.regret["a"].shape == (2, 0)
+
+
+def test_monte_carlo_is_bit_identical_across_threads_and_chunks():
+    system = onlinekf.paper_system()
+    kwargs = dict(n_steps=200, runs=45, predictors=PREDICTORS, seed=11)
+    one = onlinekf.monte_carlo(system, threads=1, **kwargs)
+    two = onlinekf.monte_carlo(system, threads=2, **kwargs)
+    auto = onlinekf.monte_carlo(system, threads=None, **kwargs)
+    calls = []
+    chunked = onlinekf.monte_carlo(system, threads=2, progress=lambda done, total: calls.append((done, total)), **kwargs)
+    for other in (two, auto, chunked):
+        for name in PREDICTORS:
+            assert np.array_equal(other.regret[name], one.regret[name])
+            assert np.array_equal(other.square_loss[name], one.square_loss[name])
+    # Progress: first (0, runs), then increasing, ending at runs; "about 20
+    # chunks, of at least as many runs as worker threads".
+    assert calls[0] == (0, 45) and calls[-1] == (45, 45)
+    done = [d for d, _ in calls]
+    assert all(b > a for a, b in zip(done, done[1:]))
+    assert all(t == 45 for _, t in calls)
+    assert 2 <= len(calls) - 1 <= 21
+    assert all(b - a >= 2 for a, b in zip(done[:-2], done[1:-1]))
+
+
+def test_monte_carlo_progress_true_prints_to_stderr(capsys):
+    res = onlinekf.monte_carlo(onlinekf.paper_system(), 50, 6, {"a": {"t_init": 20}}, seed=2, threads=2, progress=True)
+    ref = onlinekf.monte_carlo(onlinekf.paper_system(), 50, 6, {"a": {"t_init": 20}}, seed=2, threads=1)
+    assert np.array_equal(res.regret["a"], ref.regret["a"])
+    err = capsys.readouterr().err
+    assert "[onlinekf] runs 0/6" in err
+    assert err.rstrip("\n").split("\r")[-1] == "[onlinekf] runs 6/6"
+
+
+def test_monte_carlo_mean_std_and_table_match_numpy():
+    system = onlinekf.paper_system()
+    res = onlinekf.monte_carlo(system, 300, REPRO_RUNS, PREDICTORS, seed=REPRO_SEED)
+    for name in PREDICTORS:
+        np.testing.assert_allclose(res.mean(name), res.regret[name].mean(axis=0), rtol=1e-14, atol=1e-12)
+        np.testing.assert_allclose(res.std(name), res.regret[name].std(axis=0, ddof=1), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            res.mean(name, "square_loss"), res.square_loss[name].mean(axis=0), rtol=1e-14, atol=1e-12
+        )
+    # table(): the value at t is the regret after y_0 ... y_{t-1}, computed
+    # here from the Python reproduction of every run.
+    reproduced = {
+        name: np.array([_reproduce_run(system, 300, REPRO_SEED, r, s)[1] for r in range(REPRO_RUNS)])
+        for name, s in PREDICTORS.items()
+    }
+    checkpoints = [6, 12, 20, 21, 50, 100, 300]
+    rows = res.table(checkpoints)
+    assert [t for t, _ in rows] == checkpoints
+    for t, cells in rows:
+        for name in PREDICTORS:
+            t0 = res.t_init[name]
+            if t < t0:
+                assert name not in cells
+            elif t == t0:
+                assert cells[name] == (0.0, 0.0)
+            else:
+                column = reproduced[name][:, t - 1 - t0]
+                mean, std = cells[name]
+                assert mean == pytest.approx(column.mean(), rel=1e-12, abs=1e-9)
+                assert std == pytest.approx(column.std(ddof=1), rel=1e-12, abs=1e-9)
+    # Default checkpoints: 50, 100, 200, ... and n_steps.
+    assert [t for t, _ in res.table()] == [50, 100, 200, 300]
+    # format_table: "mean ± std" cells with one decimal, "-" where missing.
+    lines = res.format_table([6, 50]).splitlines()
+    assert lines[0].split() == ["t", *PREDICTORS]
+    cells = re.split(r"\s{2,}", lines[1].strip())
+    assert cells[0] == "6" and cells[1] == "-" and cells[3] == "0.0 ± 0.0"
+    cells = re.split(r"\s{2,}", lines[2].strip())
+    for cell, name in zip(cells[1:], PREDICTORS):
+        mean, std = (float(x) for x in cell.split(" ± "))
+        column = reproduced[name][:, 50 - 1 - res.t_init[name]]
+        assert abs(mean - column.mean()) <= 0.05 + 1e-9
+        assert abs(std - column.std(ddof=1)) <= 0.05 + 1e-9
+    # One run: std is zero.
+    single = onlinekf.monte_carlo(system, 50, 1, {"a": {"t_init": 20}})
+    assert np.array_equal(single.std("a"), np.zeros(30))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "pattern"),
+    [
+        ({"n_steps": 0}, "n_steps"),
+        ({"n_steps": 10.5}, "n_steps"),
+        ({"n_steps": "100"}, "n_steps"),
+        ({"runs": 0}, "runs"),
+        ({"runs": -3}, "runs"),
+        ({"runs": True}, "runs"),
+        ({"runs": 2.5}, "runs"),
+        ({"seed": -1}, "seed"),
+        ({"seed": 2**64}, "seed"),
+        ({"seed": 1.5}, "seed"),
+        ({"threads": 0}, "threads"),
+        ({"threads": -1}, "threads"),
+        ({"threads": 2**32}, "threads"),
+        ({"predictors": {}}, "predictors"),
+        ({"predictors": [{"beta": 2.0}]}, "predictors"),
+        ({"predictors": {"a": 3}}, "predictors"),
+        ({"predictors": {1: {}}}, "predictors"),
+        ({"predictors": {"a": {"gamma": 1.0}}}, "gamma"),
+        ({"predictors": {"a": {"beta": -1.0}}}, "beta"),
+        ({"predictors": {"a": {"beta": "two"}}}, "beta"),
+        ({"predictors": {"a": {"lam": 0.0}}}, "lambda|lam"),
+        ({"predictors": {"a": {"method": "qr"}}}, "method"),
+        ({"predictors": {"a": {"t_init": 0}}}, "t_init"),
+        ({"predictors": {"a": {"beta": 2.0, "t_init": 3}}}, "t_init"),
+        ({"predictors": {"a": {"past_horizon": 0}}}, "past_horizon"),
+        ({"predictors": {"a": {"past_horizon": 25, "t_init": 20}}}, "t_init|past_horizon"),
+    ],
+)
+def test_monte_carlo_invalid_settings_raise_value_error(kwargs, pattern):
+    args = {"n_steps": 30, "runs": 2, "predictors": {"a": {"t_init": 20}}, "seed": 0, "threads": 1}
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=pattern):
+        onlinekf.monte_carlo(onlinekf.paper_system(), **args)
+
+
+def test_monte_carlo_rejects_a_system_without_a_kalman_filter():
+    undetectable = onlinekf.LinearSystem(np.diag([2.0, 0.5]), [[0.0, 1.0]], np.eye(2), np.eye(1))
+    with pytest.raises(ValueError):
+        onlinekf.monte_carlo(undetectable, 30, 2, {"a": {"t_init": 20}})
+
+
+@pytest.mark.parametrize("seed", [2**63 - 1, 2**63, 2**64 - 1])
+def test_monte_carlo_accepts_the_full_uint64_seed_range(seed):
+    """monte_carlo validates seed in [0, 2^64 - 1] (_experiments._MAX_UINT64)
+    and MonteCarloOptions.seed is a std::uint64_t, so every such seed must
+    run.  The per-run seeds derive_seed(seed, r) cover the whole uint64
+    range too, so simulate() must accept them to reproduce a run."""
+    res = onlinekf.monte_carlo(onlinekf.paper_system(), 30, 2, {"a": {"t_init": 20}}, seed=seed, threads=1)
+    assert res.regret["a"].shape == (2, 10)
+    assert res.seed == seed
+    Y = onlinekf.paper_system().simulate(5, seed=seed)
+    assert Y.shape == (5, 1)
+
+
+# ---------------------------------------------------------------------------
+# Fig. 1 of the paper: logarithmic vs linear regret
+#
+# Statistic (as in tests/cpp/test_paper_regret.cpp, over two doublings): for
+# each run the regret increments d1 = R_320 - R_160 and d3 = R_1280 - R_640
+# (R_t = regret after t observations, i.e. column t - 1 - T_init).  Regret
+# growing like log t gives d3 ~ d1, like log^2 t gives d3 ~ 1.26 d1
+# ((ln^2 1280 - ln^2 640) / (ln^2 320 - ln^2 160)), and linear regret gives
+# d3 ~ 4 d1.  The runs are independent, so x_r = d3 - c d1 are iid and by the
+# CLT mean(x) has standard error se = sd(x) / sqrt(runs) (sd estimated with
+# ddof = 1).  A 5-se margin makes a false failure less likely than 3e-7.
+#
+# Measured when the test was written (paper_system, T_init = 20, lambda = 1,
+# seed 1, 200 runs, n_steps 1280):
+#   beta = 1: mean d1 =  90.9, mean d3 =   87.7  (d3 / d1 = 0.96);
+#             x = d3 - 2 d1: mean  -94.1, se  9.7
+#   beta = 2: mean d1 = 129.0, mean d3 =  128.4  (0.995); x: mean -129.6, se 11.1
+#   p = 4:    mean d1 = 345.7, mean d3 = 1188.0  (3.44);  x = d3 - 2 d1: mean 496.5,
+#             se 30.7;  x = d3 - 3 d1: mean 150.8, se 40.2
+# With 200 runs the "d3 > 3 d1" check of the issue has mean - 5 se = -50 < 0
+# (seed 0 gave mean 69.9, se 38.3): it cannot pass with a 5-se margin.  The
+# 200-run experiment therefore checks d3 < 2 d1 (beta = 1, 2) and d3 > 2 d1
+# (p = 4), 2 being the geometric midpoint between the log (1) and linear (4)
+# laws; the stricter d3 > 3 d1 for p = 4 is checked on 2000 runs, where
+# (seed 1) mean(d3 - 3 d1) = 140.6, se 12.1 (seeds 2, 3: 129.0 / 11.8,
+# 144.3 / 11.8; 3000 runs, seed 7: d3 / d1 = 3.40).
+
+FIG1_STEPS = 1280
+FIG1_T_INIT = 20
+FIG1_SEED = 1
+
+
+def _increment_statistic(regret: np.ndarray, c: float):
+    def at(t):
+        return regret[:, t - 1 - FIG1_T_INIT]
+
+    d1 = at(320) - at(160)
+    d3 = at(1280) - at(640)
+    x = d3 - c * d1
+    return float(x.mean()), float(x.std(ddof=1) / np.sqrt(len(x))), float(d1.mean()), float(d3.mean())
+
+
+@pytest.fixture(scope="module")
+def fig1_result():
+    predictors = {
+        "beta=1": {"beta": 1.0, "lam": 1.0, "t_init": FIG1_T_INIT},
+        "beta=2": {"beta": 2.0, "lam": 1.0, "t_init": FIG1_T_INIT},
+        "p=4": {"past_horizon": 4, "lam": 1.0, "t_init": FIG1_T_INIT},
+    }
+    return onlinekf.monte_carlo(onlinekf.paper_system(), FIG1_STEPS, 200, predictors, seed=FIG1_SEED)
+
+
+@pytest.mark.parametrize("name", ["beta=1", "beta=2"])
+def test_fig1_log_horizon_regret_increments_stay_bounded(fig1_result, name):
+    assert fig1_result.t_init[name] == FIG1_T_INIT
+    mean, se, d1, d3 = _increment_statistic(fig1_result.regret[name], 2.0)
+    assert d1 > 0  # the learner does pay regret over [160, 320]
+    assert mean + 5 * se < 0, (name, mean, se, d1, d3)
+
+
+def test_fig1_constant_horizon_regret_grows_linearly(fig1_result):
+    mean, se, d1, d3 = _increment_statistic(fig1_result.regret["p=4"], 2.0)
+    assert mean - 5 * se > 0, (mean, se, d1, d3)
+
+
+def test_fig1_constant_horizon_increment_more_than_triples_over_two_doublings():
+    res = onlinekf.monte_carlo(
+        onlinekf.paper_system(), FIG1_STEPS, 2000, {"p=4": {"past_horizon": 4, "t_init": FIG1_T_INIT}}, seed=FIG1_SEED
+    )
+    mean, se, d1, d3 = _increment_statistic(res.regret["p=4"], 3.0)
+    assert mean - 5 * se > 0, (mean, se, d1, d3)
