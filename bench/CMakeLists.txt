@@ -3,6 +3,9 @@
 
 find_package(benchmark REQUIRED)
 
+# Portable flags by default; ON adds -march=native (report both).
+option(ONLINEKF_BENCH_NATIVE "Compile the benchmarks with -march=native" OFF)
+
 # One executable per bench/bench_*.cpp, named after the file.
 file(GLOB ONLINEKF_BENCH_SOURCES CONFIGURE_DEPENDS
      "${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp")
@@ -13,6 +16,9 @@ foreach(_src IN LISTS ONLINEKF_BENCH_SOURCES)
   add_executable(${_name} "${_src}")
   target_link_libraries(${_name} PRIVATE
     benchmark::benchmark_main onlinekf::onlinekf onlinekf_warnings)
+  if(ONLINEKF_BENCH_NATIVE)
+    target_compile_options(${_name} PRIVATE -march=native)
+  endif()
 endforeach()
 
 # paper_regret_table is normally defined by the top-level CMakeLists.txt

@@ -15,7 +15,8 @@ namespace onlinekf {
 ///
 /// Template parameters: the scalar type, and optionally the compile-time state
 /// dimension N, output dimension M and input dimension U (Eigen::Dynamic by
-/// default).  A system built without B has U = 0 inputs.
+/// default).  A system built without B has a zero B: no inputs for U =
+/// Dynamic or 0, and a zero n x U matrix for a fixed U.
 ///
 /// The constructor checks that the shapes are consistent, that every entry is
 /// finite, that Q is symmetric positive semidefinite and R symmetric positive
@@ -37,7 +38,7 @@ class LinearSystem {
   template <typename DA, typename DC, typename DQ, typename DR>
   LinearSystem(const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DC>& C, const Eigen::MatrixBase<DQ>& Q,
                const Eigen::MatrixBase<DR>& R)
-      : LinearSystem(A, InputMatrix::Zero(A.rows(), U == Eigen::Dynamic ? 0 : U), C, Q, R) {}
+      : LinearSystem(A, InputMatrix::Zero(N == Eigen::Dynamic ? A.rows() : N, U == Eigen::Dynamic ? 0 : U), C, Q, R) {}
 
   /// System with inputs: x_{k+1} = A x_k + B u_k + w_k, y_k = C x_k + v_k.
   template <typename DA, typename DB, typename DC, typename DQ, typename DR>
@@ -47,15 +48,15 @@ class LinearSystem {
     detail::check_nonempty(who, "A", A);
     detail::check_shape(who, "A", A, A.rows(), A.rows());
     const Eigen::Index n = A.rows();
+    if (N != Eigen::Dynamic && n != N) detail::check_shape(who, "A", A, N, N);
     detail::check_nonempty(who, "C", C);
     detail::check_shape(who, "C", C, -1, n);
     const Eigen::Index m = C.rows();
+    if (M != Eigen::Dynamic && m != M) detail::check_shape(who, "C", C, M, n);
     detail::check_shape(who, "B", B, n, -1);
+    if (U != Eigen::Dynamic && B.cols() != U) detail::check_shape(who, "B", B, n, U);
     detail::check_shape(who, "Q", Q, n, n);
     detail::check_shape(who, "R", R, m, m);
-    if (N != Eigen::Dynamic && n != N) detail::check_shape(who, "A", A, N, N);
-    if (M != Eigen::Dynamic && m != M) detail::check_shape(who, "C", C, M, n);
-    if (U != Eigen::Dynamic && B.cols() != U) detail::check_shape(who, "B", B, n, U);
     detail::check_finite(who, "A", A);
     detail::check_finite(who, "B", B);
     detail::check_finite(who, "C", C);

@@ -60,8 +60,9 @@ typename DA::RealScalar dare_relative_residual(const Eigen::MatrixBase<DA>& A, c
 /// for its stabilizing solution (scipy.linalg.solve_discrete_are convention).
 ///
 /// A is n x n, B is n x q, Q is n x n symmetric PSD, R is q x q symmetric PD.
-/// Throws std::invalid_argument for bad shapes or non-finite entries, and
-/// DareError (a std::domain_error) naming the failed precondition: R not
+/// Throws DareError (a std::domain_error, so Python sees ValueError) whose
+/// reason() says what failed: bad shapes or non-finite entries
+/// (InvalidArgument), or the precondition: R not
 /// positive definite, Q not PSD, (A, B) not stabilizable, (A, Q) not
 /// detectable, or no stabilizing solution (residual or closed-loop check).
 template <typename DA, typename DB, typename DQ, typename DR>

@@ -1,0 +1,124 @@
+// Microbenchmarks of Algorithm 1 (OnlinePredictor): the per-step predict +
+// update inside an epoch, the epoch re-fit, and the amortised cost of a
+// whole run.  Build with -DONLINEKF_BUILD_BENCHMARKS=ON; add
+// -DONLINEKF_BENCH_NATIVE=ON for -march=native.
+#include <benchmark/benchmark.h>
+
+#include <onlinekf/onlinekf.hpp>
+
+#include <vector>
+
+namespace {
+
+// Observations of a stable m-output system (the per-step cost does not
+// depend on the data; a stable system keeps Auto on Sherman-Morrison).
+std::vector<Eigen::VectorXd> stable_data(Eigen::Index m, std::size_t n, std::uint64_t seed) {
+  const Eigen::Index n_state = std::max<Eigen::Index>(2 * m, 3);
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n_state, n_state);
+  for (Eigen::Index i = 0; i < n_state; ++i) {
+    A(i, i) = 0.5 + 0.4 * double(i) / double(n_state);
+    if (i + 1 < n_state) A(i, i + 1) = 0.3;
+  }
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(m, n_state);
+  for (Eigen::Index i = 0; i < m; ++i) C(i, i) = 1, C(i, n_state - 1) = 0.5;
+  const onlinekf::LinearSystem<double> sys(A, C, Eigen::MatrixXd::Identity(n_state, n_state),
+                                           Eigen::MatrixXd::Identity(m, m));
+  onlinekf::Simulator<double> sim(sys, seed);
+  std::vector<Eigen::VectorXd> ys(n);
+  for (auto& y : ys) y = sim.step();
+  return ys;
+}
+
+onlinekf::UpdateMethod method_of(int64_t i) {
+  return i == 0 ? onlinekf::UpdateMethod::ShermanMorrison
+                : i == 1 ? onlinekf::UpdateMethod::SquareRoot : onlinekf::UpdateMethod::Auto;
+}
+
+// Steady state inside an epoch: args (method, m, d).  The predictor is
+// re-created (timing paused) when its epoch is about to end, so no re-fit is
+// ever timed.
+void BM_PredictUpdate(benchmark::State& state) {
+  const auto method = method_of(state.range(0));
+  const Eigen::Index m = state.range(1);
+  const std::size_t p = static_cast<std::size_t>(state.range(2) / m);
+  onlinekf::OnlinePredictorOptions o;
+  o.past_horizon = p;
+  o.t_init = std::max<std::size_t>(4 * p * static_cast<std::size_t>(m), 256);
+  o.method = method;
+  const std::size_t epoch_end = 2 * *o.t_init;
+  const auto ys = stable_data(m, epoch_end, 1);
+  auto fresh = [&]() {
+    onlinekf::OnlinePredictor<double> pred(m, o);
+    for (std::size_t k = 0; k < *o.t_init; ++k) pred.update(ys[k]);
+    return pred;
+  };
+  auto pred = fresh();
+  Eigen::VectorXd out(m);
+  std::size_t k = *o.t_init;
+  for (auto _ : state) {
+    if (k + 1 == epoch_end) {
+      state.PauseTiming();
+      pred = fresh();
+      k = *o.t_init;
+      state.ResumeTiming();
+    }
+    pred.predict(out);
+    benchmark::DoNotOptimize(out.data());
+    pred.update(ys[k]);
+    ++k;
+  }
+  state.SetComplexityN(state.range(2));
+  state.counters["d"] = double(state.range(2));
+}
+
+void predict_update_args(benchmark::internal::Benchmark* b) {
+  for (int method : {0, 1})
+    for (int m : {1, 4})
+      for (int d : {6, 16, 64, 256, 512})
+        if (d % m == 0 && !(m == 4 && d == 6)) b->Args({method, m, d});
+  b->Args({0, 1, 13});
+  b->Args({1, 1, 13});
+  b->ArgNames({"method", "m", "d"});
+}
+BENCHMARK(BM_PredictUpdate)->Apply(predict_update_args)->Complexity(benchmark::oNSquared);
+
+// The epoch re-fit (chunked Householder QR + condition estimate + state
+// set-up) at T observations, d = 16, m = 1: timed as the one update() that
+// crosses the epoch boundary.
+void BM_EpochRefit(benchmark::State& state) {
+  const std::size_t T = static_cast<std::size_t>(state.range(0));
+  onlinekf::OnlinePredictorOptions o;
+  o.past_horizon = 16;
+  o.t_init = T;
+  const auto ys = stable_data(1, T, 2);
+  for (auto _ : state) {
+    state.PauseTiming();
+    onlinekf::OnlinePredictor<double> pred(1, o);
+    for (std::size_t k = 0; k + 1 < T; ++k) pred.update(ys[k]);
+    state.ResumeTiming();
+    pred.update(ys[T - 1]);  // the re-fit
+    benchmark::DoNotOptimize(pred.epoch());
+  }
+  state.SetComplexityN(state.range(0));
+}
+BENCHMARK(BM_EpochRefit)->Arg(1000)->Arg(10000)->Arg(100000)->Unit(benchmark::kMicrosecond)->Complexity(benchmark::oN);
+
+// Amortised cost per step of a whole run with the default options (beta = 2,
+// Auto), epoch re-fits included: args (N); reported per step.
+void BM_WholeRun(benchmark::State& state) {
+  const std::size_t N = static_cast<std::size_t>(state.range(0));
+  const auto ys = stable_data(1, N, 3);
+  Eigen::VectorXd out(1);
+  for (auto _ : state) {
+    onlinekf::OnlinePredictor<double> pred(1);
+    for (std::size_t k = 0; k < N; ++k) {
+      pred.predict(out);
+      benchmark::DoNotOptimize(out.data());
+      pred.update(ys[k]);
+    }
+  }
+  state.SetItemsProcessed(static_cast<int64_t>(state.iterations()) * state.range(0));
+}
+BENCHMARK(BM_WholeRun)->Arg(1000000)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+}  // namespace
