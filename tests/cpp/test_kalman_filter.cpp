@@ -1,0 +1,645 @@
+// Tests of SteadyStateKalmanFilter (onlinekf/kalman_filter.hpp).
+//
+// Expected values come from scipy (the one-line commands are quoted next to
+// each literal), from identities of the paper (eq. 6, eq. 23), from a Riccati
+// iteration and a Lyapunov iteration written here, and from statistics of long
+// seeded simulations with tolerances derived from the variance of the
+// statistic (derivations next to each check).
+
+#include <catch2/catch.hpp>
+
+#include <Eigen/Dense>
+
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <random>
+#include <stdexcept>
+#include <vector>
+
+#include "onlinekf/onlinekf.hpp"
+
+namespace {
+
+using Mat = Eigen::MatrixXd;
+using Vec = Eigen::VectorXd;
+using Filter = onlinekf::SteadyStateKalmanFilter<double>;
+using System = onlinekf::LinearSystem<double>;
+
+// ---------------------------------------------------------------------------
+// System 1 (the paper's example): A = [[1,1,0],[0,1,1],[0,0,0.9]], C = [1,0,0],
+// Q = I, R = 1.  Literals from
+//   python3 -c "import numpy as np, scipy.linalg as sl; np.set_printoptions(precision=17); A=np.array([[1,1,0],[0,1,1],[0,0,0.9]]); C=np.array([[1.,0,0]]); Q=np.eye(3); R=np.eye(1); P=sl.solve_discrete_are(A.T,C.T,Q,R); Rb=C@P@C.T+R; K=A@P@C.T@np.linalg.inv(Rb); print(repr(P), repr(K), repr(Rb), repr(max(abs(np.linalg.eigvals(A-K@C)))))"
+// ---------------------------------------------------------------------------
+Mat kf_paper_A() {
+  Mat A(3, 3);
+  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
+  return A;
+}
+Mat kf_paper_C() {
+  Mat C(1, 3);
+  C << 1, 0, 0;
+  return C;
+}
+Mat kf_paper_Q() { return Mat::Identity(3, 3); }
+Mat kf_paper_R() { return Mat::Identity(1, 1); }
+Mat kf_paper_P() {
+  Mat P(3, 3);
+  P << 9.562414408610648, 9.360029651241188, 2.330193378131572,  //
+      9.360029651241188, 14.179281827925, 4.433425040327061,       //
+      2.330193378131572, 4.433425040327061, 3.071604063416267;
+  return P;
+}
+Mat kf_paper_K() {
+  Mat K(3, 1);
+  K << 1.7914885108489929, 1.1067756459018219, 0.19855063048925303;
+  return K;
+}
+Mat kf_paper_Rbar() {
+  Mat Rb(1, 1);
+  Rb << 10.562414408610648;
+  return Rb;
+}
+const double kf_paper_rho = 0.47836965159422074;
+
+// ---------------------------------------------------------------------------
+// System 2: a stable two-output system (n = 3, m = 2), non-diagonal Q and R.
+//   A = [[0.8,0.2,0],[-0.1,0.7,0.3],[0,0.1,0.5]], C = [[1,0,0],[0,1,1]],
+//   Q = [[1,0.2,0],[0.2,0.5,0.1],[0,0.1,0.3]], R = [[1,0.3],[0.3,0.5]].
+// Literals from
+//   python3 -c "import numpy as np, scipy.linalg as sl; np.set_printoptions(precision=17); A=np.array([[0.8,0.2,0],[-0.1,0.7,0.3],[0,0.1,0.5]]); C=np.array([[1.,0,0],[0,1,1]]); Q=np.array([[1,0.2,0],[0.2,0.5,0.1],[0,0.1,0.3]]); R=np.array([[1,0.3],[0.3,0.5]]); P=sl.solve_discrete_are(A.T,C.T,Q,R); Rb=C@P@C.T+R; K=A@P@C.T@np.linalg.inv(Rb); print(repr(P), repr(K), repr(Rb), repr(max(abs(np.linalg.eigvals(A-K@C)))))"
+// ---------------------------------------------------------------------------
+Mat kf_two_A() {
+  Mat A(3, 3);
+  A << 0.8, 0.2, 0, -0.1, 0.7, 0.3, 0, 0.1, 0.5;
+  return A;
+}
+Mat kf_two_C() {
+  Mat C(2, 3);
+  C << 1, 0, 0, 0, 1, 1;
+  return C;
+}
+Mat kf_two_Q() {
+  Mat Q(3, 3);
+  Q << 1, 0.2, 0, 0.2, 0.5, 0.1, 0, 0.1, 0.3;
+  return Q;
+}
+Mat kf_two_R() {
+  Mat R(2, 2);
+  R << 1, 0.3, 0.3, 0.5;
+  return R;
+}
+Mat kf_two_P() {
+  Mat P(3, 3);
+  P << 1.4307001640432306, 0.2692676353681102, 0.01861847841877782,  //
+      0.2692676353681102, 0.6163152814393319, 0.11885119326004691,     //
+      0.01861847841877782, 0.11885119326004691, 0.347456312158236;
+  return P;
+}
+Mat kf_two_K() {
+  Mat K(3, 2);
+  K << 0.47946102208419306, 0.05611235323000255,  //
+      -0.07415832542073718, 0.39337470340076347,  //
+      -0.03130014565725993, 0.1910527724602699;
+  return K;
+}
+Mat kf_two_Rbar() {
+  Mat Rb(2, 2);
+  Rb << 2.4307001640432304, 0.587886113786888, 0.587886113786888, 1.7014739801176617;
+  return Rb;
+}
+const double kf_two_rho = 0.3668767751271897;
+
+// Input matrix for the tests with inputs (any full-rank B; it does not enter the DARE).
+Mat kf_two_B() {
+  Mat B(3, 2);
+  B << 1, 0, 0.5, 1, 0, -1;
+  return B;
+}
+
+// |a_ij - b_ij| <= tol * max(1, |b_ij|) for every entry.
+template <typename DA, typename DB>
+bool kf_close(const Eigen::MatrixBase<DA>& a, const Eigen::MatrixBase<DB>& b, double tol) {
+  if (a.rows() != b.rows() || a.cols() != b.cols()) return false;
+  for (Eigen::Index i = 0; i < a.rows(); ++i)
+    for (Eigen::Index j = 0; j < a.cols(); ++j) {
+      const double ai = static_cast<double>(a(i, j));
+      const double bi = static_cast<double>(b(i, j));
+      if (!(std::abs(ai - bi) <= tol * std::max(1.0, std::abs(bi)))) return false;
+    }
+  return true;
+}
+
+// Spectral radius via Eigen's general eigensolver (not the library's routine).
+double kf_rho(const Mat& F) { return Eigen::EigenSolver<Mat>(F, false).eigenvalues().cwiseAbs().maxCoeff(); }
+
+// Fixed point of X = F X F^T + W by plain iteration (F stable).  Converges
+// linearly with rate rho(F)^2; stops when the update is at rounding level.
+Mat kf_lyapunov_iterate(const Mat& F, const Mat& W) {
+  Mat X = W;
+  for (int it = 0; it < 100000; ++it) {
+    Mat Xn = F * X * F.transpose() + W;
+    const double change = (Xn - X).norm();
+    X = Xn;
+    if (change <= 1e-14 * X.norm()) return X;
+  }
+  FAIL("kf_lyapunov_iterate did not converge");
+  return X;
+}
+
+// Riccati iteration P <- A P A^T + Q - A P C^T (C P C^T + R)^{-1} C P A^T from
+// P = 0 (the time-varying Kalman filter); converges to the stabilizing DARE
+// solution for a detectable / stabilizable model.
+Mat kf_riccati_iterate(const Mat& A, const Mat& C, const Mat& Q, const Mat& R) {
+  Mat P = Mat::Zero(A.rows(), A.cols());
+  for (int it = 0; it < 100000; ++it) {
+    const Mat S = C * P * C.transpose() + R;
+    const Mat APC = A * P * C.transpose();
+    Mat Pn = A * P * A.transpose() + Q - APC * S.ldlt().solve(APC.transpose());
+    Pn = 0.5 * (Pn + Pn.transpose());
+    const double change = (Pn - P).norm();
+    P = Pn;
+    if (change <= 1e-14 * P.norm()) return P;
+  }
+  FAIL("kf_riccati_iterate did not converge");
+  return P;
+}
+
+// The checks of P, K, R_bar, rho and eq. (6) shared by both systems.
+void kf_check_solution(const Filter& f, const Mat& A, const Mat& C, const Mat& Q, const Mat& R, const Mat& P_lit,
+                       const Mat& K_lit, const Mat& Rb_lit, double rho_lit) {
+  // scipy's solve_discrete_are is accurate to ~1e-14 relative here; 1e-10
+  // leaves room for both solvers' rounding without hiding a real error.
+  CHECK(kf_close(f.error_covariance(), P_lit, 1e-10));
+  CHECK(kf_close(f.gain(), K_lit, 1e-10));
+  CHECK(kf_close(f.innovation_covariance(), Rb_lit, 1e-10));
+  CHECK(f.closed_loop_spectral_radius() == Approx(rho_lit).epsilon(1e-9));
+  CHECK(kf_close(f.closed_loop_matrix(), Mat(A - K_lit * C), 1e-10));
+  // Second algorithm: the Riccati recursion of the time-varying filter.
+  CHECK(kf_close(f.error_covariance(), kf_riccati_iterate(A, C, Q, R), 1e-9));
+  // Eq. (6): P = (A - K C) P (A - K C)^T + Q + K R K^T, with the library's P
+  // and K (an identity independent of how P was computed).
+  const Mat& P = f.error_covariance();
+  const Mat& K = f.gain();
+  const Mat F = A - K * C;
+  const Mat res = P - (F * P * F.transpose() + Q + K * R * K.transpose());
+  CHECK(res.norm() <= 1e-11 * P.norm());
+  // Eq. (23) with the library's P, and K = A P C^T R_bar^{-1}.
+  CHECK(kf_close(f.innovation_covariance(), Mat(C * P * C.transpose() + R), 1e-12));
+  CHECK(kf_close(K, Mat(A * P * C.transpose() * f.innovation_covariance().inverse()), 1e-12));
+  // P is symmetric.
+  CHECK((P - P.transpose()).norm() <= 1e-14 * P.norm());
+  // An independent spectral radius of the library's closed loop.
+  CHECK(kf_rho(F) == Approx(rho_lit).epsilon(1e-9));
+}
+
+// ---------------------------------------------------------------------------
+// Innovation statistics.
+// ---------------------------------------------------------------------------
+// Runs the filter on a seeded simulation (Sigma0 = P by default, so the filter
+// is in steady state from k = 0 and e_k ~ iid N(0, R_bar) exactly) and checks
+//  * sample mean: mean_i has sd sqrt(Rbar_ii / N);
+//  * sample covariance S = (1/N) sum e e^T (known zero mean): for iid
+//    Gaussians Var(S_ii) = 2 Rbar_ii^2 / N, Var(S_ij) = (Rbar_ij^2 + Rbar_ii Rbar_jj) / N;
+//  * whiteness: with e~ = L^{-1} e (L the Cholesky factor of the scipy R_bar)
+//    iid N(0, I), each entry of (1/N) sum_k e~_k e~_{k-l}^T, l >= 1, is a sum
+//    of N - l uncorrelated unit-variance products, so its sd is <= 1/sqrt(N).
+// Every check uses a 5 sigma band: two-sided Gaussian tail 5.7e-7 each; with
+// at most 2 + 3 + 5*4 = 25 checks per system the family-wise false-alarm
+// probability is below 1.5e-5 (union bound), and the seed is fixed anyway.
+void kf_check_innovations(const System& sys, const Mat& Rb_lit, std::uint64_t seed, long N) {
+  const Eigen::Index m = sys.m();
+  Filter f(sys);
+  onlinekf::Simulator<double> sim(sys, seed);
+  Mat E(m, N);
+  for (long k = 0; k < N; ++k) {
+    const Vec y = sim.step();
+    E.col(k) = y - f.predict();
+    f.update(y);
+  }
+  REQUIRE(f.n_observed() == static_cast<std::size_t>(N));
+  const double dN = static_cast<double>(N);
+  const double z = 5.0;
+  const Vec mean = E.rowwise().sum() / dN;
+  for (Eigen::Index i = 0; i < m; ++i) {
+    INFO("mean of innovation component " << i << " = " << mean(i));
+    CHECK(std::abs(mean(i)) <= z * std::sqrt(Rb_lit(i, i) / dN));
+  }
+  const Mat S = E * E.transpose() / dN;
+  for (Eigen::Index i = 0; i < m; ++i)
+    for (Eigen::Index j = i; j < m; ++j) {
+      const double var = (i == j) ? 2.0 * Rb_lit(i, i) * Rb_lit(i, i) / dN
+                                  : (Rb_lit(i, j) * Rb_lit(i, j) + Rb_lit(i, i) * Rb_lit(j, j)) / dN;
+      INFO("S(" << i << "," << j << ") = " << S(i, j) << ", R_bar = " << Rb_lit(i, j));
+      CHECK(std::abs(S(i, j) - Rb_lit(i, j)) <= z * std::sqrt(var));
+    }
+  const Mat L = Eigen::LLT<Mat>(Rb_lit).matrixL();
+  const Mat W = L.triangularView<Eigen::Lower>().solve(E);
+  for (long l = 1; l <= 5; ++l) {
+    const Mat Rl = W.rightCols(N - l) * W.leftCols(N - l).transpose() / dN;
+    for (Eigen::Index i = 0; i < m; ++i)
+      for (Eigen::Index j = 0; j < m; ++j) {
+        INFO("lag " << l << " whitened autocorrelation (" << i << "," << j << ") = " << Rl(i, j));
+        CHECK(std::abs(Rl(i, j)) <= z / std::sqrt(dN));
+      }
+  }
+}
+
+// ---------------------------------------------------------------------------
+// Kalman vs a perturbed gain K'.
+// ---------------------------------------------------------------------------
+// Errors eps = x - x^ (gain K) and eps' = x - x' (gain K') obey
+//   eps_{k+1} = (A - K C) eps_k + w_k - K v_k,  and the same with K'.
+// The joint xi = (eps, eps') is a stable Gaussian AR(1) process
+//   xi_{k+1} = FF xi_k + [I; I] w_k - [K; K'] v_k,  FF = diag(A - KC, A - K'C),
+// whose stationary covariance X solves X = FF X FF^T + [I;I] Q [I I] + [K;K'] R [K^T K'^T]
+// (diagonal blocks: P and Sigma' of Sigma' = F' Sigma' F'^T + Q + K' R K'^T).
+// The prediction errors z = (C eps + v, C eps' + v) have autocovariance
+//   Gamma(0) = CC X CC^T + [I;I] R [I I],
+//   Gamma(l) = CC FF^{l-1} (FF X CC^T - [K;K'] R [I I])  for l >= 1.
+// A quadratic form q_k = z_k^T D z_k of a zero-mean Gaussian process has
+// Cov(q_{k+l}, q_k) = 2 tr(D Gamma(l) D Gamma(l)^T), so the sample mean of q
+// over N steps has variance ~ (1/N) [c(0) + 2 sum_{l>=1} c(l)] (error O(1/N^2)).
+// D = diag(-I, I) gives the difference of squared errors, whose mean is the
+// excess tr(C (Sigma' - P) C^T); D = diag(I, 0) and diag(0, I) give each MSE.
+struct KfGainTheory {
+  double mse_kalman, sd_kalman;  // tr(C P C^T + R), sd of its sample mean
+  double mse_other, sd_other;    // tr(C Sigma' C^T + R), sd of its sample mean
+  double excess, sd_excess;      // tr(C (Sigma' - P) C^T), sd of the sample mean difference
+};
+
+KfGainTheory kf_gain_theory(const Mat& A, const Mat& C, const Mat& Q, const Mat& R, const Mat& K, const Mat& Kp,
+                            long N) {
+  const Eigen::Index n = A.rows(), m = C.rows();
+  Mat FF = Mat::Zero(2 * n, 2 * n);
+  FF.topLeftCorner(n, n) = A - K * C;
+  FF.bottomRightCorner(n, n) = A - Kp * C;
+  Mat II(2 * n, n);
+  II << Mat::Identity(n, n), Mat::Identity(n, n);
+  Mat KK(2 * n, m);
+  KK << K, Kp;
+  Mat Im(2 * m, m);
+  Im << Mat::Identity(m, m), Mat::Identity(m, m);
+  Mat CC = Mat::Zero(2 * m, 2 * n);
+  CC.topLeftCorner(m, n) = C;
+  CC.bottomRightCorner(m, n) = C;
+  const Mat X = kf_lyapunov_iterate(FF, II * Q * II.transpose() + KK * R * KK.transpose());
+  const Mat G0 = CC * X * CC.transpose() + Im * R * Im.transpose();
+  const Mat M = FF * X * CC.transpose() - KK * R * Im.transpose();
+  Mat Da = Mat::Zero(2 * m, 2 * m), Db = Mat::Zero(2 * m, 2 * m), Dd = Mat::Zero(2 * m, 2 * m);
+  Da.topLeftCorner(m, m).setIdentity();
+  Db.bottomRightCorner(m, m).setIdentity();
+  Dd = Db - Da;
+  auto c = [](const Mat& D, const Mat& G) { return 2.0 * (D * G * D * G.transpose()).trace(); };
+  double la = c(Da, G0), lb = c(Db, G0), ld = c(Dd, G0);
+  Mat Fl = Mat::Identity(2 * n, 2 * n);  // FF^{l-1}
+  for (int l = 1; l < 100000 && Fl.norm() > 1e-20; ++l) {
+    const Mat G = CC * Fl * M;
+    la += 2.0 * c(Da, G);
+    lb += 2.0 * c(Db, G);
+    ld += 2.0 * c(Dd, G);
+    Fl = Fl * FF;
+  }
+  const double dN = static_cast<double>(N);
+  KfGainTheory t;
+  t.mse_kalman = (Da * G0).trace();
+  t.mse_other = (Db * G0).trace();
+  t.excess = (Dd * G0).trace();
+  t.sd_kalman = std::sqrt(la / dN);
+  t.sd_other = std::sqrt(lb / dN);
+  t.sd_excess = std::sqrt(ld / dN);
+  return t;
+}
+
+// Simulates N_burn + N steps; the Kalman prediction comes from the library,
+// the K' prediction from a loop written here; scores the last N steps.
+void kf_check_perturbed_gain(const System& sys, const Mat& K_lit, const Mat& P_lit, const Mat& Kp, std::uint64_t seed,
+                             long N) {
+  const Mat& A = sys.A();
+  const Mat& C = sys.C();
+  const double rho_p = kf_rho(A - Kp * C);
+  INFO("rho(A - K'C) = " << rho_p);
+  REQUIRE(rho_p < 1.0);
+  const KfGainTheory t = kf_gain_theory(A, C, sys.Q(), sys.R(), K_lit, Kp, N);
+  // Sanity of the theory: the Kalman block of the joint Lyapunov solution is
+  // P (eq. 6), and the K' MSE equals tr(C Sigma' C^T + R) with Sigma' from the
+  // single-block Lyapunov iteration.
+  const Mat Fp = A - Kp * C;
+  const Mat Sigma_p = kf_lyapunov_iterate(Fp, sys.Q() + Kp * sys.R() * Kp.transpose());
+  CHECK(t.mse_kalman == Approx((C * P_lit * C.transpose() + sys.R()).trace()).epsilon(1e-9));
+  CHECK(t.mse_other == Approx((C * Sigma_p * C.transpose() + sys.R()).trace()).epsilon(1e-9));
+  INFO("theory: Kalman MSE " << t.mse_kalman << " (sd " << t.sd_kalman << "), K' MSE " << t.mse_other << " (sd "
+                             << t.sd_other << "), excess " << t.excess << " (sd " << t.sd_excess << ")");
+  // Design check: the expected excess is many standard errors, so that the
+  // comparison below is meaningful.
+  REQUIRE(t.excess >= 10.0 * t.sd_excess);
+
+  Filter f(sys);
+  onlinekf::Simulator<double> sim(sys, seed);
+  Vec xp = Vec::Zero(A.rows());
+  const long burn = 1000;  // rho(A - K'C)^(2*1000) is far below rounding
+  double sum_k = 0, sum_p = 0;
+  for (long k = 0; k < burn + N; ++k) {
+    const Vec y = sim.step();
+    const Vec ek = y - f.predict();
+    const Vec ep = y - C * xp;
+    if (k >= burn) {
+      sum_k += ek.squaredNorm();
+      sum_p += ep.squaredNorm();
+    }
+    f.update(y);
+    xp = A * xp + Kp * ep;
+  }
+  const double dN = static_cast<double>(N);
+  const double mse_k = sum_k / dN, mse_p = sum_p / dN;
+  INFO("empirical: Kalman MSE " << mse_k << ", K' MSE " << mse_p << ", excess " << mse_p - mse_k);
+  // 5 sigma bands (3 checks per configuration, 4 configurations: family-wise
+  // false-alarm probability < 12 * 5.7e-7).
+  CHECK(std::abs(mse_k - t.mse_kalman) <= 5.0 * t.sd_kalman);
+  CHECK(std::abs(mse_p - t.mse_other) <= 5.0 * t.sd_other);
+  CHECK(std::abs((mse_p - mse_k) - t.excess) <= 5.0 * t.sd_excess);
+  // The claim: the Kalman filter's MSE is smaller by more than the noise.
+  CHECK(mse_p - mse_k > 5.0 * t.sd_excess);
+}
+
+// Deterministic perturbation: entries uniform in [-a, a], from mt19937_64
+// (whose output the standard fixes) mapped by hand to [0, 1).
+Mat kf_random_perturbation(Eigen::Index rows, Eigen::Index cols, double a, std::uint64_t seed) {
+  std::mt19937_64 eng(seed);
+  Mat D(rows, cols);
+  for (Eigen::Index i = 0; i < rows; ++i)
+    for (Eigen::Index j = 0; j < cols; ++j) {
+      const double u = static_cast<double>(eng() >> 11) * 0x1.0p-53;
+      D(i, j) = a * (2.0 * u - 1.0);
+    }
+  return D;
+}
+
+}  // namespace
+
+// ===========================================================================
+
+TEST_CASE("kalman_filter: paper system P, K, R_bar, rho(A-KC) match scipy and eq. (6)", "[kalman_filter]") {
+  const System sys(kf_paper_A(), kf_paper_C(), kf_paper_Q(), kf_paper_R());
+  const Filter f(sys);
+  kf_check_solution(f, kf_paper_A(), kf_paper_C(), kf_paper_Q(), kf_paper_R(), kf_paper_P(), kf_paper_K(),
+                    kf_paper_Rbar(), kf_paper_rho);
+  CHECK(f.n_observed() == 0);
+  CHECK(f.state().size() == 3);
+  CHECK(f.state().isZero(0.0));
+  CHECK(f.system().A() == kf_paper_A());
+}
+
+TEST_CASE("kalman_filter: two-output stable system P, K, R_bar, rho(A-KC) match scipy and eq. (6)",
+          "[kalman_filter]") {
+  const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+  const Filter f(sys);
+  kf_check_solution(f, kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R(), kf_two_P(), kf_two_K(), kf_two_Rbar(),
+                    kf_two_rho);
+  // B does not enter the DARE: the same filter with inputs.
+  const System sysB(kf_two_A(), kf_two_B(), kf_two_C(), kf_two_Q(), kf_two_R());
+  const Filter fB(sysB);
+  CHECK(kf_close(fB.error_covariance(), kf_two_P(), 1e-10));
+  CHECK(kf_close(fB.gain(), kf_two_K(), 1e-10));
+}
+
+TEST_CASE("kalman_filter: innovations of the paper system are white with covariance R_bar", "[kalman_filter][stat]") {
+  const System sys(kf_paper_A(), kf_paper_C(), kf_paper_Q(), kf_paper_R());
+  kf_check_innovations(sys, kf_paper_Rbar(), 20240611u, 200000);
+}
+
+TEST_CASE("kalman_filter: innovations of the two-output system are white with covariance R_bar",
+          "[kalman_filter][stat]") {
+  const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+  kf_check_innovations(sys, kf_two_Rbar(), 777u, 200000);
+}
+
+TEST_CASE("kalman_filter: Kalman gain beats K' = 1.2 K and K' = K + random perturbation", "[kalman_filter][stat]") {
+  const long N = 200000;
+  SECTION("paper system, K' = 1.2 K") {
+    const System sys(kf_paper_A(), kf_paper_C(), kf_paper_Q(), kf_paper_R());
+    kf_check_perturbed_gain(sys, kf_paper_K(), kf_paper_P(), 1.2 * kf_paper_K(), 11u, N);
+  }
+  SECTION("paper system, K' = K + uniform[-0.15, 0.15] perturbation") {
+    const System sys(kf_paper_A(), kf_paper_C(), kf_paper_Q(), kf_paper_R());
+    const Mat Kp = kf_paper_K() + kf_random_perturbation(3, 1, 0.15, 5u);
+    kf_check_perturbed_gain(sys, kf_paper_K(), kf_paper_P(), Kp, 12u, N);
+  }
+  SECTION("two-output system, K' = 1.2 K") {
+    const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+    kf_check_perturbed_gain(sys, kf_two_K(), kf_two_P(), 1.2 * kf_two_K(), 13u, N);
+  }
+  SECTION("two-output system, K' = K + uniform[-0.1, 0.1] perturbation") {
+    const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+    const Mat Kp = kf_two_K() + kf_random_perturbation(3, 2, 0.1, 6u);
+    kf_check_perturbed_gain(sys, kf_two_K(), kf_two_P(), Kp, 14u, N);
+  }
+}
+
+TEST_CASE("kalman_filter: update follows x^_{k+1} = A x^_k + K (y_k - C x^_k)", "[kalman_filter]") {
+  const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+  Filter f(sys);
+  onlinekf::Simulator<double> sim(sys, 3u);
+  const Mat A = kf_two_A(), C = kf_two_C(), K = kf_two_K();
+  Vec x = Vec::Zero(3);
+  for (int k = 0; k < 200; ++k) {
+    const Vec y = sim.step();
+    CHECK(kf_close(f.predict(), Vec(C * x), 1e-10));
+    f.update(y);
+    x = A * x + K * (y - C * x);
+    CHECK(kf_close(f.state(), x, 1e-10));
+    CHECK(f.n_observed() == static_cast<std::size_t>(k + 1));
+  }
+  f.reset();
+  CHECK(f.n_observed() == 0);
+  CHECK(f.state().isZero(0.0));
+}
+
+TEST_CASE("kalman_filter: update(y, u) follows x^_{k+1} = A x^ + B u + K e", "[kalman_filter]") {
+  const System sys(kf_two_A(), kf_two_B(), kf_two_C(), kf_two_Q(), kf_two_R());
+  Filter f(sys);
+  Filter f0(sys);  // update(y) must equal update(y, 0)
+  Filter fz(sys);
+  onlinekf::Simulator<double> sim(sys, 4u);
+  const Mat A = kf_two_A(), B = kf_two_B(), C = kf_two_C(), K = kf_two_K();
+  Vec x = Vec::Zero(3);
+  for (int k = 0; k < 300; ++k) {
+    Vec u(2);
+    u << std::sin(0.1 * k), 2.0 * std::cos(0.07 * k);
+    const Vec y = sim.step(u);
+    const Vec e = y - C * x;
+    CHECK(kf_close(f.predict(), Vec(C * x), 1e-10));
+    f.update(y, u);
+    x = A * x + B * u + K * e;
+    CHECK(kf_close(f.state(), x, 1e-10));
+    f0.update(y);
+    fz.update(y, Vec::Zero(2));
+    CHECK(kf_close(f0.state(), fz.state(), 1e-13));
+  }
+  CHECK(f.n_observed() == 300);
+  // A filter that ignores the inputs ends elsewhere (B u is O(1) per step),
+  // so the input path above was really exercised.
+  CHECK((f.state() - f0.state()).norm() > 0.1);
+}
+
+TEST_CASE("kalman_filter: invalid y or u throws std::invalid_argument and changes nothing", "[kalman_filter]") {
+  const System sys(kf_two_A(), kf_two_B(), kf_two_C(), kf_two_Q(), kf_two_R());
+  Filter f(sys);
+  onlinekf::Simulator<double> sim(sys, 9u);
+  for (int k = 0; k < 10; ++k) f.update(sim.step());
+  const Vec x_before = f.state();
+  const std::size_t k_before = f.n_observed();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  const Vec good_u = Vec::Ones(2);
+  const Vec good_y = Vec::Ones(2);
+  auto unchanged = [&] {
+    CHECK(f.state() == x_before);
+    CHECK(f.n_observed() == k_before);
+  };
+  CHECK_THROWS_AS(f.update(Vec::Ones(3)), std::invalid_argument);
+  unchanged();
+  CHECK_THROWS_AS(f.update(Vec::Ones(1)), std::invalid_argument);
+  unchanged();
+  CHECK_THROWS_AS(f.update(Vec(0)), std::invalid_argument);
+  unchanged();
+  Vec ynan(2);
+  ynan << 1.0, nan;
+  CHECK_THROWS_AS(f.update(ynan), std::invalid_argument);
+  unchanged();
+  Vec yinf(2);
+  yinf << -inf, 0.0;
+  CHECK_THROWS_AS(f.update(yinf), std::invalid_argument);
+  unchanged();
+  // Two-argument form: bad y, bad u size, non-finite u.
+  CHECK_THROWS_AS(f.update(ynan, good_u), std::invalid_argument);
+  unchanged();
+  CHECK_THROWS_AS(f.update(Vec::Ones(3), good_u), std::invalid_argument);
+  unchanged();
+  CHECK_THROWS_AS(f.update(good_y, Vec::Ones(3)), std::invalid_argument);
+  unchanged();
+  Vec unan(2);
+  unan << nan, 1.0;
+  CHECK_THROWS_AS(f.update(good_y, unan), std::invalid_argument);
+  unchanged();
+  Vec uinf(2);
+  uinf << 0.0, inf;
+  CHECK_THROWS_AS(f.update(good_y, uinf), std::invalid_argument);
+  unchanged();
+  // predict(out) with a wrong-size out.
+  Vec out3(3);
+  CHECK_THROWS_AS(f.predict(out3), std::invalid_argument);
+  unchanged();
+  // A valid update still works afterwards.
+  f.update(good_y, good_u);
+  CHECK(f.n_observed() == k_before + 1);
+  const Vec expect = kf_two_A() * x_before + kf_two_B() * good_u + kf_two_K() * (good_y - kf_two_C() * x_before);
+  CHECK(kf_close(f.state(), expect, 1e-10));
+}
+
+TEST_CASE("kalman_filter: predict(out) equals predict()", "[kalman_filter]") {
+  const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+  Filter f(sys);
+  onlinekf::Simulator<double> sim(sys, 21u);
+  Vec out(2);
+  Eigen::MatrixXd buf = Eigen::MatrixXd::Zero(2, 3);  // write into a column block too
+  for (int k = 0; k < 50; ++k) {
+    f.update(sim.step());
+    f.predict(out);
+    CHECK(out == f.predict());
+    f.predict(buf.col(1));
+    CHECK(Vec(buf.col(1)) == f.predict());
+    CHECK(buf.col(0).isZero(0.0));
+    CHECK(buf.col(2).isZero(0.0));
+    CHECK(kf_close(out, Vec(kf_two_C() * f.state()), 1e-14));
+  }
+}
+
+TEST_CASE("kalman_filter: float instantiation matches the scipy solution", "[kalman_filter]") {
+  using Mf = Eigen::MatrixXf;
+  using Vf = Eigen::VectorXf;
+  const onlinekf::LinearSystem<float> sys(Mf(kf_two_A().cast<float>()), Mf(kf_two_C().cast<float>()),
+                                          Mf(kf_two_Q().cast<float>()), Mf(kf_two_R().cast<float>()));
+  onlinekf::SteadyStateKalmanFilter<float> f(sys);
+  // float eps = 1.2e-7; the DARE here is well conditioned (rho(A-KC) = 0.37),
+  // so 1e-5 (~100 eps) bounds the rounding of the float solve.
+  CHECK(kf_close(f.error_covariance(), kf_two_P(), 1e-5));
+  CHECK(kf_close(f.gain(), kf_two_K(), 1e-5));
+  CHECK(kf_close(f.innovation_covariance(), kf_two_Rbar(), 1e-5));
+  CHECK(static_cast<double>(f.closed_loop_spectral_radius()) == Approx(kf_two_rho).epsilon(1e-5));
+  // Paper system (marginally stable) in float: P has entries up to 14 and the
+  // DARE is less well conditioned; 1e-4 is ~1000 float eps.
+  const onlinekf::LinearSystem<float> sysp(Mf(kf_paper_A().cast<float>()), Mf(kf_paper_C().cast<float>()),
+                                           Mf(kf_paper_Q().cast<float>()), Mf(kf_paper_R().cast<float>()));
+  onlinekf::SteadyStateKalmanFilter<float> fp(sysp);
+  CHECK(kf_close(fp.error_covariance(), kf_paper_P(), 1e-4));
+  CHECK(kf_close(fp.gain(), kf_paper_K(), 1e-4));
+  // The float update follows the recursion computed in double with the float gain.
+  Vf y(2);
+  Vec x = Vec::Zero(3);
+  const Mat Kd = f.gain().cast<double>();
+  for (int k = 0; k < 20; ++k) {
+    y << static_cast<float>(std::sin(0.3 * k)), static_cast<float>(std::cos(0.2 * k));
+    CHECK(kf_close(f.predict().cast<double>(), Vec(kf_two_C() * x), 1e-5));
+    f.update(y);
+    x = kf_two_A() * x + Kd * (y.cast<double>() - kf_two_C() * x);
+    CHECK(kf_close(f.state().cast<double>(), x, 1e-5));
+  }
+}
+
+TEST_CASE("kalman_filter: fixed-size instantiations match the dynamic filter", "[kalman_filter]") {
+  using M3 = Eigen::Matrix3d;
+  SECTION("SteadyStateKalmanFilter<double, 3, 1> (U defaulted)") {
+    const M3 A = kf_paper_A();
+    const Eigen::Matrix<double, 1, 3> C = kf_paper_C();
+    const Eigen::Matrix<double, 1, 1> R = kf_paper_R();
+    const M3 Q = kf_paper_Q();
+    const onlinekf::LinearSystem<double, 3, 1> sys(A, C, Q, R);
+    onlinekf::SteadyStateKalmanFilter<double, 3, 1> f(sys);
+    CHECK(kf_close(f.error_covariance(), kf_paper_P(), 1e-10));
+    CHECK(kf_close(f.gain(), kf_paper_K(), 1e-10));
+    CHECK(kf_close(f.innovation_covariance(), kf_paper_Rbar(), 1e-10));
+    CHECK(f.closed_loop_spectral_radius() == Approx(kf_paper_rho).epsilon(1e-9));
+    onlinekf::Simulator<double, 3, 1> sim(sys, 5u);
+    Eigen::Vector3d x = Eigen::Vector3d::Zero();
+    Eigen::Matrix<double, 1, 1> out;
+    for (int k = 0; k < 100; ++k) {
+      const Eigen::Matrix<double, 1, 1> y = sim.step();
+      f.predict(out);
+      CHECK(kf_close(out, C * x, 1e-10));
+      f.update(y);
+      x = A * x + kf_paper_K() * (y - C * x);
+      CHECK(kf_close(f.state(), x, 1e-9));
+    }
+  }
+  SECTION("SteadyStateKalmanFilter<double, 3, 1, 0> (no inputs)") {
+    const M3 A = kf_paper_A(), Q = kf_paper_Q();
+    const Eigen::Matrix<double, 1, 3> C = kf_paper_C();
+    const Eigen::Matrix<double, 1, 1> R = kf_paper_R();
+    const onlinekf::LinearSystem<double, 3, 1, 0> sys(A, C, Q, R);
+    onlinekf::SteadyStateKalmanFilter<double, 3, 1, 0> f(sys);
+    CHECK(sys.q() == 0);
+    CHECK(kf_close(f.error_covariance(), kf_paper_P(), 1e-10));
+    CHECK(kf_close(f.gain(), kf_paper_K(), 1e-10));
+  }
+  SECTION("SteadyStateKalmanFilter<double, 3, 2, 2> (with inputs)") {
+    const M3 A = kf_two_A(), Q = kf_two_Q();
+    const Eigen::Matrix<double, 3, 2> B = kf_two_B();
+    const Eigen::Matrix<double, 2, 3> C = kf_two_C();
+    const Eigen::Matrix2d R = kf_two_R();
+    const onlinekf::LinearSystem<double, 3, 2, 2> sys(A, B, C, Q, R);
+    onlinekf::SteadyStateKalmanFilter<double, 3, 2, 2> f(sys);
+    CHECK(kf_close(f.error_covariance(), kf_two_P(), 1e-10));
+    CHECK(kf_close(f.gain(), kf_two_K(), 1e-10));
+    Eigen::Vector3d x = Eigen::Vector3d::Zero();
+    for (int k = 0; k < 50; ++k) {
+      const Eigen::Vector2d y(std::sin(0.5 * k), std::cos(0.3 * k));
+      const Eigen::Vector2d u(1.0, -0.5 * k / 50.0);
+      f.update(y, u);
+      x = kf_two_A() * x + kf_two_B() * u + kf_two_K() * (y - kf_two_C() * x);
+      CHECK(kf_close(f.state(), x, 1e-10));
+    }
+    CHECK_THROWS_AS(f.update(Eigen::Vector2d(std::numeric_limits<double>::quiet_NaN(), 0.0), Eigen::Vector2d(0, 0)),
+                    std::invalid_argument);
+  }
+}

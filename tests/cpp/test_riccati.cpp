@@ -1,0 +1,460 @@
+// Tests of solve_dare (onlinekf/riccati.hpp) and DareError (onlinekf/error.hpp).
+//
+// Expected values come from: the closed-form root of the scalar DARE, scipy
+// (literal, command in a comment), and a plain fixed-point Riccati recursion
+// (value iteration) written in this file as a second, independent algorithm.
+
+#include <catch2/catch.hpp>
+
+#include <Eigen/Dense>
+
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+
+#include "onlinekf/error.hpp"
+#include "onlinekf/riccati.hpp"
+
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using onlinekf::DareError;
+using onlinekf::DareFailure;
+using onlinekf::DareOptions;
+using onlinekf::solve_dare;
+
+// ---------------------------------------------------------------------------
+// Test-only helpers (independent of the library's detail:: helpers).
+// ---------------------------------------------------------------------------
+
+// Standard normal draws: Box-Muller on the raw output of std::mt19937_64 (whose
+// output sequence is fixed by the standard), so the random systems below are the
+// same on every platform.
+class TestRng {
+ public:
+  explicit TestRng(std::uint64_t seed) : eng_(seed) {}
+  double uniform01() {  // in (0, 1)
+    return (static_cast<double>(eng_() >> 11) + 0.5) * 0x1.0p-53;
+  }
+  double normal() {
+    const double u1 = uniform01();
+    const double u2 = uniform01();
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(6.283185307179586 * u2);
+  }
+  MatrixXd normal(Eigen::Index r, Eigen::Index c) {
+    MatrixXd M(r, c);
+    for (Eigen::Index j = 0; j < c; ++j)
+      for (Eigen::Index i = 0; i < r; ++i) M(i, j) = normal();
+    return M;
+  }
+  int uniform_int(int lo, int hi) {  // inclusive
+    return lo + static_cast<int>(eng_() % static_cast<std::uint64_t>(hi - lo + 1));
+  }
+
+ private:
+  std::mt19937_64 eng_;
+};
+
+double spectral_radius_of(const MatrixXd& M) {
+  Eigen::EigenSolver<MatrixXd> es(M, false);
+  return es.eigenvalues().cwiseAbs().maxCoeff();
+}
+
+// Right-hand side of the control-form DARE, A^T X A - A^T X B (R + B^T X B)^{-1} B^T X A + Q.
+MatrixXd riccati_map(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q, const MatrixXd& R, const MatrixXd& X) {
+  const MatrixXd S = R + B.transpose() * X * B;
+  const MatrixXd BtXA = B.transpose() * X * A;
+  return A.transpose() * X * A - BtXA.transpose() * S.llt().solve(BtXA) + Q;
+}
+
+// Closed loop A - B (R + B^T X B)^{-1} B^T X A.
+MatrixXd closed_loop(const MatrixXd& A, const MatrixXd& B, const MatrixXd& R, const MatrixXd& X) {
+  const MatrixXd S = R + B.transpose() * X * B;
+  return A - B * S.llt().solve(B.transpose() * X * A);
+}
+
+// Relative residual ||X - riccati_map(X)||_F / (||Q||_F + ||X||_F (1 + ||A||_F^2)):
+// every term of the map is bounded by ||X|| ||A||^2 or ||Q||, so a backward-stable
+// solution has a residual of a modest multiple of eps in this measure.
+double relative_residual(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q, const MatrixXd& R,
+                         const MatrixXd& X) {
+  const MatrixXd res = X - riccati_map(A, B, Q, R, X);
+  return res.norm() / (Q.norm() + X.norm() * (1.0 + A.squaredNorm()));
+}
+
+// Second algorithm: the Riccati difference equation X_{k+1} = riccati_map(X_k)
+// from X_0 = 0.  For (A, B) stabilizable and (A, Q^{1/2}) detectable it
+// converges to the stabilizing solution (Kailath, Sayed & Hassibi, "Linear
+// Estimation", Thm. 14.5.1/E.6.1), linearly with rate rho(A_cl)^2.  Returns the
+// number of iterations, or -1 if not converged.
+int value_iteration(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q, const MatrixXd& R, MatrixXd& X) {
+  X = MatrixXd::Zero(A.rows(), A.rows());
+  for (int it = 1; it <= 200000; ++it) {
+    MatrixXd Xn = riccati_map(A, B, Q, R, X);
+    Xn = 0.5 * (Xn + Xn.transpose());
+    const double change = (Xn - X).norm();
+    X = Xn;
+    if (change <= 1e-15 * X.norm()) return it;
+  }
+  return -1;
+}
+
+// Positive root of the scalar DARE.  With n = q = 1 the DARE
+//   x = a^2 x - a^2 b^2 x^2 / (r + b^2 x) + q
+// multiplied by (r + b^2 x) becomes
+//   b^2 x^2 + c x - q r = 0,   c = r (1 - a^2) - q b^2.
+// The product of the roots is -q r / b^2 < 0 (q > 0), so exactly one root is
+// positive: x = (-c + sqrt(c^2 + 4 b^2 q r)) / (2 b^2).  For c > 0 this
+// subtracts nearly equal numbers, so use the equivalent form
+// x = 2 q r / (c + sqrt(c^2 + 4 b^2 q r)) there.
+double scalar_dare_root(double a, double b, double q, double r) {
+  const double c = r * (1.0 - a * a) - q * b * b;
+  const double d = std::sqrt(c * c + 4.0 * b * b * q * r);
+  return c > 0 ? 2.0 * q * r / (c + d) : (-c + d) / (2.0 * b * b);
+}
+
+// The paper's system (Section V): A = [[1,1,0],[0,1,1],[0,0,0.9]], C = [1,0,0], Q = I, R = 1.
+MatrixXd paper_A() {
+  MatrixXd A(3, 3);
+  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
+  return A;
+}
+MatrixXd paper_C() {
+  MatrixXd C(1, 3);
+  C << 1, 0, 0;
+  return C;
+}
+
+// python3 -c "import numpy as np, scipy.linalg as s; A=np.array([[1,1,0],[0,1,1],[0,0,0.9]]);
+//   C=np.array([[1.,0,0]]); print([repr(float(v)) for v in
+//   s.solve_discrete_are(A.T,C.T,np.eye(3),np.eye(1)).ravel()])"      (scipy 1.17.1)
+MatrixXd paper_P_scipy() {
+  MatrixXd P(3, 3);
+  P << 9.562414408610648, 9.360029651241188, 2.330193378131572,  //
+      9.360029651241188, 14.179281827925, 4.433425040327061,     //
+      2.330193378131572, 4.433425040327061, 3.071604063416267;
+  return P;
+}
+
+// Runs f, expects a DareError (a std::domain_error, see the static_assert below)
+// and returns it (by value) so the caller can inspect reason() and what().
+template <typename F>
+DareError expect_dare_error(F&& f) {
+  try {
+    f();
+  } catch (const DareError& e) {
+    return e;
+  } catch (const std::exception& e) {
+    FAIL("expected onlinekf::DareError, got another std::exception: " << e.what());
+  }
+  FAIL("expected onlinekf::DareError, nothing was thrown");
+  return DareError(DareFailure::InvalidArgument, "unreachable");
+}
+
+}  // namespace
+
+static_assert(std::is_base_of<std::domain_error, DareError>::value,
+              "DareError must be a std::domain_error (Python ValueError)");
+
+// ---------------------------------------------------------------------------
+
+TEST_CASE("riccati: scalar DARE matches its closed-form positive root", "[riccati]") {
+  struct Case {
+    double a, b, q, r;
+  };
+  // Stable, marginal (a = +-1), unstable but stabilizable (|a| > 1), a = 0
+  // (x = q), tiny b with unstable a (x ~ r (a^2 - 1) / b^2, large).
+  const Case cases[] = {{0.5, 1.0, 1.0, 1.0},  {1.0, 1.0, 1.0, 1.0},   {-1.0, 0.3, 2.0, 0.5}, {2.0, 1.0, 1.0, 1.0},
+                        {-3.0, 0.5, 2.0, 0.1}, {1.0, 2.0, 0.01, 5.0},  {0.0, 1.0, 1.0, 1.0},  {1.2, 0.1, 1.0, 1.0},
+                        {0.9, -2.0, 3.0, 1e-3}, {1.05, 1.0, 1e-4, 1e2}, {5.0, 3.0, 0.2, 7.0}};
+  for (const auto& c : cases) {
+    INFO("a=" << c.a << " b=" << c.b << " q=" << c.q << " r=" << c.r);
+    const double expected = scalar_dare_root(c.a, c.b, c.q, c.r);
+    REQUIRE(expected > 0);
+    MatrixXd A(1, 1), B(1, 1), Q(1, 1), R(1, 1);
+    A << c.a;
+    B << c.b;
+    Q << c.q;
+    R << c.r;
+    const MatrixXd X = solve_dare(A, B, Q, R);
+    REQUIRE(X.rows() == 1);
+    REQUIRE(X.cols() == 1);
+    CHECK(X(0, 0) == Approx(expected).epsilon(1e-12));
+    // The closed loop a - b k, k = b x a / (r + b^2 x), i.e. a r / (r + b^2 x), is stable.
+    CHECK(std::abs(c.a * c.r / (c.r + c.b * c.b * X(0, 0))) < 1.0);
+
+    // Same numbers with 1x1 fixed-size inputs.
+    const Eigen::Matrix<double, 1, 1> Xf = solve_dare(Eigen::Matrix<double, 1, 1>::Constant(c.a),
+                                                      Eigen::Matrix<double, 1, 1>::Constant(c.b),
+                                                      Eigen::Matrix<double, 1, 1>::Constant(c.q),
+                                                      Eigen::Matrix<double, 1, 1>::Constant(c.r));
+    CHECK(Xf(0, 0) == Approx(expected).epsilon(1e-12));
+  }
+}
+
+TEST_CASE("riccati: paper system, filter form, matches scipy", "[riccati]") {
+  const MatrixXd A = paper_A();
+  const MatrixXd C = paper_C();
+  const MatrixXd P = solve_dare(A.transpose(), C.transpose(), MatrixXd::Identity(3, 3), MatrixXd::Identity(1, 1));
+  const MatrixXd Ps = paper_P_scipy();
+  REQUIRE(P.rows() == 3);
+  REQUIRE(P.cols() == 3);
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) {
+      INFO("P(" << i << "," << j << ")");
+      CHECK(P(i, j) == Approx(Ps(i, j)).epsilon(1e-10));
+    }
+  // Filter closed loop A - K C, K = A P C^T (C P C^T + R)^{-1}, is stable.  Its
+  // eigenvalues, from numpy on the scipy P:
+  //   python3 -c "import numpy as np, scipy.linalg as s; A=np.array([[1,1,0],[0,1,1],[0,0,0.9]]);
+  //     C=np.array([[1.,0,0]]); P=s.solve_discrete_are(A.T,C.T,np.eye(3),np.eye(1));
+  //     print(np.linalg.eigvals(A - A@P@C.T@np.linalg.inv(C@P@C.T+1)@C))"
+  //   -> 0.36808044 +- 0.30553938j, 0.37235061
+  const double rbar = (C * P * C.transpose())(0, 0) + 1.0;
+  const MatrixXd K = A * P * C.transpose() / rbar;
+  CHECK(spectral_radius_of(A - K * C) == Approx(std::hypot(0.36808044, 0.30553938)).epsilon(1e-6));
+}
+
+TEST_CASE("riccati: random stabilizable systems (some open-loop unstable)", "[riccati]") {
+  TestRng rng(20240611);
+  const int n_systems = 120;
+  int n_unstable = 0;
+  double worst_residual = 0, worst_vs_reference = 0;
+  for (int s = 0; s < n_systems; ++s) {
+    const int n = rng.uniform_int(1, 6);
+    const int q = rng.uniform_int(1, 3);
+    // A: Gaussian, rescaled to a spectral radius uniform in [0.5, 1.3].
+    const double target_rho = 0.5 + 0.8 * rng.uniform01();
+    MatrixXd A = rng.normal(n, n);
+    A *= target_rho / spectral_radius_of(A);
+    // Full Gaussian B: (A, B) is controllable with probability one.
+    const MatrixXd B = rng.normal(n, q);
+    // Q = L L^T + 0.01 I (L of random rank), positive definite: detectable.
+    const MatrixXd L = rng.normal(n, rng.uniform_int(1, n));
+    const MatrixXd Q = L * L.transpose() + 0.01 * MatrixXd::Identity(n, n);
+    const MatrixXd M = rng.normal(q, q);
+    const MatrixXd R = M * M.transpose() + 0.5 * MatrixXd::Identity(q, q);
+    if (target_rho > 1.0) ++n_unstable;
+
+    INFO("system " << s << ": n=" << n << " q=" << q << " rho(A)=" << target_rho << "\nA=\n"
+                   << A << "\nB=\n"
+                   << B);
+    MatrixXd X;
+    REQUIRE_NOTHROW(X = solve_dare(A, B, Q, R));
+    REQUIRE(X.rows() == n);
+    REQUIRE(X.cols() == n);
+    REQUIRE(X.allFinite());
+
+    // Riccati residual.
+    const double res = relative_residual(A, B, Q, R, X);
+    worst_residual = std::max(worst_residual, res);
+    CHECK(res <= 1e-12);
+
+    // Symmetric.
+    CHECK((X - X.transpose()).cwiseAbs().maxCoeff() <= 1e-14 * X.cwiseAbs().maxCoeff());
+
+    // PSD; in fact X >= Q, since X - Q = A^T (X - X B S^{-1} B^T X) A and
+    // X - X B S^{-1} B^T X = (X^{-1} + B R^{-1} B^T)^{-1} >= 0.  Check both, with
+    // a rounding allowance of 1e-12 ||X||.
+    const MatrixXd Xs = 0.5 * (X + X.transpose());
+    const MatrixXd D = 0.5 * ((X - Q) + (X - Q).transpose());
+    Eigen::SelfAdjointEigenSolver<MatrixXd> ex(Xs, Eigen::EigenvaluesOnly);
+    Eigen::SelfAdjointEigenSolver<MatrixXd> ed(D, Eigen::EigenvaluesOnly);
+    CHECK(ex.eigenvalues()(0) > 0.0);
+    CHECK(ed.eigenvalues()(0) >= -1e-12 * X.norm());
+
+    // Stabilizing.
+    const double rho_cl = spectral_radius_of(closed_loop(A, B, R, X));
+    CHECK(rho_cl < 1.0);
+
+    // Independent reference: the Riccati difference equation from X_0 = 0.
+    // Stopping at a step change <= 1e-15 ||X|| leaves an error of at most
+    // about 1e-15 ||X|| rho_cl^2 / (1 - rho_cl^2) plus rounding; allow 1e-9.
+    MatrixXd Xref;
+    const int iters = value_iteration(A, B, Q, R, Xref);
+    REQUIRE(iters > 0);
+    const double rel = (X - Xref).norm() / Xref.norm();
+    worst_vs_reference = std::max(worst_vs_reference, rel);
+    CHECK(rel <= 1e-9);
+  }
+  // The seed must have produced a good share of open-loop unstable systems.
+  CHECK(n_unstable >= 20);
+  INFO("worst residual " << worst_residual << ", worst difference to value iteration " << worst_vs_reference);
+  CHECK(worst_residual <= 1e-12);
+}
+
+TEST_CASE("riccati: float instantiation agrees with double on the paper system", "[riccati]") {
+  const Eigen::MatrixXf A = paper_A().cast<float>();
+  const Eigen::MatrixXf C = paper_C().cast<float>();
+  const Eigen::MatrixXf P =
+      solve_dare(A.transpose(), C.transpose(), Eigen::MatrixXf::Identity(3, 3), Eigen::MatrixXf::Identity(1, 1));
+  static_assert(std::is_same<decltype(P)::Scalar, float>::value, "float in, float out");
+  const MatrixXd Ps = paper_P_scipy();
+  // Relative to ||P||: float eps is 1.2e-7, the DARE here is well conditioned
+  // (closed-loop radius 0.48), so 1e-4 is a generous bound.
+  CHECK((P.cast<double>() - Ps).norm() <= 1e-4 * Ps.norm());
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) CHECK(double(P(i, j)) == Approx(Ps(i, j)).epsilon(1e-4));
+}
+
+TEST_CASE("riccati: fixed-size instantiation agrees with the dynamic one", "[riccati]") {
+  const Eigen::Matrix3d A = paper_A();
+  const Eigen::Matrix<double, 3, 1> Ct = paper_C().transpose();
+  const Eigen::Matrix<double, 1, 1> R = Eigen::Matrix<double, 1, 1>::Identity();
+  const Eigen::Matrix3d Q = Eigen::Matrix3d::Identity();
+  const auto P = solve_dare(A.transpose(), Ct, Q, R);
+  static_assert(std::is_same<std::decay_t<decltype(P)>, Eigen::Matrix3d>::value,
+                "fixed-size inputs give a fixed-size result");
+  const MatrixXd Pdyn = solve_dare(MatrixXd(A.transpose()), MatrixXd(Ct), MatrixXd(Q), MatrixXd(R));
+  CHECK((P - Pdyn).norm() <= 1e-13 * Pdyn.norm());
+  CHECK((P - paper_P_scipy()).norm() <= 1e-10 * Pdyn.norm());
+
+  // Control form with a 3x2 fixed-size B.
+  Eigen::Matrix<double, 3, 2> B;
+  B << 1, 0, 0, 1, 1, 1;
+  const Eigen::Matrix2d R2 = Eigen::Vector2d(1.0, 2.0).asDiagonal();
+  const Eigen::Matrix3d X = solve_dare(A, B, Q, R2);
+  const MatrixXd Xdyn = solve_dare(MatrixXd(A), MatrixXd(B), MatrixXd(Q), MatrixXd(R2));
+  CHECK((X - Xdyn).norm() <= 1e-13 * Xdyn.norm());
+  CHECK(relative_residual(A, B, Q, R2, X) <= 1e-12);
+}
+
+TEST_CASE("riccati: each failed precondition has its own DareFailure", "[riccati][errors]") {
+  MatrixXd A(2, 2), B(2, 1), Q(2, 2), R(1, 1);
+  A << 0.5, 0.1, 0.0, 0.8;
+  B << 0, 1;
+  Q.setIdentity();
+  R << 1;
+  // Sanity: the base problem is fine (A stable, Q > 0, R > 0).
+  REQUIRE_NOTHROW(solve_dare(A, B, Q, R));
+
+  SECTION("R not positive definite") {
+    MatrixXd Rn(1, 1);
+    Rn << -1;
+    const DareError e1 = expect_dare_error([&] { solve_dare(A, B, Q, Rn); });
+    CHECK(e1.reason() == DareFailure::RNotPositiveDefinite);
+    CHECK_THAT(std::string(e1.what()), Catch::Matchers::Contains("R must be positive definite"));
+    Rn << 0;
+    CHECK(expect_dare_error([&] { solve_dare(A, B, Q, Rn); }).reason() == DareFailure::RNotPositiveDefinite);
+    // 2x2 R, indefinite (eigenvalues 3, -1) and singular (eigenvalues 2, 0).
+    MatrixXd B2 = MatrixXd::Identity(2, 2), R2(2, 2);
+    R2 << 1, 2, 2, 1;
+    CHECK(expect_dare_error([&] { solve_dare(A, B2, Q, R2); }).reason() == DareFailure::RNotPositiveDefinite);
+    R2 << 1, 1, 1, 1;
+    CHECK(expect_dare_error([&] { solve_dare(A, B2, Q, R2); }).reason() == DareFailure::RNotPositiveDefinite);
+    // Not symmetric.
+    R2 << 2, 0.5, 0, 2;
+    const DareError e = expect_dare_error([&] { solve_dare(A, B2, Q, R2); });
+    CHECK(e.reason() == DareFailure::RNotPositiveDefinite);
+    CHECK_THAT(std::string(e.what()), Catch::Matchers::Contains("R must be symmetric"));
+    CHECK_THROWS_AS(solve_dare(A, B2, Q, R2), std::domain_error);
+  }
+  SECTION("Q with a negative eigenvalue") {
+    MatrixXd Qn(2, 2);
+    Qn << 1, 0, 0, -1e-3;
+    const DareError e = expect_dare_error([&] { solve_dare(A, B, Qn, R); });
+    CHECK(e.reason() == DareFailure::QNotPositiveSemidefinite);
+    CHECK_THAT(std::string(e.what()), Catch::Matchers::Contains("Q must be positive semidefinite"));
+  }
+  SECTION("Q not symmetric") {
+    MatrixXd Qn(2, 2);
+    Qn << 1, 0.5, 0, 1;
+    const DareError e = expect_dare_error([&] { solve_dare(A, B, Qn, R); });
+    CHECK(e.reason() == DareFailure::QNotPositiveSemidefinite);
+    CHECK_THAT(std::string(e.what()), Catch::Matchers::Contains("Q must be symmetric"));
+    // Also through the std::domain_error interface (what Python maps to ValueError).
+    CHECK_THROWS_AS(solve_dare(A, B, Qn, R), std::domain_error);
+  }
+  SECTION("(A, B) not stabilizable; the message names the mode") {
+    MatrixXd Au(2, 2);
+    Au << 1.5, 0, 0, 0.5;
+    const DareError e = expect_dare_error([&] { solve_dare(Au, B, Q, R); });
+    CHECK(e.reason() == DareFailure::NotStabilizable);
+    CHECK_THAT(std::string(e.what()), Catch::Matchers::Contains("stabilizable"));
+    CHECK_THAT(std::string(e.what()), Catch::Matchers::Contains("1.5"));
+    // Marginal uncontrollable mode |lambda| = 1 is also not stabilizable.
+    Au << 1.0, 0, 0, 0.5;
+    CHECK(expect_dare_error([&] { solve_dare(Au, B, Q, R); }).reason() == DareFailure::NotStabilizable);
+  }
+  SECTION("(A, Q) not detectable; the message names the mode") {
+    MatrixXd Au(2, 2), Qs(2, 2), Bf(2, 2);
+    Au << 1.5, 0, 0, 0.5;
+    Qs << 0, 0, 0, 1;
+    Bf.setIdentity();
+    const DareError e = expect_dare_error([&] { solve_dare(Au, Bf, Qs, MatrixXd::Identity(2, 2)); });
+    CHECK(e.reason() == DareFailure::NotDetectable);
+    CHECK_THAT(std::string(e.what()), Catch::Matchers::Contains("detectable"));
+    CHECK_THAT(std::string(e.what()), Catch::Matchers::Contains("1.5"));
+    // A stable undetectable mode is fine: Q = diag(0, 1) with A = diag(0.5, 0.5)... the
+    // first mode has |lambda| < 1, so the problem is detectable and X(0,0) = 0.
+    MatrixXd As(2, 2);
+    As << 0.5, 0, 0, 0.5;
+    const MatrixXd X = solve_dare(As, Bf, Qs, MatrixXd::Identity(2, 2));
+    CHECK(std::abs(X(0, 0)) <= 1e-14);
+    // Decoupled scalar problems: X(1,1) solves the scalar DARE with a = 0.5, b = q = r = 1.
+    CHECK(X(1, 1) == Approx(scalar_dare_root(0.5, 1.0, 1.0, 1.0)).epsilon(1e-12));
+  }
+  SECTION("wrong shapes") {
+    CHECK(expect_dare_error([&] { solve_dare(MatrixXd(2, 3), B, Q, R); }).reason() == DareFailure::InvalidArgument);
+    CHECK(expect_dare_error([&] { solve_dare(MatrixXd(0, 0), MatrixXd(0, 1), MatrixXd(0, 0), R); }).reason() ==
+          DareFailure::InvalidArgument);
+    CHECK(expect_dare_error([&] { solve_dare(A, MatrixXd::Ones(3, 1), Q, R); }).reason() ==
+          DareFailure::InvalidArgument);
+    CHECK(expect_dare_error([&] { solve_dare(A, MatrixXd(2, 0), Q, MatrixXd(0, 0)); }).reason() ==
+          DareFailure::InvalidArgument);
+    CHECK(expect_dare_error([&] { solve_dare(A, B, MatrixXd::Identity(3, 3), R); }).reason() ==
+          DareFailure::InvalidArgument);
+    CHECK(expect_dare_error([&] { solve_dare(A, B, Q, MatrixXd::Identity(2, 2)); }).reason() ==
+          DareFailure::InvalidArgument);
+    // The message says which argument.
+    const DareError e = expect_dare_error([&] { solve_dare(A, B, MatrixXd::Identity(3, 3), R); });
+    CHECK_THAT(std::string(e.what()), Catch::Matchers::Contains("Q must be 2x2"));
+  }
+  SECTION("NaN or infinite entries") {
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    const double inf = std::numeric_limits<double>::infinity();
+    for (double bad : {nan, inf, -inf}) {
+      MatrixXd An = A, Bn = B, Qn = Q, Rn = R;
+      An(1, 0) = bad;
+      Bn(0, 0) = bad;
+      Qn(1, 1) = bad;
+      Rn(0, 0) = bad;
+      CHECK(expect_dare_error([&] { solve_dare(An, B, Q, R); }).reason() == DareFailure::InvalidArgument);
+      CHECK(expect_dare_error([&] { solve_dare(A, Bn, Q, R); }).reason() == DareFailure::InvalidArgument);
+      CHECK(expect_dare_error([&] { solve_dare(A, B, Qn, R); }).reason() == DareFailure::InvalidArgument);
+      CHECK(expect_dare_error([&] { solve_dare(A, B, Q, Rn); }).reason() == DareFailure::InvalidArgument);
+    }
+  }
+  SECTION("NoStabilizingSolution when the precondition checks are off") {
+    MatrixXd Au(2, 2);
+    Au << 1.5, 0, 0, 0.5;
+    DareOptions off;
+    off.check_preconditions = false;
+    // Not stabilizable: no stabilizing solution exists at all.
+    const DareError e = expect_dare_error([&] { solve_dare(Au, B, Q, R, off); });
+    CHECK(e.reason() == DareFailure::NoStabilizingSolution);
+    // Same call with the checks on reports the precondition instead.
+    CHECK(expect_dare_error([&] { solve_dare(Au, B, Q, R); }).reason() == DareFailure::NotStabilizable);
+    // With the checks off, bad shapes / non-finite entries are still refused.
+    CHECK(expect_dare_error([&] { solve_dare(A, B, MatrixXd::Identity(3, 3), R, off); }).reason() ==
+          DareFailure::InvalidArgument);
+  }
+  SECTION("NoStabilizingSolution when the iteration budget is too small") {
+    // The paper's filter DARE needs several doubling steps; with none (X = Q)
+    // or one the residual check must fail rather than return a wrong X.
+    const MatrixXd Ap = paper_A(), Cp = paper_C();
+    for (int iters : {0, 1}) {
+      DareOptions few;
+      few.max_iterations = iters;
+      INFO("max_iterations = " << iters);
+      CHECK(expect_dare_error([&] {
+              solve_dare(Ap.transpose(), Cp.transpose(), MatrixXd::Identity(3, 3), MatrixXd::Identity(1, 1), few);
+            }).reason() == DareFailure::NoStabilizingSolution);
+    }
+  }
+}
