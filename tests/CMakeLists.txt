@@ -13,6 +13,12 @@ list(SORT ONLINEKF_TEST_SOURCES)
 
 if(ONLINEKF_TEST_SOURCES)
   add_executable(onlinekf_tests ${ONLINEKF_TEST_SOURCES})
+  # Most of the compile time is instantiating Eigen's decompositions (DARE,
+  # eigen-solvers, SVDs) once per translation unit; a unity build in two
+  # batches (one per CI core) does it twice instead of once per test file.
+  # Test files therefore keep their helpers in tests/cpp/support.hpp or give
+  # them file-specific names.
+  set_target_properties(onlinekf_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 6)
   target_link_libraries(onlinekf_tests PRIVATE
     Catch2::Catch2WithMain onlinekf::onlinekf onlinekf_warnings)
   # A Catch2 2.x test whose name cannot be passed back as a filter (e.g. it

@@ -167,7 +167,8 @@ bool find_uncontrollable_unstable_mode(const Eigen::MatrixBase<DA>& A, const Eig
 template <typename Derived>
 Eigen::Matrix<typename Derived::Scalar, Derived::RowsAtCompileTime, Derived::ColsAtCompileTime> psd_sqrt(
     const Eigen::MatrixBase<Derived>& M) {
-  using Mat = Eigen::Matrix<typename Derived::Scalar, Derived::RowsAtCompileTime, Derived::ColsAtCompileTime>;
+  // Computed on dynamic sizes: one eigensolver instantiation per Scalar.
+  using Mat = Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   if (M.size() == 0) return Mat(M.rows(), M.cols());
   Eigen::SelfAdjointEigenSolver<Mat> es{Mat(M)};
   return es.eigenvectors() * es.eigenvalues().cwiseMax(0).cwiseSqrt().asDiagonal() * es.eigenvectors().transpose();

@@ -56,23 +56,18 @@ typename DA::RealScalar dare_relative_residual(const Eigen::MatrixBase<DA>& A, c
 
 }  // namespace detail
 
-/// Solves the control-form DARE X = A^T X A - A^T X B (R + B^T X B)^{-1} B^T X A + Q
-/// for its stabilizing solution (scipy.linalg.solve_discrete_are convention).
-///
-/// A is n x n, B is n x q, Q is n x n symmetric PSD, R is q x q symmetric PD.
-/// Throws DareError (a std::domain_error, so Python sees ValueError) whose
-/// reason() says what failed: bad shapes or non-finite entries
-/// (InvalidArgument), or the precondition: R not
-/// positive definite, Q not PSD, (A, B) not stabilizable, (A, Q) not
-/// detectable, or no stabilizing solution (residual or closed-loop check).
-template <typename DA, typename DB, typename DQ, typename DR>
-Eigen::Matrix<typename DA::Scalar, DA::RowsAtCompileTime, DA::RowsAtCompileTime> solve_dare(
-    const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B, const Eigen::MatrixBase<DQ>& Q,
-    const Eigen::MatrixBase<DR>& R, const DareOptions& options = DareOptions{}) {
-  using Scalar = typename DA::Scalar;
-  constexpr int N = DA::RowsAtCompileTime;
-  using MatN = Eigen::Matrix<Scalar, N, N>;
-  using Mat = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+namespace detail {
+
+/// solve_dare() on dynamic-size matrices: the DARE is never on a hot path,
+/// so every fixed-size front end shares this one instantiation per Scalar.
+template <typename Scalar>
+Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> solve_dare_dynamic(
+    const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& A,
+    const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& B,
+    const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& Q,
+    const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& R, const DareOptions& options) {
+  using MatN = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  using Mat = MatN;
   const char* who = "solve_dare";
 
   const Eigen::Index n = A.rows();
@@ -195,6 +190,25 @@ Eigen::Matrix<typename DA::Scalar, DA::RowsAtCompileTime, DA::RowsAtCompileTime>
     detail::throw_dare_error(DareFailure::NoStabilizingSolution, os.str());
   }
   return Hk;
+}
+
+}  // namespace detail
+
+/// Solves the control-form DARE X = A^T X A - A^T X B (R + B^T X B)^{-1} B^T X A + Q
+/// for its stabilizing solution (scipy.linalg.solve_discrete_are convention).
+///
+/// A is n x n, B is n x q, Q is n x n symmetric PSD, R is q x q symmetric PD.
+/// Throws DareError (a std::domain_error, so Python sees ValueError) whose
+/// reason() says what failed: bad shapes or non-finite entries
+/// (InvalidArgument), or the precondition: R not
+/// positive definite, Q not PSD, (A, B) not stabilizable, (A, Q) not
+/// detectable, or no stabilizing solution (residual or closed-loop check).
+template <typename DA, typename DB, typename DQ, typename DR>
+Eigen::Matrix<typename DA::Scalar, DA::RowsAtCompileTime, DA::RowsAtCompileTime> solve_dare(
+    const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B, const Eigen::MatrixBase<DQ>& Q,
+    const Eigen::MatrixBase<DR>& R, const DareOptions& options = DareOptions{}) {
+  using Mat = Eigen::Matrix<typename DA::Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  return detail::solve_dare_dynamic<typename DA::Scalar>(Mat(A), Mat(B), Mat(Q), Mat(R), options);
 }
 
 }  // namespace onlinekf

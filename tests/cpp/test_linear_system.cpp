@@ -6,6 +6,8 @@
 
 #include <catch2/catch.hpp>
 
+#include "support.hpp"
+
 #include <Eigen/Dense>
 
 #include <cmath>
@@ -36,33 +38,9 @@ struct Base {
   }
 };
 
-// Message of the std::invalid_argument thrown by f (empty if none / other type;
-// the CHECKs below then fail on the message).
-template <typename F>
-std::string invalid_argument_message(F&& f) {
-  try {
-    f();
-  } catch (const std::invalid_argument& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    FAIL("expected std::invalid_argument, got another exception: " << e.what());
-  } catch (...) {
-    FAIL("expected std::invalid_argument, got a non-std exception");
-  }
-  FAIL("expected std::invalid_argument, nothing was thrown");
-  return {};
-}
-
-MatrixXd paper_A() {
-  MatrixXd A(3, 3);
-  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
-  return A;
-}
-MatrixXd paper_C() {
-  MatrixXd C(1, 3);
-  C << 1, 0, 0;
-  return C;
-}
+using onlinekf_test::invalid_argument_message;
+using onlinekf_test::paper_A;
+using onlinekf_test::paper_C;
 
 }  // namespace
 

@@ -17,6 +17,8 @@
 // d4 = 2329, se(x) ~ 39.
 #include <catch2/catch.hpp>
 
+#include "support.hpp"
+
 #include <onlinekf/onlinekf.hpp>
 
 #include <array>
@@ -25,12 +27,7 @@
 
 namespace {
 
-onlinekf::LinearSystem<double> paper_system() {
-  Eigen::Matrix3d A;
-  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
-  Eigen::RowVector3d C(1, 0, 0);
-  return onlinekf::LinearSystem<double>(A, C, Eigen::Matrix3d::Identity(), Eigen::Matrix<double, 1, 1>::Identity());
-}
+using onlinekf_test::paper_system;
 
 struct IncrementStats {
   double mean = 0, se = 0;

@@ -6,6 +6,8 @@
 
 #include <catch2/catch.hpp>
 
+#include "support.hpp"
+
 #include <Eigen/Dense>
 
 #include <cmath>
@@ -119,16 +121,8 @@ double scalar_dare_root(double a, double b, double q, double r) {
 }
 
 // The paper's system (Section V): A = [[1,1,0],[0,1,1],[0,0,0.9]], C = [1,0,0], Q = I, R = 1.
-MatrixXd paper_A() {
-  MatrixXd A(3, 3);
-  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
-  return A;
-}
-MatrixXd paper_C() {
-  MatrixXd C(1, 3);
-  C << 1, 0, 0;
-  return C;
-}
+using onlinekf_test::paper_A;
+using onlinekf_test::paper_C;
 
 // python3 -c "import numpy as np, scipy.linalg as s; A=np.array([[1,1,0],[0,1,1],[0,0,0.9]]);
 //   C=np.array([[1.,0,0]]); print([repr(float(v)) for v in

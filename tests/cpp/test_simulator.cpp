@@ -10,6 +10,8 @@
 
 #include <catch2/catch.hpp>
 
+#include "support.hpp"
+
 #include <Eigen/Dense>
 
 #include <cmath>
@@ -108,18 +110,7 @@ void check_sample_covariance(const MatrixXd& S, const MatrixXd& Sigma, double N)
     }
 }
 
-template <typename F>
-std::string invalid_argument_message(F&& f) {
-  try {
-    f();
-  } catch (const std::invalid_argument& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    FAIL("expected std::invalid_argument, got another exception: " << e.what());
-  }
-  FAIL("expected std::invalid_argument, nothing was thrown");
-  return {};
-}
+using onlinekf_test::invalid_argument_message;
 
 }  // namespace
 
