@@ -135,9 +135,24 @@ if [[ "${ONLINEKF_SANITIZERS:-0}" == 1 ]]; then
 fi
 
 # ---------------------------------------------------------------------------
-# python tests (added by the Python issue)
+# Python: build and install the package into a fresh virtual environment
+# (`pip install .[test]`, Eigen from cmeel-eigen if no system Eigen), then
+# run pytest against the installed package.
 # ---------------------------------------------------------------------------
-# (nothing yet)
+STEP="python package"
+PYTHON="${PYTHON:-python3}"
+have "$PYTHON" --version || { log "python3 is missing"; exit 1; }
+VENV="${ONLINEKF_VENV:-build/venv}"
+log "creating a fresh virtual environment in $VENV"
+rm -rf "$VENV"
+"$PYTHON" -m venv "$VENV"
+log "pip install .[test]"
+CMAKE_BUILD_PARALLEL_LEVEL="$JOBS" "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check "$ROOT[test]"
+
+STEP="pytest"
+log "running pytest"
+(cd "$ROOT" && MPLBACKEND=Agg "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/python)
+SUMMARY="$SUMMARY; Python tests passed"
 
 STEP="done"
 log "SUMMARY: OK - $SUMMARY in ${SECONDS}s"

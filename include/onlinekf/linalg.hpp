@@ -22,6 +22,17 @@ constexpr Scalar eps() {
   return std::numeric_limits<Scalar>::epsilon();
 }
 
+/// Copy of M as a dynamic-size matrix, element by element.  (Assigning a
+/// fixed 1 x 1 matrix with Eigen's vectorised copy trips a GCC 12
+/// -Warray-bounds false positive; the checks here are not on a hot path.)
+template <typename Derived>
+Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic> to_dynamic(const Eigen::MatrixBase<Derived>& M) {
+  Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic> out(M.rows(), M.cols());
+  for (Eigen::Index j = 0; j < M.cols(); ++j)
+    for (Eigen::Index i = 0; i < M.rows(); ++i) out(i, j) = M(i, j);
+  return out;
+}
+
 /// Throws std::invalid_argument unless M is rows x cols (a negative expected
 /// size means "any").
 template <typename Derived>
@@ -68,7 +79,7 @@ template <typename Derived>
 Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, 1> symmetric_eigenvalues(
     const Eigen::MatrixBase<Derived>& M) {
   using Mat = Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic>;
-  Eigen::SelfAdjointEigenSolver<Mat> es{Mat(M), Eigen::EigenvaluesOnly};
+  Eigen::SelfAdjointEigenSolver<Mat> es{to_dynamic(M), Eigen::EigenvaluesOnly};
   return es.eigenvalues();
 }
 
@@ -111,7 +122,7 @@ typename Derived::RealScalar spectral_radius(const Eigen::MatrixBase<Derived>& A
   using Scalar = typename Derived::Scalar;
   using Mat = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   if (A.size() == 0) return Scalar(0);
-  Eigen::EigenSolver<Mat> es{Mat(A), false};
+  Eigen::EigenSolver<Mat> es{to_dynamic(A), false};
   return es.eigenvalues().cwiseAbs().maxCoeff();
 }
 
@@ -122,7 +133,7 @@ Eigen::Index numerical_rank(const Eigen::MatrixBase<Derived>& M, typename Derive
   using Real = typename Derived::RealScalar;
   using Mat = Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   if (M.size() == 0) return 0;
-  Eigen::JacobiSVD<Mat> svd{Mat(M)};
+  Eigen::JacobiSVD<Mat> svd{to_dynamic(M)};
   const auto& s = svd.singularValues();
   if (tol < 0) tol = Real(std::max(M.rows(), M.cols())) * s(0) * eps<Real>();
   return static_cast<Eigen::Index>((s.array() > tol).count());
@@ -142,7 +153,7 @@ bool find_uncontrollable_unstable_mode(const Eigen::MatrixBase<DA>& A, const Eig
   using CMat = Eigen::Matrix<std::complex<Real>, Eigen::Dynamic, Eigen::Dynamic>;
   const Eigen::Index n = A.rows();
   if (n == 0) return false;
-  Eigen::EigenSolver<Mat> es{Mat(A), false};
+  Eigen::EigenSolver<Mat> es{to_dynamic(A), false};
   const Real root_eps = std::sqrt(eps<Real>());
   Real scale = std::max(Real(1), max_abs(A));
   if (B.size() > 0) scale = std::max(scale, max_abs(B));
@@ -170,7 +181,7 @@ Eigen::Matrix<typename Derived::Scalar, Derived::RowsAtCompileTime, Derived::Col
   // Computed on dynamic sizes: one eigensolver instantiation per Scalar.
   using Mat = Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   if (M.size() == 0) return Mat(M.rows(), M.cols());
-  Eigen::SelfAdjointEigenSolver<Mat> es{Mat(M)};
+  Eigen::SelfAdjointEigenSolver<Mat> es{to_dynamic(M)};
   return es.eigenvectors() * es.eigenvalues().cwiseMax(0).cwiseSqrt().asDiagonal() * es.eigenvectors().transpose();
 }
 

@@ -207,8 +207,12 @@ template <typename DA, typename DB, typename DQ, typename DR>
 Eigen::Matrix<typename DA::Scalar, DA::RowsAtCompileTime, DA::RowsAtCompileTime> solve_dare(
     const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B, const Eigen::MatrixBase<DQ>& Q,
     const Eigen::MatrixBase<DR>& R, const DareOptions& options = DareOptions{}) {
-  using Mat = Eigen::Matrix<typename DA::Scalar, Eigen::Dynamic, Eigen::Dynamic>;
-  return detail::solve_dare_dynamic<typename DA::Scalar>(Mat(A), Mat(B), Mat(Q), Mat(R), options);
+  const auto X = detail::solve_dare_dynamic<typename DA::Scalar>(detail::to_dynamic(A), detail::to_dynamic(B),
+                                                                 detail::to_dynamic(Q), detail::to_dynamic(R), options);
+  Eigen::Matrix<typename DA::Scalar, DA::RowsAtCompileTime, DA::RowsAtCompileTime> out(X.rows(), X.cols());
+  for (Eigen::Index j = 0; j < X.cols(); ++j)
+    for (Eigen::Index i = 0; i < X.rows(); ++i) out(i, j) = X(i, j);
+  return out;
 }
 
 }  // namespace onlinekf

@@ -8,6 +8,8 @@
 
 #include <catch2/catch.hpp>
 
+#include "support.hpp"
+
 #include <Eigen/Dense>
 
 #include <cmath>
@@ -31,18 +33,6 @@ using System = onlinekf::LinearSystem<double>;
 // Q = I, R = 1.  Literals from
 //   python3 -c "import numpy as np, scipy.linalg as sl; np.set_printoptions(precision=17); A=np.array([[1,1,0],[0,1,1],[0,0,0.9]]); C=np.array([[1.,0,0]]); Q=np.eye(3); R=np.eye(1); P=sl.solve_discrete_are(A.T,C.T,Q,R); Rb=C@P@C.T+R; K=A@P@C.T@np.linalg.inv(Rb); print(repr(P), repr(K), repr(Rb), repr(max(abs(np.linalg.eigvals(A-K@C)))))"
 // ---------------------------------------------------------------------------
-Mat kf_paper_A() {
-  Mat A(3, 3);
-  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
-  return A;
-}
-Mat kf_paper_C() {
-  Mat C(1, 3);
-  C << 1, 0, 0;
-  return C;
-}
-Mat kf_paper_Q() { return Mat::Identity(3, 3); }
-Mat kf_paper_R() { return Mat::Identity(1, 1); }
 Mat kf_paper_P() {
   Mat P(3, 3);
   P << 9.562414408610648, 9.360029651241188, 2.330193378131572,  //
@@ -69,26 +59,6 @@ const double kf_paper_rho = 0.47836965159422074;
 // Literals from
 //   python3 -c "import numpy as np, scipy.linalg as sl; np.set_printoptions(precision=17); A=np.array([[0.8,0.2,0],[-0.1,0.7,0.3],[0,0.1,0.5]]); C=np.array([[1.,0,0],[0,1,1]]); Q=np.array([[1,0.2,0],[0.2,0.5,0.1],[0,0.1,0.3]]); R=np.array([[1,0.3],[0.3,0.5]]); P=sl.solve_discrete_are(A.T,C.T,Q,R); Rb=C@P@C.T+R; K=A@P@C.T@np.linalg.inv(Rb); print(repr(P), repr(K), repr(Rb), repr(max(abs(np.linalg.eigvals(A-K@C)))))"
 // ---------------------------------------------------------------------------
-Mat kf_two_A() {
-  Mat A(3, 3);
-  A << 0.8, 0.2, 0, -0.1, 0.7, 0.3, 0, 0.1, 0.5;
-  return A;
-}
-Mat kf_two_C() {
-  Mat C(2, 3);
-  C << 1, 0, 0, 0, 1, 1;
-  return C;
-}
-Mat kf_two_Q() {
-  Mat Q(3, 3);
-  Q << 1, 0.2, 0, 0.2, 0.5, 0.1, 0, 0.1, 0.3;
-  return Q;
-}
-Mat kf_two_R() {
-  Mat R(2, 2);
-  R << 1, 0.3, 0.3, 0.5;
-  return R;
-}
 Mat kf_two_P() {
   Mat P(3, 3);
   P << 1.4307001640432306, 0.2692676353681102, 0.01861847841877782,  //
@@ -380,67 +350,67 @@ Mat kf_random_perturbation(Eigen::Index rows, Eigen::Index cols, double a, std::
 // ===========================================================================
 
 TEST_CASE("kalman_filter: paper system P, K, R_bar, rho(A-KC) match scipy and eq. (6)", "[kalman_filter]") {
-  const System sys(kf_paper_A(), kf_paper_C(), kf_paper_Q(), kf_paper_R());
+  const System sys(onlinekf_test::paper_A(), onlinekf_test::paper_C(), onlinekf_test::paper_Q(), onlinekf_test::paper_R());
   const Filter f(sys);
-  kf_check_solution(f, kf_paper_A(), kf_paper_C(), kf_paper_Q(), kf_paper_R(), kf_paper_P(), kf_paper_K(),
+  kf_check_solution(f, onlinekf_test::paper_A(), onlinekf_test::paper_C(), onlinekf_test::paper_Q(), onlinekf_test::paper_R(), kf_paper_P(), kf_paper_K(),
                     kf_paper_Rbar(), kf_paper_rho);
   CHECK(f.n_observed() == 0);
   CHECK(f.state().size() == 3);
   CHECK(f.state().isZero(0.0));
-  CHECK(f.system().A() == kf_paper_A());
+  CHECK(f.system().A() == onlinekf_test::paper_A());
 }
 
 TEST_CASE("kalman_filter: two-output stable system P, K, R_bar, rho(A-KC) match scipy and eq. (6)",
           "[kalman_filter]") {
-  const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+  const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
   const Filter f(sys);
-  kf_check_solution(f, kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R(), kf_two_P(), kf_two_K(), kf_two_Rbar(),
+  kf_check_solution(f, onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R(), kf_two_P(), kf_two_K(), kf_two_Rbar(),
                     kf_two_rho);
   // B does not enter the DARE: the same filter with inputs.
-  const System sysB(kf_two_A(), kf_two_B(), kf_two_C(), kf_two_Q(), kf_two_R());
+  const System sysB(onlinekf_test::two_output_A(), kf_two_B(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
   const Filter fB(sysB);
   CHECK(kf_close(fB.error_covariance(), kf_two_P(), 1e-10));
   CHECK(kf_close(fB.gain(), kf_two_K(), 1e-10));
 }
 
 TEST_CASE("kalman_filter: innovations of the paper system are white with covariance R_bar", "[kalman_filter][stat]") {
-  const System sys(kf_paper_A(), kf_paper_C(), kf_paper_Q(), kf_paper_R());
+  const System sys(onlinekf_test::paper_A(), onlinekf_test::paper_C(), onlinekf_test::paper_Q(), onlinekf_test::paper_R());
   kf_check_innovations(sys, kf_paper_Rbar(), 20240611u, 200000);
 }
 
 TEST_CASE("kalman_filter: innovations of the two-output system are white with covariance R_bar",
           "[kalman_filter][stat]") {
-  const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+  const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
   kf_check_innovations(sys, kf_two_Rbar(), 777u, 200000);
 }
 
 TEST_CASE("kalman_filter: Kalman gain beats K' = 1.2 K and K' = K + random perturbation", "[kalman_filter][stat]") {
   const long N = 200000;
   SECTION("paper system, K' = 1.2 K") {
-    const System sys(kf_paper_A(), kf_paper_C(), kf_paper_Q(), kf_paper_R());
+    const System sys(onlinekf_test::paper_A(), onlinekf_test::paper_C(), onlinekf_test::paper_Q(), onlinekf_test::paper_R());
     kf_check_perturbed_gain(sys, kf_paper_K(), kf_paper_P(), 1.2 * kf_paper_K(), 11u, N);
   }
   SECTION("paper system, K' = K + uniform[-0.15, 0.15] perturbation") {
-    const System sys(kf_paper_A(), kf_paper_C(), kf_paper_Q(), kf_paper_R());
+    const System sys(onlinekf_test::paper_A(), onlinekf_test::paper_C(), onlinekf_test::paper_Q(), onlinekf_test::paper_R());
     const Mat Kp = kf_paper_K() + kf_random_perturbation(3, 1, 0.15, 5u);
     kf_check_perturbed_gain(sys, kf_paper_K(), kf_paper_P(), Kp, 12u, N);
   }
   SECTION("two-output system, K' = 1.2 K") {
-    const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+    const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
     kf_check_perturbed_gain(sys, kf_two_K(), kf_two_P(), 1.2 * kf_two_K(), 13u, N);
   }
   SECTION("two-output system, K' = K + uniform[-0.1, 0.1] perturbation") {
-    const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+    const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
     const Mat Kp = kf_two_K() + kf_random_perturbation(3, 2, 0.1, 6u);
     kf_check_perturbed_gain(sys, kf_two_K(), kf_two_P(), Kp, 14u, N);
   }
 }
 
 TEST_CASE("kalman_filter: update follows x^_{k+1} = A x^_k + K (y_k - C x^_k)", "[kalman_filter]") {
-  const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+  const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
   Filter f(sys);
   onlinekf::Simulator<double> sim(sys, 3u);
-  const Mat A = kf_two_A(), C = kf_two_C(), K = kf_two_K();
+  const Mat A = onlinekf_test::two_output_A(), C = onlinekf_test::two_output_C(), K = kf_two_K();
   Vec x = Vec::Zero(3);
   for (int k = 0; k < 200; ++k) {
     const Vec y = sim.step();
@@ -456,12 +426,12 @@ TEST_CASE("kalman_filter: update follows x^_{k+1} = A x^_k + K (y_k - C x^_k)", 
 }
 
 TEST_CASE("kalman_filter: update(y, u) follows x^_{k+1} = A x^ + B u + K e", "[kalman_filter]") {
-  const System sys(kf_two_A(), kf_two_B(), kf_two_C(), kf_two_Q(), kf_two_R());
+  const System sys(onlinekf_test::two_output_A(), kf_two_B(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
   Filter f(sys);
   Filter f0(sys);  // update(y) must equal update(y, 0)
   Filter fz(sys);
   onlinekf::Simulator<double> sim(sys, 4u);
-  const Mat A = kf_two_A(), B = kf_two_B(), C = kf_two_C(), K = kf_two_K();
+  const Mat A = onlinekf_test::two_output_A(), B = kf_two_B(), C = onlinekf_test::two_output_C(), K = kf_two_K();
   Vec x = Vec::Zero(3);
   for (int k = 0; k < 300; ++k) {
     Vec u(2);
@@ -483,7 +453,7 @@ TEST_CASE("kalman_filter: update(y, u) follows x^_{k+1} = A x^ + B u + K e", "[k
 }
 
 TEST_CASE("kalman_filter: invalid y or u throws std::invalid_argument and changes nothing", "[kalman_filter]") {
-  const System sys(kf_two_A(), kf_two_B(), kf_two_C(), kf_two_Q(), kf_two_R());
+  const System sys(onlinekf_test::two_output_A(), kf_two_B(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
   Filter f(sys);
   onlinekf::Simulator<double> sim(sys, 9u);
   for (int k = 0; k < 10; ++k) f.update(sim.step());
@@ -533,12 +503,12 @@ TEST_CASE("kalman_filter: invalid y or u throws std::invalid_argument and change
   // A valid update still works afterwards.
   f.update(good_y, good_u);
   CHECK(f.n_observed() == k_before + 1);
-  const Vec expect = kf_two_A() * x_before + kf_two_B() * good_u + kf_two_K() * (good_y - kf_two_C() * x_before);
+  const Vec expect = onlinekf_test::two_output_A() * x_before + kf_two_B() * good_u + kf_two_K() * (good_y - onlinekf_test::two_output_C() * x_before);
   CHECK(kf_close(f.state(), expect, 1e-10));
 }
 
 TEST_CASE("kalman_filter: predict(out) equals predict()", "[kalman_filter]") {
-  const System sys(kf_two_A(), kf_two_C(), kf_two_Q(), kf_two_R());
+  const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
   Filter f(sys);
   onlinekf::Simulator<double> sim(sys, 21u);
   Vec out(2);
@@ -551,15 +521,15 @@ TEST_CASE("kalman_filter: predict(out) equals predict()", "[kalman_filter]") {
     CHECK(Vec(buf.col(1)) == f.predict());
     CHECK(buf.col(0).isZero(0.0));
     CHECK(buf.col(2).isZero(0.0));
-    CHECK(kf_close(out, Vec(kf_two_C() * f.state()), 1e-14));
+    CHECK(kf_close(out, Vec(onlinekf_test::two_output_C() * f.state()), 1e-14));
   }
 }
 
 TEST_CASE("kalman_filter: float instantiation matches the scipy solution", "[kalman_filter]") {
   using Mf = Eigen::MatrixXf;
   using Vf = Eigen::VectorXf;
-  const onlinekf::LinearSystem<float> sys(Mf(kf_two_A().cast<float>()), Mf(kf_two_C().cast<float>()),
-                                          Mf(kf_two_Q().cast<float>()), Mf(kf_two_R().cast<float>()));
+  const onlinekf::LinearSystem<float> sys(Mf(onlinekf_test::two_output_A().cast<float>()), Mf(onlinekf_test::two_output_C().cast<float>()),
+                                          Mf(onlinekf_test::two_output_Q().cast<float>()), Mf(onlinekf_test::two_output_R().cast<float>()));
   onlinekf::SteadyStateKalmanFilter<float> f(sys);
   // float eps = 1.2e-7; the DARE here is well conditioned (rho(A-KC) = 0.37),
   // so 1e-5 (~100 eps) bounds the rounding of the float solve.
@@ -569,8 +539,8 @@ TEST_CASE("kalman_filter: float instantiation matches the scipy solution", "[kal
   CHECK(static_cast<double>(f.closed_loop_spectral_radius()) == Approx(kf_two_rho).epsilon(1e-5));
   // Paper system (marginally stable) in float: P has entries up to 14 and the
   // DARE is less well conditioned; 1e-4 is ~1000 float eps.
-  const onlinekf::LinearSystem<float> sysp(Mf(kf_paper_A().cast<float>()), Mf(kf_paper_C().cast<float>()),
-                                           Mf(kf_paper_Q().cast<float>()), Mf(kf_paper_R().cast<float>()));
+  const onlinekf::LinearSystem<float> sysp(Mf(onlinekf_test::paper_A().cast<float>()), Mf(onlinekf_test::paper_C().cast<float>()),
+                                           Mf(onlinekf_test::paper_Q().cast<float>()), Mf(onlinekf_test::paper_R().cast<float>()));
   onlinekf::SteadyStateKalmanFilter<float> fp(sysp);
   CHECK(kf_close(fp.error_covariance(), kf_paper_P(), 1e-4));
   CHECK(kf_close(fp.gain(), kf_paper_K(), 1e-4));
@@ -580,9 +550,9 @@ TEST_CASE("kalman_filter: float instantiation matches the scipy solution", "[kal
   const Mat Kd = f.gain().cast<double>();
   for (int k = 0; k < 20; ++k) {
     y << static_cast<float>(std::sin(0.3 * k)), static_cast<float>(std::cos(0.2 * k));
-    CHECK(kf_close(f.predict().cast<double>(), Vec(kf_two_C() * x), 1e-5));
+    CHECK(kf_close(f.predict().cast<double>(), Vec(onlinekf_test::two_output_C() * x), 1e-5));
     f.update(y);
-    x = kf_two_A() * x + Kd * (y.cast<double>() - kf_two_C() * x);
+    x = onlinekf_test::two_output_A() * x + Kd * (y.cast<double>() - onlinekf_test::two_output_C() * x);
     CHECK(kf_close(f.state().cast<double>(), x, 1e-5));
   }
 }
@@ -590,10 +560,10 @@ TEST_CASE("kalman_filter: float instantiation matches the scipy solution", "[kal
 TEST_CASE("kalman_filter: fixed-size instantiations match the dynamic filter", "[kalman_filter]") {
   using M3 = Eigen::Matrix3d;
   SECTION("SteadyStateKalmanFilter<double, 3, 1> (U defaulted)") {
-    const M3 A = kf_paper_A();
-    const Eigen::Matrix<double, 1, 3> C = kf_paper_C();
-    const Eigen::Matrix<double, 1, 1> R = kf_paper_R();
-    const M3 Q = kf_paper_Q();
+    const M3 A = onlinekf_test::paper_A();
+    const Eigen::Matrix<double, 1, 3> C = onlinekf_test::paper_C();
+    const Eigen::Matrix<double, 1, 1> R = onlinekf_test::paper_R();
+    const M3 Q = onlinekf_test::paper_Q();
     const onlinekf::LinearSystem<double, 3, 1> sys(A, C, Q, R);
     onlinekf::SteadyStateKalmanFilter<double, 3, 1> f(sys);
     CHECK(kf_close(f.error_covariance(), kf_paper_P(), 1e-10));
@@ -613,9 +583,9 @@ TEST_CASE("kalman_filter: fixed-size instantiations match the dynamic filter", "
     }
   }
   SECTION("SteadyStateKalmanFilter<double, 3, 1, 0> (no inputs)") {
-    const M3 A = kf_paper_A(), Q = kf_paper_Q();
-    const Eigen::Matrix<double, 1, 3> C = kf_paper_C();
-    const Eigen::Matrix<double, 1, 1> R = kf_paper_R();
+    const M3 A = onlinekf_test::paper_A(), Q = onlinekf_test::paper_Q();
+    const Eigen::Matrix<double, 1, 3> C = onlinekf_test::paper_C();
+    const Eigen::Matrix<double, 1, 1> R = onlinekf_test::paper_R();
     const onlinekf::LinearSystem<double, 3, 1, 0> sys(A, C, Q, R);
     onlinekf::SteadyStateKalmanFilter<double, 3, 1, 0> f(sys);
     CHECK(sys.q() == 0);
@@ -623,10 +593,10 @@ TEST_CASE("kalman_filter: fixed-size instantiations match the dynamic filter", "
     CHECK(kf_close(f.gain(), kf_paper_K(), 1e-10));
   }
   SECTION("SteadyStateKalmanFilter<double, 3, 2, 2> (with inputs)") {
-    const M3 A = kf_two_A(), Q = kf_two_Q();
+    const M3 A = onlinekf_test::two_output_A(), Q = onlinekf_test::two_output_Q();
     const Eigen::Matrix<double, 3, 2> B = kf_two_B();
-    const Eigen::Matrix<double, 2, 3> C = kf_two_C();
-    const Eigen::Matrix2d R = kf_two_R();
+    const Eigen::Matrix<double, 2, 3> C = onlinekf_test::two_output_C();
+    const Eigen::Matrix2d R = onlinekf_test::two_output_R();
     const onlinekf::LinearSystem<double, 3, 2, 2> sys(A, B, C, Q, R);
     onlinekf::SteadyStateKalmanFilter<double, 3, 2, 2> f(sys);
     CHECK(kf_close(f.error_covariance(), kf_two_P(), 1e-10));
@@ -636,7 +606,7 @@ TEST_CASE("kalman_filter: fixed-size instantiations match the dynamic filter", "
       const Eigen::Vector2d y(std::sin(0.5 * k), std::cos(0.3 * k));
       const Eigen::Vector2d u(1.0, -0.5 * k / 50.0);
       f.update(y, u);
-      x = kf_two_A() * x + kf_two_B() * u + kf_two_K() * (y - kf_two_C() * x);
+      x = onlinekf_test::two_output_A() * x + kf_two_B() * u + kf_two_K() * (y - onlinekf_test::two_output_C() * x);
       CHECK(kf_close(f.state(), x, 1e-10));
     }
     CHECK_THROWS_AS(f.update(Eigen::Vector2d(std::numeric_limits<double>::quiet_NaN(), 0.0), Eigen::Vector2d(0, 0)),

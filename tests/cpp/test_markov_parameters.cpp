@@ -8,6 +8,8 @@
 
 #include <catch2/catch.hpp>
 
+#include "support.hpp"
+
 #include <Eigen/Dense>
 
 #include <algorithm>
@@ -27,16 +29,6 @@ using Filter = onlinekf::SteadyStateKalmanFilter<double>;
 using System = onlinekf::LinearSystem<double>;
 
 // Paper system: A = [[1,1,0],[0,1,1],[0,0,0.9]], C = [1,0,0], Q = I, R = 1.
-Mat mp_paper_A() {
-  Mat A(3, 3);
-  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
-  return A;
-}
-Mat mp_paper_C() {
-  Mat C(1, 3);
-  C << 1, 0, 0;
-  return C;
-}
 // python3 -c "import numpy as np, scipy.linalg as sl; np.set_printoptions(precision=17); A=np.array([[1,1,0],[0,1,1],[0,0,0.9]]); C=np.array([[1.,0,0]]); Q=np.eye(3); R=np.eye(1); P=sl.solve_discrete_are(A.T,C.T,Q,R); K=A@P@C.T@np.linalg.inv(C@P@C.T+R); print(repr(K))"
 Mat mp_paper_K() {
   Mat K(3, 1);
@@ -52,26 +44,6 @@ Mat mp_paper_G3() {
 }
 
 // Two-output stable system (n = 3, m = 2).
-Mat mp_two_A() {
-  Mat A(3, 3);
-  A << 0.8, 0.2, 0, -0.1, 0.7, 0.3, 0, 0.1, 0.5;
-  return A;
-}
-Mat mp_two_C() {
-  Mat C(2, 3);
-  C << 1, 0, 0, 0, 1, 1;
-  return C;
-}
-Mat mp_two_Q() {
-  Mat Q(3, 3);
-  Q << 1, 0.2, 0, 0.2, 0.5, 0.1, 0, 0.1, 0.3;
-  return Q;
-}
-Mat mp_two_R() {
-  Mat R(2, 2);
-  R << 1, 0.3, 0.3, 0.5;
-  return R;
-}
 // python3 -c "import numpy as np, scipy.linalg as sl; np.set_printoptions(precision=17); A=np.array([[0.8,0.2,0],[-0.1,0.7,0.3],[0,0.1,0.5]]); C=np.array([[1.,0,0],[0,1,1]]); Q=np.array([[1,0.2,0],[0.2,0.5,0.1],[0,0.1,0.3]]); R=np.array([[1,0.3],[0.3,0.5]]); P=sl.solve_discrete_are(A.T,C.T,Q,R); Rb=C@P@C.T+R; K=A@P@C.T@np.linalg.inv(Rb); print(repr(K), repr(Rb), repr(max(abs(np.linalg.eigvals(A-K@C)))))"
 Mat mp_two_K() {
   Mat K(3, 2);
@@ -200,48 +172,48 @@ void mp_check_eq9(const System& sys, const Mat& K_lit, std::uint64_t seed, long 
 // ===========================================================================
 
 TEST_CASE("markov_parameters: G_3 matches scipy for both systems", "[markov_parameters]") {
-  const Filter fp(System(mp_paper_A(), mp_paper_C(), Mat::Identity(3, 3), Mat::Identity(1, 1)));
+  const Filter fp(System(onlinekf_test::paper_A(), onlinekf_test::paper_C(), Mat::Identity(3, 3), Mat::Identity(1, 1)));
   CHECK(mp_close(onlinekf::markov_parameters(fp, 3), mp_paper_G3(), 1e-10));
-  const Filter f2(System(mp_two_A(), mp_two_C(), mp_two_Q(), mp_two_R()));
+  const Filter f2(System(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R()));
   CHECK(mp_close(onlinekf::markov_parameters(f2, 3), mp_two_G3(), 1e-10));
 }
 
 TEST_CASE("markov_parameters: layout matches C (A-KC)^j K built by hand, p = 1..12", "[markov_parameters]") {
-  const Filter fp(System(mp_paper_A(), mp_paper_C(), Mat::Identity(3, 3), Mat::Identity(1, 1)));
-  const Filter f2(System(mp_two_A(), mp_two_C(), mp_two_Q(), mp_two_R()));
+  const Filter fp(System(onlinekf_test::paper_A(), onlinekf_test::paper_C(), Mat::Identity(3, 3), Mat::Identity(1, 1)));
+  const Filter f2(System(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R()));
   for (int p = 1; p <= 12; ++p) {
     INFO("p = " << p);
     const Mat Gp = onlinekf::markov_parameters(fp, static_cast<std::size_t>(p));
     CHECK(Gp.rows() == 1);
     CHECK(Gp.cols() == p);
-    CHECK(mp_close(Gp, mp_hand_G(mp_paper_A(), mp_paper_C(), mp_paper_K(), p), 1e-10));
+    CHECK(mp_close(Gp, mp_hand_G(onlinekf_test::paper_A(), onlinekf_test::paper_C(), mp_paper_K(), p), 1e-10));
     const Mat G2 = onlinekf::markov_parameters(f2, static_cast<std::size_t>(p));
     CHECK(G2.rows() == 2);
     CHECK(G2.cols() == 2 * p);
-    CHECK(mp_close(G2, mp_hand_G(mp_two_A(), mp_two_C(), mp_two_K(), p), 1e-10));
+    CHECK(mp_close(G2, mp_hand_G(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), mp_two_K(), p), 1e-10));
     // The newest lag (C K) is the last block; G_{p+1} = [C F^p K, G_p].
-    CHECK(mp_close(G2.rightCols(2), Mat(mp_two_C() * mp_two_K()), 1e-10));
+    CHECK(mp_close(G2.rightCols(2), Mat(onlinekf_test::two_output_C() * mp_two_K()), 1e-10));
     const Mat G2n = onlinekf::markov_parameters(f2, static_cast<std::size_t>(p + 1));
     CHECK(mp_close(G2n.rightCols(2 * p), G2, 1e-13));
   }
 }
 
 TEST_CASE("markov_parameters: p = 1 gives C K, p = 0 throws", "[markov_parameters]") {
-  const Filter f2(System(mp_two_A(), mp_two_C(), mp_two_Q(), mp_two_R()));
+  const Filter f2(System(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R()));
   const Mat G1 = onlinekf::markov_parameters(f2, 1);
   CHECK(G1.rows() == 2);
   CHECK(G1.cols() == 2);
-  CHECK(mp_close(G1, Mat(mp_two_C() * mp_two_K()), 1e-10));
+  CHECK(mp_close(G1, Mat(onlinekf_test::two_output_C() * mp_two_K()), 1e-10));
   CHECK(mp_close(G1, Mat(f2.system().C() * f2.gain()), 1e-15));
   CHECK_THROWS_AS(onlinekf::markov_parameters(f2, 0), std::invalid_argument);
-  const Filter fp(System(mp_paper_A(), mp_paper_C(), Mat::Identity(3, 3), Mat::Identity(1, 1)));
+  const Filter fp(System(onlinekf_test::paper_A(), onlinekf_test::paper_C(), Mat::Identity(3, 3), Mat::Identity(1, 1)));
   CHECK(onlinekf::markov_parameters(fp, 1)(0, 0) == Approx(1.7914885108489929).epsilon(1e-10));
   CHECK_THROWS_AS(onlinekf::markov_parameters(fp, 0), std::invalid_argument);
 }
 
 TEST_CASE("markov_parameters: fixed-size filter gives the same G_p", "[markov_parameters]") {
-  const Eigen::Matrix3d A = mp_paper_A(), Q = Eigen::Matrix3d::Identity();
-  const Eigen::Matrix<double, 1, 3> C = mp_paper_C();
+  const Eigen::Matrix3d A = onlinekf_test::paper_A(), Q = Eigen::Matrix3d::Identity();
+  const Eigen::Matrix<double, 1, 3> C = onlinekf_test::paper_C();
   const Eigen::Matrix<double, 1, 1> R = Eigen::Matrix<double, 1, 1>::Identity();
   const onlinekf::LinearSystem<double, 3, 1> sys(A, C, Q, R);
   const onlinekf::SteadyStateKalmanFilter<double, 3, 1> f(sys);
@@ -253,11 +225,11 @@ TEST_CASE("markov_parameters: fixed-size filter gives the same G_p", "[markov_pa
 TEST_CASE("markov_parameters: eq. (9) y_k = G_p Z_{k,p} + C(A-KC)^p x^_{k-p} + e_k in simulation",
           "[markov_parameters]") {
   SECTION("paper system (marginally stable), 5000 steps") {
-    const System sys(mp_paper_A(), mp_paper_C(), Mat::Identity(3, 3), Mat::Identity(1, 1));
+    const System sys(onlinekf_test::paper_A(), onlinekf_test::paper_C(), Mat::Identity(3, 3), Mat::Identity(1, 1));
     mp_check_eq9(sys, mp_paper_K(), 31u, 5000, {1, 2, 5, 10, 20});
   }
   SECTION("two-output system, 5000 steps") {
-    const System sys(mp_two_A(), mp_two_C(), mp_two_Q(), mp_two_R());
+    const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
     mp_check_eq9(sys, mp_two_K(), 32u, 5000, {1, 2, 5, 10, 20});
   }
 }
@@ -276,11 +248,11 @@ TEST_CASE("markov_parameters: eq. (9) y_k = G_p Z_{k,p} + C(A-KC)^p x^_{k-p} + e
 //   ||C F^p x|| <= ||C V|| ||V^{-1}|| rho^p ||x||,
 // which bounds the sample RMS bias by kappa rho^p RMS(x^) (Cauchy-Schwarz).
 TEST_CASE("markov_parameters: eq. (9) bias shrinks like rho(A-KC)^p", "[markov_parameters][stat]") {
-  const System sys(mp_two_A(), mp_two_C(), mp_two_Q(), mp_two_R());
+  const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
   const Filter f(sys);
   const long N = 200000, burn = 200;
   const MpRun r = mp_run(sys, 33u, N + burn);
-  const Mat A = mp_two_A(), C = mp_two_C(), K = mp_two_K();
+  const Mat A = onlinekf_test::two_output_A(), C = onlinekf_test::two_output_C(), K = mp_two_K();
   const Mat F = A - K * C;
   Eigen::EigenSolver<Mat> es(F);
   const double rho = es.eigenvalues().cwiseAbs().maxCoeff();

@@ -1,0 +1,412 @@
+// Allocation-free hot paths: OnlinePredictor::predict(out) + update(y)
+// inside an epoch (Sherman-Morrison, square-root and Auto, m = 1 and
+// m = 2), SteadyStateKalmanFilter::predict(out) / update(y),
+// Simulator::step_into(y) and RegretTracker::add.
+//
+// Built into its own executable with EIGEN_RUNTIME_NO_MALLOC.  Two
+// detectors, both read only outside the hot loops (Catch itself allocates):
+//   * Eigen heap allocations: with EIGEN_RUNTIME_NO_MALLOC, Eigen checks
+//     every aligned_malloc with eigen_assert(is_malloc_allowed() && "heap
+//     allocation is forbidden ...").  eigen_assert is compiled out by NDEBUG
+//     (the Release build of tests/run_all.sh), so this file supplies its own
+//     eigen_assert (Eigen's documented override point): a forbidden-malloc
+//     assertion is counted, any other failed Eigen assertion aborts.
+//   * everything else on the heap (std::vector growth, std::string, ...):
+//     the global operator new / delete are replaced by counting versions.
+// A control test checks that both detectors do fire in this build.
+
+#ifndef EIGEN_RUNTIME_NO_MALLOC
+#error "test_online_predictor_nomalloc.cpp must be compiled with -DEIGEN_RUNTIME_NO_MALLOC"
+#endif
+
+#include <cstddef>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <new>
+
+namespace onlinekf_nomalloc_test {
+// Number of heap allocations Eigen attempted while forbidden.
+inline std::size_t eigen_forbidden_allocations = 0;
+// Number of calls of any global operator new.
+inline std::size_t operator_new_calls = 0;
+
+inline void eigen_assert_failed(const char* expr, const char* file, int line) {
+  if (std::strstr(expr, "heap allocation is forbidden") != nullptr) {
+    ++eigen_forbidden_allocations;  // counted, reported by the test; the allocation proceeds
+    return;
+  }
+  std::fprintf(stderr, "Eigen assertion failed: %s (%s:%d)\n", expr, file, line);
+  std::abort();
+}
+}  // namespace onlinekf_nomalloc_test
+
+#define eigen_assert(x)                                                               \
+  do {                                                                                \
+    if (!static_cast<bool>(x)) ::onlinekf_nomalloc_test::eigen_assert_failed(#x, __FILE__, __LINE__); \
+  } while (false)
+
+// --- counting replacements of the global allocation functions -------------
+namespace onlinekf_nomalloc_test {
+inline void* counted_malloc(std::size_t n) {
+  ++operator_new_calls;
+  return std::malloc(n == 0 ? 1 : n);
+}
+inline void* counted_aligned_malloc(std::size_t n, std::align_val_t al) {
+  ++operator_new_calls;
+  const std::size_t a = static_cast<std::size_t>(al);
+  const std::size_t size = ((n == 0 ? 1 : n) + a - 1) / a * a;  // aligned_alloc wants a multiple of a
+  return std::aligned_alloc(a, size);
+}
+}  // namespace onlinekf_nomalloc_test
+
+void* operator new(std::size_t n) {
+  if (void* p = onlinekf_nomalloc_test::counted_malloc(n)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) {
+  if (void* p = onlinekf_nomalloc_test::counted_malloc(n)) return p;
+  throw std::bad_alloc();
+}
+void* operator new(std::size_t n, const std::nothrow_t&) noexcept { return onlinekf_nomalloc_test::counted_malloc(n); }
+void* operator new[](std::size_t n, const std::nothrow_t&) noexcept {
+  return onlinekf_nomalloc_test::counted_malloc(n);
+}
+void* operator new(std::size_t n, std::align_val_t al) {
+  if (void* p = onlinekf_nomalloc_test::counted_aligned_malloc(n, al)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n, std::align_val_t al) {
+  if (void* p = onlinekf_nomalloc_test::counted_aligned_malloc(n, al)) return p;
+  throw std::bad_alloc();
+}
+void* operator new(std::size_t n, std::align_val_t al, const std::nothrow_t&) noexcept {
+  return onlinekf_nomalloc_test::counted_aligned_malloc(n, al);
+}
+void* operator new[](std::size_t n, std::align_val_t al, const std::nothrow_t&) noexcept {
+  return onlinekf_nomalloc_test::counted_aligned_malloc(n, al);
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete[](void* p, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
+
+#include <catch2/catch.hpp>
+
+#include <onlinekf/onlinekf.hpp>
+
+#include <Eigen/Dense>
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <vector>
+
+namespace {
+
+using onlinekf::OnlinePredictor;
+using onlinekf::UpdateMethod;
+using System = onlinekf::LinearSystem<double>;
+
+struct Allocations {
+  std::size_t eigen = 0;         // forbidden Eigen heap allocations
+  std::size_t operator_new = 0;  // global operator new calls
+};
+
+// Runs f with Eigen's malloc disallowed and returns what was allocated.
+// f must not use Catch macros (they allocate).
+template <typename F>
+Allocations count_allocations(F&& f) {
+  const std::size_t e0 = onlinekf_nomalloc_test::eigen_forbidden_allocations;
+  const std::size_t n0 = onlinekf_nomalloc_test::operator_new_calls;
+  Eigen::internal::set_is_malloc_allowed(false);
+  f();
+  Eigen::internal::set_is_malloc_allowed(true);
+  Allocations a;
+  a.eigen = onlinekf_nomalloc_test::eigen_forbidden_allocations - e0;
+  a.operator_new = onlinekf_nomalloc_test::operator_new_calls - n0;
+  return a;
+}
+
+System stable_siso() {
+  Eigen::Matrix2d A;
+  A << 0.5, 0.2, 0.0, -0.3;
+  Eigen::RowVector2d C(1.0, 0.0);
+  // Dynamic 1 x 1 R: assigning a fixed 1 x 1 matrix to LinearSystem<double>'s
+  // dynamic R trips a GCC 12 -O3 -Warray-bounds false positive inside Eigen.
+  const Eigen::MatrixXd R = Eigen::MatrixXd::Identity(1, 1);
+  return System(A, C, Eigen::Matrix2d::Identity(), R);
+}
+
+System stable_mimo() {
+  Eigen::Matrix2d A;
+  A << 0.5, 0.2, 0.0, -0.3;
+  Eigen::Matrix2d C;
+  C << 1.0, 0.0, 0.5, 1.0;
+  Eigen::Matrix2d R;
+  R << 1.0, 0.0, 0.0, 0.5;
+  return System(A, C, Eigen::Matrix2d::Identity(), R);
+}
+
+System paper_system() {
+  Eigen::Matrix3d A;
+  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
+  Eigen::RowVector3d C(1, 0, 0);
+  // Dynamic 1 x 1 R: assigning a fixed 1 x 1 matrix to LinearSystem<double>'s
+  // dynamic R trips a GCC 12 -O3 -Warray-bounds false positive inside Eigen.
+  const Eigen::MatrixXd R = Eigen::MatrixXd::Identity(1, 1);
+  return System(A, C, Eigen::Matrix3d::Identity(), R);
+}
+
+Eigen::MatrixXd simulate_outputs(const System& sys, std::uint64_t seed, std::size_t N) {
+  onlinekf::Simulator<double> sim(sys, seed);
+  Eigen::MatrixXd Y(sys.m(), static_cast<Eigen::Index>(N));
+  for (std::size_t k = 0; k < N; ++k) Y.col(static_cast<Eigen::Index>(k)) = sim.step();
+  return Y;
+}
+
+bool bit_identical(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+}
+
+struct Window {
+  std::size_t begin, end, epoch;  // hot loop over k = begin ... end - 1, all in `epoch`
+};
+
+// T_init = 20, beta = 2: epoch 1 is k = 20 ... 39 (the update of y_39
+// re-fits), epoch 4 is k = 160 ... 319 (T_4 = 160, p_4 = ceil(2 ln 160) = 11).
+// Each hot loop covers a whole epoch: from the first prediction after a
+// re-fit to the last update before the next one (the update that re-fits is
+// the only one allowed to allocate).  Starting right at T_i matters: a
+// std::vector that grew geometrically from its T_init reservation would
+// reallocate at the first in-epoch update.
+const Window kWindows[] = {{20, 39, 1}, {160, 319, 4}};
+
+// Runs predict(out) + update(y) over the windows with malloc disallowed and
+// checks: no allocation, still in the same epoch, and the predictions equal
+// those of a twin predictor driven through the allocating predict().
+void check_predictor_hot_loop(const System& sys, UpdateMethod method, std::uint64_t seed,
+                              UpdateMethod expected_active_in_last_window) {
+  const Eigen::Index m = sys.m();
+  const std::size_t N = 320;
+  const Eigen::MatrixXd Y = simulate_outputs(sys, seed, N);
+  onlinekf::OnlinePredictorOptions o;
+  o.t_init = 20;
+  o.beta = 2.0;
+  o.method = method;
+  OnlinePredictor<double> pred(m, o);
+  Eigen::VectorXd out(m), y(m);
+  Eigen::MatrixXd got = Eigen::MatrixXd::Zero(m, static_cast<Eigen::Index>(N));
+  std::size_t k = 0;
+  for (const Window& w : kWindows) {
+    INFO("method " << onlinekf::to_string(method) << ", m = " << m << ", window starting at k = " << w.begin);
+    for (; k < w.begin; ++k) pred.update(Y.col(static_cast<Eigen::Index>(k)));
+    REQUIRE(pred.epoch() == w.epoch);
+    bool all_ready = true;
+    const Allocations a = count_allocations([&] {
+      for (; k < w.end; ++k) {
+        all_ready = pred.predict(out) && all_ready;
+        got.col(static_cast<Eigen::Index>(k)) = out;
+        y = Y.col(static_cast<Eigen::Index>(k));
+        pred.update(y);
+      }
+    });
+    CHECK(a.eigen == 0);
+    CHECK(a.operator_new == 0);
+    REQUIRE(all_ready);
+    REQUIRE(pred.n_observed() == w.end);
+    REQUIRE(pred.epoch() == w.epoch);  // the loop did not cross a re-fit
+    REQUIRE(pred.recoveries() == 0);
+  }
+  REQUIRE(pred.active_method() == expected_active_in_last_window);
+
+  // The twin, with the allocating API, gives the same predictions bit for bit.
+  OnlinePredictor<double> twin(m, o);
+  for (std::size_t j = 0; j < N - 1; ++j) {
+    for (const Window& w : kWindows) {
+      if (j >= w.begin && j < w.end) {
+        INFO("k = " << j);
+        REQUIRE(bit_identical(Eigen::MatrixXd(*twin.predict()), Eigen::MatrixXd(got.col(static_cast<Eigen::Index>(j)))));
+      }
+    }
+    twin.update(Y.col(static_cast<Eigen::Index>(j)));
+  }
+}
+
+}  // namespace
+
+TEST_CASE("nomalloc: the allocation detectors fire in this build", "[nomalloc]") {
+  // Control: without it a broken detector would make every other test pass.
+  const Allocations eigen_alloc = count_allocations([] {
+    Eigen::VectorXd v(64);  // a dynamic Eigen vector: one aligned_malloc
+    v.setZero();
+  });
+  REQUIRE(eigen_alloc.eigen == 1);
+  REQUIRE(eigen_alloc.operator_new == 0);  // Eigen uses malloc, not operator new
+
+  std::vector<int> w;
+  const Allocations vector_growth = count_allocations([&] { w.push_back(1); });
+  REQUIRE(vector_growth.operator_new == 1);
+  REQUIRE(vector_growth.eigen == 0);
+
+  const Allocations nothing = count_allocations([] {});
+  REQUIRE(nothing.eigen == 0);
+  REQUIRE(nothing.operator_new == 0);
+  REQUIRE(Eigen::internal::is_malloc_allowed());
+}
+
+TEST_CASE("nomalloc: OnlinePredictor predict(out) + update(y) allocate nothing inside an epoch", "[nomalloc]") {
+  SECTION("ShermanMorrison, m = 1") {
+    check_predictor_hot_loop(stable_siso(), UpdateMethod::ShermanMorrison, 101, UpdateMethod::ShermanMorrison);
+  }
+  SECTION("SquareRoot, m = 1") {
+    check_predictor_hot_loop(stable_siso(), UpdateMethod::SquareRoot, 102, UpdateMethod::SquareRoot);
+  }
+  SECTION("Auto on a stable system (Sherman-Morrison form), m = 1") {
+    check_predictor_hot_loop(stable_siso(), UpdateMethod::Auto, 103, UpdateMethod::ShermanMorrison);
+  }
+  SECTION("Auto on the paper system (square-root form by epoch 4), m = 1") {
+    // cond(V_bar) passes 1 / sqrt(eps) = 6.7e7 by T_4 = 160 on this system
+    // (|y_k| grows like k^{3/2}), so Auto is on the square-root form there.
+    check_predictor_hot_loop(paper_system(), UpdateMethod::Auto, 104, UpdateMethod::SquareRoot);
+  }
+  SECTION("ShermanMorrison, m = 2") {
+    check_predictor_hot_loop(stable_mimo(), UpdateMethod::ShermanMorrison, 105, UpdateMethod::ShermanMorrison);
+  }
+  SECTION("SquareRoot, m = 2") {
+    check_predictor_hot_loop(stable_mimo(), UpdateMethod::SquareRoot, 106, UpdateMethod::SquareRoot);
+  }
+  SECTION("Auto, m = 2") {
+    check_predictor_hot_loop(stable_mimo(), UpdateMethod::Auto, 107, UpdateMethod::ShermanMorrison);
+  }
+}
+
+TEST_CASE("nomalloc: Simulator::step_into and SteadyStateKalmanFilter predict(out) / update(y)", "[nomalloc]") {
+  for (const System& sys : {stable_siso(), stable_mimo(), paper_system()}) {
+    const Eigen::Index m = sys.m();
+    INFO("m = " << m << ", n = " << sys.n());
+    onlinekf::Simulator<double> sim(sys, 201);
+    onlinekf::SteadyStateKalmanFilter<double> kf(sys);
+    onlinekf::RegretTracker<double> tracker(m);  // record = false: nothing stored
+    Eigen::VectorXd y(m), yhat(m);
+    const std::size_t N = 2000;
+    const Allocations a = count_allocations([&] {
+      for (std::size_t k = 0; k < N; ++k) {
+        sim.step_into(y);
+        kf.predict(yhat);
+        tracker.add(y, yhat, yhat);
+        kf.update(y);
+      }
+    });
+    CHECK(a.eigen == 0);
+    CHECK(a.operator_new == 0);
+    REQUIRE(sim.time() == N);
+    REQUIRE(kf.n_observed() == N);
+    REQUIRE(tracker.steps() == N);
+
+    // The same run through the allocating API ends in the same state.
+    onlinekf::Simulator<double> sim2(sys, 201);
+    onlinekf::SteadyStateKalmanFilter<double> kf2(sys);
+    for (std::size_t k = 0; k < N; ++k) kf2.update(sim2.step());
+    REQUIRE(bit_identical(kf.state(), kf2.state()));
+    REQUIRE(bit_identical(sim.state(), sim2.state()));
+  }
+}
+
+TEST_CASE("nomalloc: inputs -- Simulator::step_into(y, u) and SteadyStateKalmanFilter::update(y, u)",
+          "[nomalloc]") {
+  Eigen::Matrix2d A;
+  A << 0.5, 0.2, 0.0, -0.3;
+  Eigen::Vector2d B(1.0, 0.5);
+  Eigen::RowVector2d C(1.0, 0.0);
+  const Eigen::MatrixXd R = Eigen::MatrixXd::Identity(1, 1);
+  const System sys(A, B, C, Eigen::Matrix2d::Identity(), R);
+  onlinekf::Simulator<double> sim(sys, 301);
+  onlinekf::SteadyStateKalmanFilter<double> kf(sys);
+  Eigen::VectorXd y(1), yhat(1), u(1);
+  const Allocations a = count_allocations([&] {
+    for (std::size_t k = 0; k < 1000; ++k) {
+      u(0) = (k % 7 == 0) ? 1.0 : -0.25;
+      sim.step_into(y, u);
+      kf.predict(yhat);
+      kf.update(y, u);
+    }
+  });
+  CHECK(a.eigen == 0);
+  CHECK(a.operator_new == 0);
+  REQUIRE(kf.n_observed() == 1000);
+}
+
+TEST_CASE("nomalloc: fixed-size Simulator / SteadyStateKalmanFilter <double, 3, 1, 1>", "[nomalloc]") {
+  using Sys3 = onlinekf::LinearSystem<double, 3, 1, 1>;
+  Eigen::Matrix3d A;
+  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
+  Eigen::RowVector3d C(1, 0, 0);
+  Eigen::Matrix<double, 1, 1> R;
+  R << 1.0;
+  const Sys3 sys(A, C, Eigen::Matrix3d::Identity(), R);
+  onlinekf::Simulator<double, 3, 1, 1> sim(sys, 401);
+  onlinekf::SteadyStateKalmanFilter<double, 3, 1, 1> kf(sys);
+  Eigen::Matrix<double, 1, 1> y, yhat, u;
+  const Allocations a = count_allocations([&] {
+    for (std::size_t k = 0; k < 1000; ++k) {
+      u(0) = 0.1;
+      sim.step_into(y, u);
+      kf.predict(yhat);
+      kf.update(y, u);
+    }
+  });
+  CHECK(a.eigen == 0);
+  CHECK(a.operator_new == 0);
+  REQUIRE(kf.n_observed() == 1000);
+}
+
+TEST_CASE("nomalloc: the whole online loop (simulate, filter, learn, score) inside epochs", "[nomalloc]") {
+  // One user-level step: y_k from the simulator, both predictions, the
+  // regret, both updates -- all with preallocated buffers.
+  const System sys = paper_system();
+  onlinekf::Simulator<double> sim(sys, 501);
+  onlinekf::SteadyStateKalmanFilter<double> kf(sys);
+  onlinekf::OnlinePredictorOptions o;
+  o.t_init = 20;
+  OnlinePredictor<double> pred(1, o);
+  onlinekf::RegretTrackerOptions ro;
+  ro.start = 20;
+  onlinekf::RegretTracker<double> tracker(1, ro);
+  Eigen::VectorXd y(1), yhat(1), ytilde(1);
+  for (const Window& w : kWindows) {
+    while (pred.n_observed() < w.begin) {
+      sim.step_into(y);
+      kf.predict(yhat);
+      if (!pred.predict(ytilde)) ytilde = yhat;
+      tracker.add(y, ytilde, yhat);
+      kf.update(y);
+      pred.update(y);
+    }
+    const Allocations a = count_allocations([&] {
+      for (std::size_t k = w.begin; k < w.end; ++k) {
+        sim.step_into(y);
+        kf.predict(yhat);
+        pred.predict(ytilde);
+        tracker.add(y, ytilde, yhat);
+        kf.update(y);
+        pred.update(y);
+      }
+    });
+    INFO("window starting at k = " << w.begin);
+    CHECK(a.eigen == 0);
+    CHECK(a.operator_new == 0);
+    REQUIRE(pred.epoch() == w.epoch);
+    REQUIRE(pred.n_observed() == w.end);
+  }
+  REQUIRE(std::isfinite(tracker.regret()));
+}

@@ -1,0 +1,909 @@
+// Tests of onlinekf::OnlinePredictor (Algorithm 1 of Tsiamis & Pappas 2023)
+// and of its rank-one update kernels (recursive_least_squares.hpp).
+//
+// Independent sources of expected values used here:
+//   * the schedule of Section III (T_i = 2^{i-1} T_init, p_i = max(1,
+//     ceil(beta ln T_i))) re-derived in this file with std::log / std::ceil,
+//     plus hand-computed literals (python one-liners given next to them);
+//   * a batch ridge solve (eq. 10) redone from scratch at every step, on the
+//     normal equations with Eigen's LDLT (expected_ridge below);
+//   * an exact least-squares solve in long double: a Householder QR written
+//     out in this file (exact_ridge below) of the stacked data
+//     [sqrt(lambda) I, 0; Z_t^T, y_t^T].
+#include <catch2/catch.hpp>
+
+#include <onlinekf/onlinekf.hpp>
+
+#include <Eigen/Dense>
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <functional>
+#include <limits>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace {
+
+using onlinekf::OnlinePredictor;
+using onlinekf::UpdateMethod;
+using Opts = onlinekf::OnlinePredictorOptions;
+using System = onlinekf::LinearSystem<double>;
+
+// ---------------------------------------------------------------------------
+// Independent schedule (Section III).
+// ---------------------------------------------------------------------------
+
+// p = max(1, ceil(beta ln T)), natural log, rounded up.
+std::size_t schedule_horizon(double beta, std::size_t T) {
+  const double p = std::ceil(beta * std::log(static_cast<double>(T)));
+  return p < 1.0 ? std::size_t(1) : static_cast<std::size_t>(p);
+}
+
+struct Stage {
+  std::size_t epoch;   // 0 during warm-up
+  std::size_t T;       // T_i (T_init during warm-up)
+};
+
+// Epoch i with T_i <= k < 2 T_i, T_i = 2^{i-1} T_init (k = number of
+// observations consumed).
+Stage schedule_stage(std::size_t t_init, std::size_t k) {
+  if (k < t_init) return {0, t_init};
+  std::size_t T = t_init, i = 1;
+  while (2 * T <= k) {
+    T *= 2;
+    ++i;
+  }
+  return {i, T};
+}
+
+// ---------------------------------------------------------------------------
+// Systems and data.
+// ---------------------------------------------------------------------------
+
+// A stable SISO system: rho(A) = 0.5.
+System stable_siso() {
+  Eigen::Matrix2d A;
+  A << 0.5, 0.2, 0.0, -0.3;
+  Eigen::RowVector2d C(1.0, 0.0);
+  // Dynamic 1 x 1 R: assigning a fixed 1 x 1 matrix to LinearSystem<double>'s
+  // dynamic R trips a GCC 12 -O3 -Warray-bounds false positive inside Eigen.
+  const Eigen::MatrixXd R = Eigen::MatrixXd::Identity(1, 1);
+  return System(A, C, Eigen::Matrix2d::Identity(), R);
+}
+
+// A stable system with m = 2 outputs.
+System stable_mimo() {
+  Eigen::Matrix2d A;
+  A << 0.5, 0.2, 0.0, -0.3;
+  Eigen::Matrix2d C;
+  C << 1.0, 0.0, 0.5, 1.0;
+  Eigen::Matrix2d R;
+  R << 1.0, 0.0, 0.0, 0.5;
+  return System(A, C, Eigen::Matrix2d::Identity(), R);
+}
+
+// The system of Section V: nonexplosive, a Jordan block at 1.
+System op_paper_system() {
+  Eigen::Matrix3d A;
+  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
+  Eigen::RowVector3d C(1, 0, 0);
+  // Dynamic 1 x 1 R: assigning a fixed 1 x 1 matrix to LinearSystem<double>'s
+  // dynamic R trips a GCC 12 -O3 -Warray-bounds false positive inside Eigen.
+  const Eigen::MatrixXd R = Eigen::MatrixXd::Identity(1, 1);
+  return System(A, C, Eigen::Matrix3d::Identity(), R);
+}
+
+// y_0 ... y_{N-1} as the columns of an m x N matrix.
+Eigen::MatrixXd simulate_outputs(const System& sys, std::uint64_t seed, std::size_t N) {
+  onlinekf::Simulator<double> sim(sys, seed);
+  Eigen::MatrixXd Y(sys.m(), static_cast<Eigen::Index>(N));
+  Eigen::VectorXd y(sys.m());
+  for (std::size_t k = 0; k < N; ++k) {
+    sim.step_into(y);
+    Y.col(static_cast<Eigen::Index>(k)) = y;
+  }
+  return Y;
+}
+
+// Z_t = [y_{t-p}; ...; y_{t-1}], oldest first (eq. 7).
+Eigen::VectorXd regressor(const Eigen::MatrixXd& Y, std::size_t t, std::size_t p) {
+  const Eigen::Index m = Y.rows();
+  Eigen::VectorXd z(m * static_cast<Eigen::Index>(p));
+  for (std::size_t j = 0; j < p; ++j)
+    z.segment(static_cast<Eigen::Index>(j) * m, m) = Y.col(static_cast<Eigen::Index>(t - p + j));
+  return z;
+}
+
+// ---------------------------------------------------------------------------
+// Reference 1: batch ridge (eq. 10) over t = p ... k-1, recomputed from
+// scratch:  G = (sum y_t Z_t^T)(lambda I + sum Z_t Z_t^T)^{-1}, solved with
+// LDLT on the normal equations (fine for a well-conditioned stable system).
+// ---------------------------------------------------------------------------
+Eigen::MatrixXd expected_ridge(const Eigen::MatrixXd& Y, std::size_t p, std::size_t k, double lambda) {
+  const Eigen::Index m = Y.rows();
+  const Eigen::Index d = m * static_cast<Eigen::Index>(p);
+  Eigen::MatrixXd V = lambda * Eigen::MatrixXd::Identity(d, d);
+  Eigen::MatrixXd B = Eigen::MatrixXd::Zero(m, d);
+  for (std::size_t t = p; t < k; ++t) {
+    const Eigen::VectorXd z = regressor(Y, t, p);
+    V += z * z.transpose();
+    B += Y.col(static_cast<Eigen::Index>(t)) * z.transpose();
+  }
+  // G V = B  <=>  V G^T = B^T (V symmetric).
+  const Eigen::MatrixXd Gt = V.ldlt().solve(B.transpose());
+  return Gt.transpose();
+}
+
+// ---------------------------------------------------------------------------
+// Reference 2: exact ridge least squares in extended precision.  Householder
+// QR of  M = [sqrt(lambda) I_d, 0; Z_p^T, y_p^T; ...; Z_{k-1}^T, y_{k-1}^T]
+// (d + k - p rows, d + m columns) on the first d columns; then the top rows
+// are [R | S] with R^T R = lambda I + sum Z Z^T, R^T S = sum Z y^T, and
+// G^T = R^{-1} S by back substitution.  Returns the prediction G Z_k.
+// ---------------------------------------------------------------------------
+template <typename Real>
+Eigen::VectorXd exact_ridge_prediction(const Eigen::MatrixXd& Y, std::size_t p, std::size_t k, double lambda) {
+  const std::size_t m = static_cast<std::size_t>(Y.rows());
+  const std::size_t d = m * p;
+  const std::size_t w = d + m;
+  const std::size_t rows = d + (k - p);
+  // Column-major storage, column c at M[c * rows].
+  std::vector<Real> M(rows * w, Real(0));
+  auto at = [&](std::size_t r, std::size_t c) -> Real& { return M[c * rows + r]; };
+  for (std::size_t j = 0; j < d; ++j) at(j, j) = std::sqrt(static_cast<Real>(lambda));
+  for (std::size_t t = p; t < k; ++t) {
+    const std::size_t r = d + (t - p);
+    for (std::size_t j = 0; j < p; ++j)
+      for (std::size_t i = 0; i < m; ++i)
+        at(r, j * m + i) = static_cast<Real>(Y(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(t - p + j)));
+    for (std::size_t i = 0; i < m; ++i)
+      at(r, d + i) = static_cast<Real>(Y(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(t)));
+  }
+  std::vector<Real> v(rows);
+  for (std::size_t j = 0; j < d; ++j) {
+    Real norm2 = 0;
+    for (std::size_t r = j; r < rows; ++r) norm2 += at(r, j) * at(r, j);
+    const Real norm = std::sqrt(norm2);
+    if (norm == Real(0)) continue;
+    const Real x0 = at(j, j);
+    const Real alpha = x0 >= Real(0) ? -norm : norm;  // avoids cancellation
+    for (std::size_t r = j; r < rows; ++r) v[r] = at(r, j);
+    v[j] = x0 - alpha;
+    const Real vnorm2 = norm2 - x0 * x0 + v[j] * v[j];
+    for (std::size_t c = j; c < w; ++c) {
+      Real s = 0;
+      for (std::size_t r = j; r < rows; ++r) s += v[r] * at(r, c);
+      const Real f = Real(2) * s / vnorm2;
+      for (std::size_t r = j; r < rows; ++r) at(r, c) -= f * v[r];
+    }
+  }
+  // Back substitution: R X = S, X = G^T (d x m).
+  std::vector<Real> X(d * m);
+  for (std::size_t i = 0; i < m; ++i) {
+    for (std::size_t jj = d; jj-- > 0;) {
+      Real s = at(jj, d + i);
+      for (std::size_t l = jj + 1; l < d; ++l) s -= at(jj, l) * X[l * m + i];
+      X[jj * m + i] = s / at(jj, jj);
+    }
+  }
+  // Prediction G Z_k.
+  Eigen::VectorXd out(static_cast<Eigen::Index>(m));
+  for (std::size_t i = 0; i < m; ++i) {
+    Real s = 0;
+    for (std::size_t j = 0; j < p; ++j)
+      for (std::size_t l = 0; l < m; ++l)
+        s += X[(j * m + l) * m + i] *
+             static_cast<Real>(Y(static_cast<Eigen::Index>(l), static_cast<Eigen::Index>(k - p + j)));
+    out(static_cast<Eigen::Index>(i)) = static_cast<double>(s);
+  }
+  return out;
+}
+
+Opts make_options(UpdateMethod method, std::size_t t_init = 20, double beta = 2.0) {
+  Opts o;
+  o.beta = beta;
+  o.lambda = 1.0;
+  o.t_init = t_init;
+  o.method = method;
+  return o;
+}
+
+// Message of the std::invalid_argument thrown by f, or a marker otherwise.
+std::string invalid_argument_message(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  } catch (...) {
+    return "<an exception other than std::invalid_argument>";
+  }
+  return "<no exception>";
+}
+
+bool bit_identical(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         (a.size() == 0 || std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0);
+}
+
+}  // namespace
+
+// ===========================================================================
+// Schedule
+// ===========================================================================
+
+TEST_CASE("online_predictor: epoch schedule T_i = 2^{i-1} T_init, p_i = max(1, ceil(beta ln T_i))",
+          "[online_predictor][schedule]") {
+  const std::size_t t_init = 20;
+  const double beta = 2.0;
+  const Eigen::MatrixXd Y = simulate_outputs(stable_siso(), 1, 700);
+  OnlinePredictor<double> pred(1, make_options(UpdateMethod::Auto, t_init, beta));
+  REQUIRE(pred.t_init() == t_init);
+  REQUIRE(pred.m() == 1);
+
+  for (std::size_t k = 0; k < 700; ++k) {
+    INFO("k = " << k);
+    const Stage s = schedule_stage(t_init, k);
+    REQUIRE(pred.n_observed() == k);
+    REQUIRE(pred.epoch() == s.epoch);
+    REQUIRE(pred.epoch_length() == s.T);
+    const std::size_t p = s.epoch == 0 ? 0 : schedule_horizon(beta, s.T);
+    REQUIRE(pred.past_horizon() == p);
+    REQUIRE(pred.dimension() == static_cast<Eigen::Index>(p));
+    REQUIRE(pred.ready() == (k >= t_init));
+    const auto y = pred.predict();
+    REQUIRE(y.has_value() == (k >= t_init));
+    if (y) REQUIRE(y->size() == 1);
+    if (s.epoch > 0) REQUIRE(pred.coefficients().cols() == static_cast<Eigen::Index>(p));
+    pred.update(Y.col(static_cast<Eigen::Index>(k)));
+  }
+}
+
+TEST_CASE("online_predictor: schedule hand literals for T_init = 20, beta = 2", "[online_predictor][schedule]") {
+  // python3 -c "import math; print([(T, math.ceil(2*math.log(T))) for T in (20,40,80,160,320,640)])"
+  // -> [(20, 6), (40, 8), (80, 9), (160, 11), (320, 12), (640, 13)]
+  const Eigen::MatrixXd Y = simulate_outputs(stable_siso(), 2, 700);
+  OnlinePredictor<double> pred(1, make_options(UpdateMethod::Auto, 20, 2.0));
+  REQUIRE(pred.horizon_for(20) == 6);
+  REQUIRE(pred.horizon_for(40) == 8);
+  REQUIRE(pred.horizon_for(80) == 9);
+  REQUIRE(pred.horizon_for(160) == 11);
+  REQUIRE(pred.horizon_for(320) == 12);
+  REQUIRE(pred.horizon_for(640) == 13);
+  // horizon_for(1) = max(1, ceil(0)) = 1.
+  REQUIRE(pred.horizon_for(1) == 1);
+
+  struct Point {
+    std::size_t k, epoch, T, p;
+  };
+  const std::vector<Point> points = {{0, 0, 20, 0},    {19, 0, 20, 0},   {20, 1, 20, 6},    {39, 1, 20, 6},
+                                     {40, 2, 40, 8},   {79, 2, 40, 8},   {80, 3, 80, 9},    {159, 3, 80, 9},
+                                     {160, 4, 160, 11}, {320, 5, 320, 12}, {639, 5, 320, 12}, {640, 6, 640, 13}};
+  std::size_t next = 0;
+  for (std::size_t k = 0; k <= 640; ++k) {
+    if (next < points.size() && points[next].k == k) {
+      INFO("k = " << k);
+      REQUIRE(pred.n_observed() == k);
+      REQUIRE(pred.epoch() == points[next].epoch);
+      REQUIRE(pred.epoch_length() == points[next].T);
+      REQUIRE(pred.past_horizon() == points[next].p);
+      REQUIRE(pred.dimension() == static_cast<Eigen::Index>(points[next].p));
+      ++next;
+    }
+    pred.update(Y.col(static_cast<Eigen::Index>(k)));
+  }
+  REQUIRE(next == points.size());
+}
+
+TEST_CASE("online_predictor: warm-up gives no prediction until k = T_init", "[online_predictor][schedule]") {
+  const Eigen::MatrixXd Y = simulate_outputs(stable_siso(), 3, 30);
+  OnlinePredictor<double> pred(1, make_options(UpdateMethod::ShermanMorrison, 20, 2.0));
+  Eigen::VectorXd out(1);
+  for (std::size_t k = 0; k < 20; ++k) {
+    REQUIRE_FALSE(pred.predict().has_value());
+    out(0) = 12345.0;
+    REQUIRE_FALSE(pred.predict(out));
+    REQUIRE(out(0) == 12345.0);  // untouched
+    REQUIRE(pred.coefficients().size() == 0);
+    pred.update(Y.col(static_cast<Eigen::Index>(k)));
+  }
+  REQUIRE(pred.n_observed() == 20);
+  const auto y = pred.predict();
+  REQUIRE(y.has_value());
+  REQUIRE(pred.predict(out));
+  REQUIRE(out(0) == (*y)(0));
+}
+
+TEST_CASE("online_predictor: multi-output schedule has dimension m p", "[online_predictor][schedule]") {
+  const Eigen::MatrixXd Y = simulate_outputs(stable_mimo(), 4, 170);
+  OnlinePredictor<double> pred(2, make_options(UpdateMethod::Auto, 20, 2.0));
+  for (std::size_t k = 0; k < 170; ++k) {
+    INFO("k = " << k);
+    const Stage s = schedule_stage(20, k);
+    const std::size_t p = s.epoch == 0 ? 0 : schedule_horizon(2.0, s.T);
+    REQUIRE(pred.epoch() == s.epoch);
+    REQUIRE(pred.past_horizon() == p);
+    REQUIRE(pred.dimension() == static_cast<Eigen::Index>(2 * p));
+    if (s.epoch > 0) {
+      const Eigen::MatrixXd G = pred.coefficients();
+      REQUIRE(G.rows() == 2);
+      REQUIRE(G.cols() == static_cast<Eigen::Index>(2 * p));
+      REQUIRE(pred.predict()->size() == 2);
+    }
+    pred.update(Y.col(static_cast<Eigen::Index>(k)));
+  }
+}
+
+TEST_CASE("online_predictor: constant past_horizon option keeps p fixed across epochs",
+          "[online_predictor][schedule]") {
+  const Eigen::MatrixXd Y = simulate_outputs(stable_siso(), 5, 330);
+  Opts o = make_options(UpdateMethod::Auto, 20, 2.0);
+  o.past_horizon = 4;  // the paper's p = 4 baseline
+  OnlinePredictor<double> pred(1, o);
+  REQUIRE(pred.horizon_for(20) == 4);
+  REQUIRE(pred.horizon_for(1u << 20) == 4);
+  for (std::size_t k = 0; k < 330; ++k) {
+    INFO("k = " << k);
+    const Stage s = schedule_stage(20, k);
+    REQUIRE(pred.epoch() == s.epoch);
+    REQUIRE(pred.epoch_length() == s.T);
+    REQUIRE(pred.past_horizon() == (s.epoch == 0 ? 0u : 4u));
+    REQUIRE(pred.dimension() == (s.epoch == 0 ? 0 : 4));
+    pred.update(Y.col(static_cast<Eigen::Index>(k)));
+  }
+  // The largest constant horizon allowed with T_init = 20 is 19.
+  o.past_horizon = 19;
+  REQUIRE_NOTHROW(OnlinePredictor<double>(1, o));
+}
+
+TEST_CASE("online_predictor: default T_init = ceil(2 beta ln 2 beta) raised until p_1 < T_init",
+          "[online_predictor][schedule]") {
+  // Hand check (python3 -c "import math; b=B; print(2*b*math.log(2*b), math.ceil(b*math.log(T)))"):
+  //   beta = 1  : 2 ln 2 = 1.386 -> 2;    p_1 = ceil(ln 2)      = 1 < 2   -> T_init = 2
+  //   beta = 2  : 4 ln 4 = 5.545 -> 6;    p_1 = ceil(2 ln 6)    = 4 < 6   -> T_init = 6
+  //   beta = 3  : 6 ln 6 = 10.75 -> 11;   p_1 = ceil(3 ln 11)   = 8 < 11  -> T_init = 11
+  //   beta = 0.5: 1 ln 1 = 0     -> >= 1; T = 1: p = max(1, 0) = 1, not < 1; T = 2: p = 1 -> T_init = 2
+  //   beta = 10 : 20 ln 20 = 59.91 -> 60; p_1 = ceil(10 ln 60) = 41 < 60 -> T_init = 60
+  struct Case {
+    double beta;
+    std::size_t t_init;
+  };
+  for (const Case c : {Case{1.0, 2}, Case{2.0, 6}, Case{3.0, 11}, Case{0.5, 2}, Case{10.0, 60}}) {
+    INFO("beta = " << c.beta);
+    Opts o;
+    o.beta = c.beta;
+    OnlinePredictor<double> pred(1, o);
+    REQUIRE(pred.t_init() == c.t_init);
+    REQUIRE(OnlinePredictor<double>::default_t_init(o) == c.t_init);
+    REQUIRE(pred.epoch_length() == c.t_init);
+  }
+  // And against the rule written out here, over a range of beta.
+  for (int i = 1; i <= 400; ++i) {
+    const double beta = 0.05 * i;
+    const double b2 = 2.0 * beta;
+    std::size_t T = b2 > 1.0 ? static_cast<std::size_t>(std::ceil(b2 * std::log(b2))) : 1;
+    if (T < 1) T = 1;
+    while (schedule_horizon(beta, T) >= T) ++T;
+    Opts o;
+    o.beta = beta;
+    INFO("beta = " << beta);
+    REQUIRE(OnlinePredictor<double>(1, o).t_init() == T);
+  }
+}
+
+// ===========================================================================
+// Option validation
+// ===========================================================================
+
+TEST_CASE("online_predictor: invalid options throw std::invalid_argument naming the option",
+          "[online_predictor][options]") {
+  using Catch::Matchers::Contains;
+  const auto msg = [](Eigen::Index m, const Opts& o) {
+    return invalid_argument_message([&] { OnlinePredictor<double> p(m, o); });
+  };
+  Opts base;
+  base.t_init = 20;
+  base.beta = 2.0;
+
+  SECTION("beta") {
+    for (double b : {0.0, -1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+      Opts o = base;
+      o.beta = b;
+      INFO("beta = " << b);
+      CHECK_THAT(msg(1, o), Contains("beta"));
+    }
+  }
+  SECTION("lambda") {
+    for (double l : {0.0, -1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+      Opts o = base;
+      o.lambda = l;
+      INFO("lambda = " << l);
+      CHECK_THAT(msg(1, o), Contains("lambda"));
+    }
+  }
+  SECTION("m") {
+    CHECK_THAT(msg(0, base), Contains("m must"));
+    CHECK_THAT(msg(-1, base), Contains("m must"));
+  }
+  SECTION("t_init = 0") {
+    Opts o = base;
+    o.t_init = 0;
+    CHECK_THAT(msg(1, o), Contains("t_init"));
+  }
+  SECTION("t_init too small for its horizon") {
+    // beta = 2: p(1) = 1, p(2) = ceil(1.386) = 2, p(3) = ceil(2.197) = 3 -- all p >= T;
+    // p(4) = ceil(2.773) = 3 < 4 is the smallest valid T_init.
+    for (std::size_t t : {1u, 2u, 3u}) {
+      Opts o = base;
+      o.t_init = t;
+      INFO("t_init = " << t);
+      CHECK_THAT(msg(1, o), Contains("t_init"));
+    }
+    Opts ok = base;
+    ok.t_init = 4;
+    CHECK_NOTHROW(OnlinePredictor<double>(1, ok));
+  }
+  SECTION("past_horizon") {
+    Opts o = base;
+    o.past_horizon = 0;
+    CHECK_THAT(msg(1, o), Contains("past_horizon"));
+    // p >= T_init: the message names t_init (too small for this horizon).
+    for (std::size_t p : {20u, 25u}) {
+      o.past_horizon = p;
+      INFO("past_horizon = " << p);
+      CHECK_THAT(msg(1, o), Contains("t_init") && Contains(std::to_string(p)));
+    }
+  }
+  SECTION("auto_condition_threshold") {
+    for (double c : {-1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+      Opts o = base;
+      o.auto_condition_threshold = c;
+      INFO("threshold = " << c);
+      CHECK_THAT(msg(1, o), Contains("auto_condition_threshold"));
+    }
+  }
+}
+
+// ===========================================================================
+// Rank-one recursion == batch ridge solve
+// ===========================================================================
+
+namespace {
+
+// Runs the predictor over Y and compares, at every step k >= T_init, the
+// prediction with G Z_k and the coefficients with G, G the batch ridge fit
+// over t = p ... k-1 (p from the schedule written in this file).
+// Tolerance: relative 1e-9.  The prediction is a matrix-vector product, so
+// its error is measured against the scale ||G|| ||Z_k|| (>= ||G Z_k||),
+// which is the relative accuracy of a backward-stable evaluation.
+void check_against_batch_ridge(const Eigen::MatrixXd& Y, UpdateMethod method) {
+  const std::size_t t_init = 20;
+  const double beta = 2.0, lambda = 1.0;
+  const Eigen::Index m = Y.rows();
+  OnlinePredictor<double> pred(m, make_options(method, t_init, beta));
+  const std::size_t N = static_cast<std::size_t>(Y.cols());
+  std::size_t compared = 0;
+  for (std::size_t k = 0; k < N; ++k) {
+    const Stage s = schedule_stage(t_init, k);
+    if (s.epoch > 0) {
+      INFO("k = " << k << ", method " << onlinekf::to_string(method) << ", m = " << m);
+      const std::size_t p = schedule_horizon(beta, s.T);
+      const Eigen::MatrixXd G = expected_ridge(Y, p, k, lambda);
+      const Eigen::VectorXd z = regressor(Y, k, p);
+      const Eigen::VectorXd expected = G * z;
+      const auto got = pred.predict();
+      REQUIRE(got.has_value());
+      REQUIRE(got->size() == m);
+      const double scale = G.norm() * z.norm();
+      REQUIRE((*got - expected).norm() <= 1e-9 * scale);
+      const Eigen::MatrixXd Gl = pred.coefficients();
+      REQUIRE(Gl.rows() == G.rows());
+      REQUIRE(Gl.cols() == G.cols());
+      REQUIRE((Gl - G).norm() <= 1e-9 * G.norm());
+      ++compared;
+    }
+    pred.update(Y.col(static_cast<Eigen::Index>(k)));
+  }
+  REQUIRE(compared == N - t_init);
+}
+
+}  // namespace
+
+TEST_CASE("online_predictor: in-epoch recursion equals a batch ridge solve at every step (m = 1)",
+          "[online_predictor][ridge]") {
+  // k = 0 ... 329: warm-up and epochs 1-5 (T = 20, 40, 80, 160, 320), four
+  // re-fits at the boundaries in between.
+  const Eigen::MatrixXd Y = simulate_outputs(stable_siso(), 11, 330);
+  SECTION("ShermanMorrison") { check_against_batch_ridge(Y, UpdateMethod::ShermanMorrison); }
+  SECTION("SquareRoot") { check_against_batch_ridge(Y, UpdateMethod::SquareRoot); }
+  SECTION("Auto") { check_against_batch_ridge(Y, UpdateMethod::Auto); }
+}
+
+TEST_CASE("online_predictor: in-epoch recursion equals a batch ridge solve at every step (m = 2)",
+          "[online_predictor][ridge]") {
+  const Eigen::MatrixXd Y = simulate_outputs(stable_mimo(), 12, 330);
+  SECTION("ShermanMorrison") { check_against_batch_ridge(Y, UpdateMethod::ShermanMorrison); }
+  SECTION("SquareRoot") { check_against_batch_ridge(Y, UpdateMethod::SquareRoot); }
+  SECTION("Auto") { check_against_batch_ridge(Y, UpdateMethod::Auto); }
+}
+
+TEST_CASE("online_predictor: ridge lambda enters as lambda I (lambda = 10, constant p = 3)",
+          "[online_predictor][ridge]") {
+  // Same comparison with a non-default lambda and a constant past horizon.
+  const Eigen::MatrixXd Y = simulate_outputs(stable_siso(), 13, 100);
+  for (UpdateMethod method : {UpdateMethod::ShermanMorrison, UpdateMethod::SquareRoot}) {
+    Opts o = make_options(method, 20, 2.0);
+    o.lambda = 10.0;
+    o.past_horizon = 3;
+    OnlinePredictor<double> pred(1, o);
+    for (std::size_t k = 0; k < 100; ++k) {
+      if (k >= 20) {
+        INFO("k = " << k << ", method " << onlinekf::to_string(method));
+        const Eigen::MatrixXd G = expected_ridge(Y, 3, k, 10.0);
+        const Eigen::VectorXd z = regressor(Y, k, 3);
+        REQUIRE((*pred.predict() - G * z).norm() <= 1e-9 * G.norm() * z.norm());
+        REQUIRE((pred.coefficients() - G).norm() <= 1e-9 * G.norm());
+      }
+      pred.update(Y.col(static_cast<Eigen::Index>(k)));
+    }
+  }
+}
+
+// ===========================================================================
+// Methods agree with each other and with an exact (long double) solve
+// ===========================================================================
+
+TEST_CASE("online_predictor: all update methods agree on a stable system and match an exact solve",
+          "[online_predictor][ridge]") {
+  const std::size_t t_init = 20, N = 10000;
+  const double beta = 2.0;
+  for (const System& sys : {stable_siso(), stable_mimo()}) {
+    const Eigen::Index m = sys.m();
+    const Eigen::MatrixXd Y = simulate_outputs(sys, 21, N + 1);
+    OnlinePredictor<double> sm(m, make_options(UpdateMethod::ShermanMorrison, t_init, beta));
+    OnlinePredictor<double> sr(m, make_options(UpdateMethod::SquareRoot, t_init, beta));
+    OnlinePredictor<double> au(m, make_options(UpdateMethod::Auto, t_init, beta));
+    const std::vector<std::size_t> checkpoints = {20, 100, 1000, 5119, 5120, 10000};
+    std::size_t next = 0;
+    for (std::size_t k = 0; k <= N; ++k) {
+      if (k >= t_init) {
+        INFO("m = " << m << ", k = " << k);
+        const Eigen::VectorXd a = *sm.predict(), b = *sr.predict(), c = *au.predict();
+        // Scale: ||y_k|| of the data (the predictions are of that size).
+        const double scale = std::max(1.0, Y.col(static_cast<Eigen::Index>(k)).norm());
+        REQUIRE((a - b).norm() <= 1e-9 * scale);
+        REQUIRE((a - c).norm() <= 1e-9 * scale);
+        if (next < checkpoints.size() && checkpoints[next] == k) {
+          const std::size_t p = schedule_horizon(beta, schedule_stage(t_init, k).T);
+          const Eigen::VectorXd exact = exact_ridge_prediction<long double>(Y, p, k, 1.0);
+          REQUIRE((a - exact).norm() <= 1e-9 * scale);
+          REQUIRE((b - exact).norm() <= 1e-9 * scale);
+          REQUIRE((c - exact).norm() <= 1e-9 * scale);
+          ++next;
+        }
+      }
+      const auto y = Y.col(static_cast<Eigen::Index>(k));
+      sm.update(y);
+      sr.update(y);
+      au.update(y);
+    }
+    REQUIRE(next == checkpoints.size());
+  }
+}
+
+// ===========================================================================
+// The paper's Section V system: Auto must end up on the square-root form and
+// the square-root form must stay accurate to N = 1e5.
+// ===========================================================================
+
+TEST_CASE("online_predictor: paper system to N = 1e5, square-root form tracks the exact solve",
+          "[online_predictor][paper]") {
+  const std::size_t t_init = 20, N = 100000;
+  const double beta = 2.0;
+  const System sys = op_paper_system();
+  const Eigen::MatrixXd Y = simulate_outputs(sys, 31, N + 1);
+  // Tolerance scale: the innovation standard deviation sqrt(R_bar), the
+  // size of the irreducible prediction error.
+  const double rbar = onlinekf::SteadyStateKalmanFilter<double>(sys).innovation_covariance()(0, 0);
+  REQUIRE(rbar >= 1.0);  // R_bar = C P C^T + R >= R = 1
+  const double tol = 0.01 * std::sqrt(rbar);
+
+  OnlinePredictor<double> sr(1, make_options(UpdateMethod::SquareRoot, t_init, beta));
+  OnlinePredictor<double> au(1, make_options(UpdateMethod::Auto, t_init, beta));
+  const std::vector<std::size_t> checkpoints = {1000, 10000, 100000};
+  std::size_t next = 0;
+  for (std::size_t k = 0; k <= N; ++k) {
+    if (next < checkpoints.size() && checkpoints[next] == k) {
+      INFO("k = " << k);
+      const std::size_t p = schedule_horizon(beta, schedule_stage(t_init, k).T);
+      const Eigen::VectorXd exact = exact_ridge_prediction<long double>(Y, p, k, 1.0);
+      REQUIRE(std::abs((*sr.predict())(0) - exact(0)) <= tol);
+      // Auto exists to pick an accurate form: it must be as good.
+      REQUIRE(std::abs((*au.predict())(0) - exact(0)) <= tol);
+      ++next;
+    }
+    if (k >= t_init) {
+      // A square-root run must never switch form.
+      REQUIRE(sr.active_method() == UpdateMethod::SquareRoot);
+    }
+    const auto y = Y.col(static_cast<Eigen::Index>(k));
+    sr.update(y);
+    const std::size_t epoch_before = au.epoch();
+    au.update(y);
+    if (au.epoch() != epoch_before) {
+      // Auto's rule: Sherman-Morrison only while the predicted end-of-epoch
+      // cond(V_bar) = cond * max(1, growth) <= 1 / sqrt(eps); so a re-fit
+      // whose own condition estimate already exceeds 1 / sqrt(eps) must pick
+      // the square-root form.
+      INFO("re-fit at k = " << k + 1 << ", cond estimate " << au.condition_estimate());
+      if (au.condition_estimate() > 1.0 / std::sqrt(std::numeric_limits<double>::epsilon()))
+        REQUIRE(au.active_method() == UpdateMethod::SquareRoot);
+    }
+  }
+  REQUIRE(next == checkpoints.size());
+  // 1e5 + 1 observations: epoch 13 (T_13 = 20 * 2^12 = 81920 <= 100001 < 163840).
+  REQUIRE(au.epoch() == 13);
+  REQUIRE(au.active_method() == UpdateMethod::SquareRoot);
+  REQUIRE(std::isfinite(au.condition_estimate()));
+  REQUIRE(au.condition_estimate() > 1.0 / std::sqrt(std::numeric_limits<double>::epsilon()));
+  // Auto switched at a re-fit, not through a Sherman-Morrison breakdown.
+  REQUIRE(au.recoveries() == 0);
+}
+
+TEST_CASE("online_predictor: Auto stays Sherman-Morrison on a stable system to N = 1e5",
+          "[online_predictor][auto]") {
+  const std::size_t t_init = 20, N = 100000;
+  const System sys = stable_siso();
+  onlinekf::Simulator<double> sim(sys, 41);
+  OnlinePredictor<double> au(1, make_options(UpdateMethod::Auto, t_init, 2.0));
+  Eigen::VectorXd y(1);
+  std::size_t last_epoch = 0;
+  for (std::size_t k = 0; k < N; ++k) {
+    sim.step_into(y);
+    au.update(y);
+    if (au.epoch() != last_epoch) {
+      INFO("epoch " << au.epoch() << " at k = " << au.n_observed());
+      REQUIRE(au.active_method() == UpdateMethod::ShermanMorrison);
+      REQUIRE(au.condition_estimate() >= 1.0);
+      last_epoch = au.epoch();
+    }
+  }
+  REQUIRE(au.epoch() == 13);
+  REQUIRE(au.active_method() == UpdateMethod::ShermanMorrison);
+  REQUIRE(au.recoveries() == 0);
+}
+
+// ===========================================================================
+// Strong exception guarantee
+// ===========================================================================
+
+namespace {
+
+struct Snapshot {
+  std::size_t n, epoch, p;
+  bool has_prediction;
+  Eigen::MatrixXd prediction, coefficients;
+  std::vector<double> history;
+};
+
+Snapshot snapshot(const OnlinePredictor<double>& pred) {
+  Snapshot s;
+  s.n = pred.n_observed();
+  s.epoch = pred.epoch();
+  s.p = pred.past_horizon();
+  const auto y = pred.predict();
+  s.has_prediction = y.has_value();
+  s.prediction = y ? Eigen::MatrixXd(*y) : Eigen::MatrixXd();
+  s.coefficients = pred.coefficients();
+  s.history = pred.history();
+  return s;
+}
+
+void require_same(const Snapshot& a, const Snapshot& b) {
+  REQUIRE(a.n == b.n);
+  REQUIRE(a.epoch == b.epoch);
+  REQUIRE(a.p == b.p);
+  REQUIRE(a.has_prediction == b.has_prediction);
+  REQUIRE(bit_identical(a.prediction, b.prediction));
+  REQUIRE(bit_identical(a.coefficients, b.coefficients));
+  REQUIRE(a.history.size() == b.history.size());
+  REQUIRE(std::memcmp(a.history.data(), b.history.data(), sizeof(double) * a.history.size()) == 0);
+}
+
+}  // namespace
+
+TEST_CASE("online_predictor: failed update() leaves the state bit-identical (strong guarantee)",
+          "[online_predictor][exceptions]") {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  for (const System& sys : {stable_siso(), stable_mimo()}) {
+    const Eigen::Index m = sys.m();
+    const Eigen::MatrixXd Y = simulate_outputs(sys, 51, 170);
+    for (UpdateMethod method : {UpdateMethod::ShermanMorrison, UpdateMethod::SquareRoot, UpdateMethod::Auto}) {
+      OnlinePredictor<double> pred(m, make_options(method, 20, 2.0));
+      OnlinePredictor<double> twin(m, make_options(method, 20, 2.0));  // never sees bad input
+      // 5: warm-up; 19, 39, 79: k + 1 == T_i (the update would start an
+      // epoch); 25, 100: inside an epoch.
+      const std::vector<std::size_t> probes = {0, 5, 19, 25, 39, 79, 100};
+      std::size_t next = 0;
+      for (std::size_t k = 0; k < 170; ++k) {
+        if (next < probes.size() && probes[next] == k) {
+          INFO("m = " << m << ", method " << onlinekf::to_string(method) << ", k = " << k);
+          const Snapshot before = snapshot(pred);
+          std::vector<Eigen::VectorXd> bad;
+          bad.push_back(Eigen::VectorXd::Zero(m + 1));
+          bad.push_back(Eigen::VectorXd(0));
+          // NaN, infinities, and finite values beyond max_observation() =
+          // sqrt(DBL_MAX) * 1e-6 = 1.34e148.
+          for (double v : {nan, inf, -inf, 1e300, -1.5e148}) {
+            Eigen::VectorXd y = Y.col(static_cast<Eigen::Index>(k));
+            y(m - 1) = v;
+            bad.push_back(y);
+          }
+          for (const Eigen::VectorXd& y : bad) {
+            REQUIRE_THROWS_AS(pred.update(y), std::invalid_argument);
+            require_same(before, snapshot(pred));
+          }
+          // predict(out) with a wrong-sized out throws too (also in warm-up).
+          Eigen::VectorXd wrong(m + 1), empty(0);
+          REQUIRE_THROWS_AS(pred.predict(wrong), std::invalid_argument);
+          REQUIRE_THROWS_AS(pred.predict(empty), std::invalid_argument);
+          require_same(before, snapshot(pred));
+          ++next;
+        }
+        const auto y = Y.col(static_cast<Eigen::Index>(k));
+        pred.update(y);
+        twin.update(y);
+        // After the rejected inputs the run is exactly the undisturbed one.
+        require_same(snapshot(twin), snapshot(pred));
+      }
+      REQUIRE(next == probes.size());
+    }
+  }
+}
+
+TEST_CASE("online_predictor: observations up to max_observation() keep every state finite and accurate",
+          "[online_predictor][exceptions]") {
+  // update() accepts |y| <= sqrt(numeric max) * 1e-6 (documented: 1.3e148 in
+  // double, 1.8e13 in float) so that no square can overflow.
+  REQUIRE(OnlinePredictor<double>::max_observation() ==
+          Approx(std::sqrt(std::numeric_limits<double>::max()) * 1e-6).epsilon(1e-12));
+  REQUIRE(double(OnlinePredictor<float>::max_observation()) ==
+          Approx(std::sqrt(double(std::numeric_limits<float>::max())) * 1e-6).epsilon(1e-6));
+  REQUIRE(OnlinePredictor<double>::max_observation() > 1.3e148);
+
+  // One outlier of +-1.3e148 (just below the limit) at k = 10 (warm-up), 19
+  // (last warm-up observation: the re-fit at k + 1 = T_1 sees it) or 25
+  // (inside epoch 1), then ordinary data through the re-fits at k = 39 and
+  // 79.  Every prediction and coefficient must stay finite, no exception,
+  // and the prediction must match the exact (long double, whose range holds
+  // 1.3e148^2) ridge solve.  Tolerance: a normwise backward-stable solve is
+  // accurate relative to the size of its data, so the error is measured
+  // against |exact| + max_t |y_t| (t < k), with the usual factor 1e-9.
+  const Eigen::MatrixXd base = simulate_outputs(stable_siso(), 53, 101);
+  for (double big : {1.3e148, -1.3e148}) {
+    for (std::size_t at : {10u, 19u, 25u}) {
+      Eigen::MatrixXd Y = base;
+      Y(0, static_cast<Eigen::Index>(at)) = big;
+      for (UpdateMethod method : {UpdateMethod::ShermanMorrison, UpdateMethod::SquareRoot, UpdateMethod::Auto}) {
+        OnlinePredictor<double> pred(1, make_options(method, 20, 2.0));
+        double max_abs_y = 0.0;
+        for (std::size_t k = 0; k <= 100; ++k) {
+          INFO("method " << onlinekf::to_string(method) << ", outlier " << big << " at " << at << ", k = " << k);
+          if (k >= 20) {
+            const std::size_t p = schedule_horizon(2.0, schedule_stage(20, k).T);
+            const double exact = exact_ridge_prediction<long double>(Y, p, k, 1.0)(0);
+            const double got = (*pred.predict())(0);
+            REQUIRE(std::isfinite(got));
+            REQUIRE(pred.coefficients().allFinite());
+            REQUIRE(std::abs(got - exact) <= 1e-9 * (std::abs(exact) + max_abs_y));
+          }
+          REQUIRE_NOTHROW(pred.update(Y.col(static_cast<Eigen::Index>(k))));
+          max_abs_y = std::max(max_abs_y, std::abs(Y(0, static_cast<Eigen::Index>(k))));
+        }
+      }
+    }
+  }
+}
+
+TEST_CASE("online_predictor: float predictor rejects |y| > max_observation() unchanged", "[online_predictor][exceptions]") {
+  onlinekf::OnlinePredictorOptions o;
+  o.t_init = 20;
+  OnlinePredictor<float> pred(1, o);
+  Eigen::VectorXf y(1);
+  for (int k = 0; k < 30; ++k) {
+    y(0) = 0.5f * static_cast<float>(k % 5) - 1.0f;
+    pred.update(y);
+  }
+  const Eigen::VectorXf before = *pred.predict();
+  const std::vector<float> history = pred.history();
+  y(0) = 1e14f;  // > 1.8e13
+  REQUIRE_THROWS_AS(pred.update(y), std::invalid_argument);
+  REQUIRE(pred.n_observed() == 30);
+  REQUIRE(pred.history() == history);
+  REQUIRE((*pred.predict() - before).cwiseAbs().maxCoeff() == 0.0f);
+  y(0) = 1e13f;  // accepted
+  REQUIRE_NOTHROW(pred.update(y));
+  REQUIRE(pred.n_observed() == 31);
+  REQUIRE(pred.predict()->allFinite());
+}
+
+// ===========================================================================
+// Allocation-free predict(out) agrees with predict()
+// ===========================================================================
+
+TEST_CASE("online_predictor: predict(out) writes the same values as predict()", "[online_predictor][api]") {
+  const Eigen::MatrixXd Y = simulate_outputs(stable_mimo(), 61, 100);
+  for (UpdateMethod method : {UpdateMethod::ShermanMorrison, UpdateMethod::SquareRoot}) {
+    OnlinePredictor<double> pred(2, make_options(method, 20, 2.0));
+    Eigen::VectorXd out(2);
+    for (std::size_t k = 0; k < 100; ++k) {
+      const auto y = pred.predict();
+      REQUIRE(pred.predict(out) == y.has_value());
+      if (y) REQUIRE(bit_identical(out, *y));
+      pred.update(Y.col(static_cast<Eigen::Index>(k)));
+    }
+  }
+}
+
+// ===========================================================================
+// float instantiation
+// ===========================================================================
+
+TEST_CASE("online_predictor: float predictor on the paper system to N = 1e4", "[online_predictor][float]") {
+  // The same data (simulated in double) is fed to a double and a float
+  // predictor; both are scored against the double Kalman filter.
+  //
+  // Finite predictions are required to N = 1e4.  The regret is compared
+  // with the double run's (factor 3, "a few times") up to the end of epoch 6
+  // (N = 1280) only: on this nonexplosive system |y_k| grows like k^{3/2}
+  // and cond(V_bar) reaches ~2e11 at N = 1280 and ~2e13 at N = 1e4, so the
+  // float fit's relative error sqrt(cond) * eps_f (the square-root form's
+  // error model, recursive_least_squares.hpp) grows from ~0.03 to ~0.3: an
+  // O(1) error in G that no float QR-based fit can avoid.  Over 20 seeds the
+  // float/double regret ratio at N = 1280 was 0.97 ... 1.11.
+  const std::size_t t_init = 20, N = 10000, compare_at = 1280;
+  const System sys = op_paper_system();
+  onlinekf::Simulator<double> sim(sys, 71);
+  onlinekf::SteadyStateKalmanFilter<double> kf(sys);
+  OnlinePredictor<double> pd(1, make_options(UpdateMethod::Auto, t_init, 2.0));
+  OnlinePredictor<float> pf(1, make_options(UpdateMethod::Auto, t_init, 2.0));
+  onlinekf::RegretTrackerOptions ro;
+  ro.start = t_init;
+  onlinekf::RegretTracker<double> rd(1, ro), rf(1, ro);
+  Eigen::VectorXd y(1);
+  for (std::size_t k = 0; k < N; ++k) {
+    sim.step_into(y);
+    const Eigen::VectorXd yk = kf.predict();
+    if (k >= t_init) {
+      const Eigen::VectorXd od = *pd.predict();
+      const auto of = pf.predict();
+      INFO("k = " << k);
+      REQUIRE(of.has_value());
+      REQUIRE(of->size() == 1);
+      REQUIRE(of->allFinite());
+      rd.add(y, od, yk);
+      rf.add(y, of->cast<double>(), yk);
+    } else {
+      REQUIRE_FALSE(pf.predict().has_value());
+      rd.add(y, yk, yk);
+      rf.add(y, yk, yk);
+    }
+    kf.update(y);
+    pd.update(y);
+    pf.update(y.cast<float>());
+    if (k + 1 == compare_at) {
+      INFO("N = " << compare_at << ": regret double = " << rd.regret() << ", float = " << rf.regret());
+      REQUIRE(rd.regret() > 0.0);
+      REQUIRE(rf.regret() <= 3.0 * rd.regret());
+      REQUIRE(rf.regret() >= rd.regret() / 3.0);
+    }
+  }
+  REQUIRE(pf.epoch() == pd.epoch());
+  REQUIRE(pf.past_horizon() == pd.past_horizon());
+  REQUIRE(std::isfinite(rf.regret()));
+  REQUIRE(std::isfinite(rf.square_loss()));
+}
