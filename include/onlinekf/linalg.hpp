@@ -33,6 +33,14 @@ Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic> to_dynam
   return out;
 }
 
+/// dst = src element by element, resizing dst (same reason as to_dynamic).
+template <typename Dst, typename Src>
+void copy_elementwise(Eigen::PlainObjectBase<Dst>& dst, const Eigen::MatrixBase<Src>& src) {
+  dst.resize(src.rows(), src.cols());
+  for (Eigen::Index j = 0; j < src.cols(); ++j)
+    for (Eigen::Index i = 0; i < src.rows(); ++i) dst(i, j) = src(i, j);
+}
+
 /// Throws std::invalid_argument unless M is rows x cols (a negative expected
 /// size means "any").
 template <typename Derived>

@@ -64,11 +64,11 @@ class LinearSystem {
     detail::check_finite(who, "R", R);
     detail::check_symmetric_psd(who, "Q", Q);
     detail::check_symmetric_pd(who, "R", R);
-    A_ = A;
-    B_ = B;
-    C_ = C;
-    Q_ = Q;
-    R_ = R;
+    detail::copy_elementwise(A_, A);
+    detail::copy_elementwise(B_, B);
+    detail::copy_elementwise(C_, C);
+    detail::copy_elementwise(Q_, Q);
+    detail::copy_elementwise(R_, R);
   }
 
   /// State dimension n.

@@ -304,7 +304,9 @@ TEST_CASE("riccati: fixed-size instantiation agrees with the dynamic one", "[ric
   const auto P = solve_dare(A.transpose(), Ct, Q, R);
   static_assert(std::is_same<std::decay_t<decltype(P)>, Eigen::Matrix3d>::value,
                 "fixed-size inputs give a fixed-size result");
-  const MatrixXd Pdyn = solve_dare(MatrixXd(A.transpose()), MatrixXd(Ct), MatrixXd(Q), MatrixXd(R));
+  // Dynamic R built directly: copying a fixed 1 x 1 into a MatrixXd trips a
+  // GCC 12 -O3 -Warray-bounds false positive inside Eigen's vectorised copy.
+  const MatrixXd Pdyn = solve_dare(MatrixXd(A.transpose()), MatrixXd(Ct), MatrixXd(Q), MatrixXd::Identity(1, 1));
   CHECK((P - Pdyn).norm() <= 1e-13 * Pdyn.norm());
   CHECK((P - paper_P_scipy()).norm() <= 1e-10 * Pdyn.norm());
 
