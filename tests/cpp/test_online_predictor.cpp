@@ -710,7 +710,7 @@ void op_require_same(const OpSnapshot& a, const OpSnapshot& b) {
   REQUIRE(op_bit_identical(a.prediction, b.prediction));
   REQUIRE(op_bit_identical(a.coefficients, b.coefficients));
   REQUIRE(a.history.size() == b.history.size());
-  REQUIRE(std::memcmp(a.history.data(), b.history.data(), sizeof(double) * a.history.size()) == 0);
+  REQUIRE((a.history.empty() || std::memcmp(a.history.data(), b.history.data(), sizeof(double) * a.history.size()) == 0));
 }
 
 }  // namespace
