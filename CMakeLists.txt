@@ -145,6 +145,13 @@ if((ONLINEKF_BUILD_EXAMPLES OR ONLINEKF_BUILD_BENCHMARKS)
   add_executable(paper_regret_table bench/paper_regret_table.cpp)
   target_link_libraries(paper_regret_table PRIVATE onlinekf::onlinekf onlinekf_warnings)
 endif()
+# long_run_accuracy (issue 6): accuracy of the update methods up to N = 1e6
+# against a long double reference; a plain program like paper_regret_table.
+if((ONLINEKF_BUILD_EXAMPLES OR ONLINEKF_BUILD_BENCHMARKS)
+   AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/bench/long_run_accuracy.cpp")
+  add_executable(long_run_accuracy bench/long_run_accuracy.cpp)
+  target_link_libraries(long_run_accuracy PRIVATE onlinekf::onlinekf onlinekf_warnings)
+endif()
 
 if(ONLINEKF_BUILD_BENCHMARKS)
   add_subdirectory(bench)

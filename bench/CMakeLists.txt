@@ -27,3 +27,9 @@ if(NOT TARGET paper_regret_table AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/paper_r
   add_executable(paper_regret_table "${CMAKE_CURRENT_SOURCE_DIR}/paper_regret_table.cpp")
   target_link_libraries(paper_regret_table PRIVATE onlinekf::onlinekf onlinekf_warnings)
 endif()
+
+# Likewise long_run_accuracy.
+if(NOT TARGET long_run_accuracy AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/long_run_accuracy.cpp")
+  add_executable(long_run_accuracy "${CMAKE_CURRENT_SOURCE_DIR}/long_run_accuracy.cpp")
+  target_link_libraries(long_run_accuracy PRIVATE onlinekf::onlinekf onlinekf_warnings)
+endif()
