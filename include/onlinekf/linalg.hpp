@@ -10,6 +10,7 @@
 #include <limits>
 #include <sstream>
 #include <string>
+#include <type_traits>
 
 #include "onlinekf/error.hpp"
 
@@ -153,28 +154,48 @@ Eigen::Index numerical_rank(const Eigen::MatrixBase<Derived>& M, typename Derive
 /// tolerance is sqrt(eps) * max(1, ||[A B]||): eigenvalues of a defective A
 /// (a Jordan block) are only accurate to about sqrt(eps), so a tighter
 /// tolerance would call uncontrollable modes controllable.
+///
+/// Numerical choice: float input is tested in double.  The tolerances stay
+/// those of float (the data and the DARE that follows are float), but the
+/// eigenvalues and singular values are computed in double.  The reason is
+/// Eigen 3.4.0 itself: its SSE pset1<Packet2cf> (Eigen/src/Core/arch/SSE/
+/// Complex.h, used by the Householder steps of JacobiSVD<complex<float>>)
+/// reads a std::complex<float> -- 4-byte aligned -- through a `const double*`
+/// (_mm_load_sd).  x86 tolerates the misaligned movsd, but it is undefined
+/// behaviour that UBSan (-fsanitize=alignment) reports in every float
+/// DARE.  Upstream Eigen has since rewritten pset1<Packet2cf> as
+/// _mm_set_ps(im, re, im, re) (no type-punned load); the 3.4.0 release that
+/// distributions ship still has it.  Avoiding complex<float> here removes
+/// the UB for users of the library too, rather than hiding it in our CI with
+/// a suppression, and double eigenvalues of a defective float A are also
+/// more accurate.  Nothing here is on a hot path.
 template <typename DA, typename DB>
 bool find_uncontrollable_unstable_mode(const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B,
                                        std::complex<typename DA::RealScalar>* mode) {
   using Real = typename DA::RealScalar;
-  using Mat = Eigen::Matrix<Real, Eigen::Dynamic, Eigen::Dynamic>;
-  using CMat = Eigen::Matrix<std::complex<Real>, Eigen::Dynamic, Eigen::Dynamic>;
+  // Working precision: double for float input (see above), else Real.
+  using Work = std::conditional_t<std::is_same<Real, float>::value, double, Real>;
+  using Mat = Eigen::Matrix<Work, Eigen::Dynamic, Eigen::Dynamic>;
+  using CMat = Eigen::Matrix<std::complex<Work>, Eigen::Dynamic, Eigen::Dynamic>;
   const Eigen::Index n = A.rows();
   if (n == 0) return false;
-  Eigen::EigenSolver<Mat> es{to_dynamic(A), false};
-  const Real root_eps = std::sqrt(eps<Real>());
-  Real scale = std::max(Real(1), max_abs(A));
-  if (B.size() > 0) scale = std::max(scale, max_abs(B));
+  const Mat Aw = to_dynamic(A).template cast<Work>();
+  const Mat Bw = to_dynamic(B).template cast<Work>();
+  Eigen::EigenSolver<Mat> es{Aw, false};
+  // Tolerances of the input type Real.
+  const Work root_eps = std::sqrt(Work(eps<Real>()));
+  Work scale = std::max(Work(1), max_abs(Aw));
+  if (Bw.size() > 0) scale = std::max(scale, max_abs(Bw));
   for (Eigen::Index i = 0; i < n; ++i) {
-    const std::complex<Real> lambda = es.eigenvalues()(i);
-    if (std::abs(lambda) < Real(1) - root_eps) continue;
-    CMat M(n, n + B.cols());
-    M.leftCols(n) = -A.template cast<std::complex<Real>>();
+    const std::complex<Work> lambda = es.eigenvalues()(i);
+    if (std::abs(lambda) < Work(1) - root_eps) continue;
+    CMat M(n, n + Bw.cols());
+    M.leftCols(n) = -Aw.template cast<std::complex<Work>>();
     M.leftCols(n).diagonal().array() += lambda;
-    M.rightCols(B.cols()) = B.template cast<std::complex<Real>>();
+    M.rightCols(Bw.cols()) = Bw.template cast<std::complex<Work>>();
     Eigen::JacobiSVD<CMat> svd(M);
-    if (svd.singularValues()(n - 1) <= root_eps * scale * Real(n)) {
-      if (mode) *mode = lambda;
+    if (svd.singularValues()(n - 1) <= root_eps * scale * Work(n)) {
+      if (mode) *mode = std::complex<Real>(static_cast<Real>(lambda.real()), static_cast<Real>(lambda.imag()));
       return true;
     }
   }
