@@ -36,6 +36,8 @@ option(ONLINEKF_BUILD_PYTHON "Build the Python extension in python/ (turned on b
 option(ONLINEKF_INSTALL "Generate install rules and the onlinekf CMake package" ${ONLINEKF_IS_TOP_LEVEL})
 set(ONLINEKF_SANITIZE "" CACHE STRING
     "Comma separated sanitizers for tests/bench, e.g. address,undefined (empty = none)")
+set(ONLINEKF_TEST_SPEC "" CACHE STRING
+    "Catch2 test spec that selects the test cases registered with ctest, e.g. '~[slow]' (empty = all)")
 
 include(GNUInstallDirs)
 
@@ -91,10 +93,12 @@ add_library(onlinekf_warnings INTERFACE)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_compile_options(onlinekf_warnings INTERFACE -Wall -Wextra -Wpedantic -Werror)
   if(ONLINEKF_SANITIZE)
+    # -fno-sanitize-recover=all: every UBSan report aborts the test (by
+    # default GCC and Clang print it and carry on, and the test passes).
     target_compile_options(onlinekf_warnings INTERFACE
-      -fsanitize=${ONLINEKF_SANITIZE} -fno-omit-frame-pointer)
+      -fsanitize=${ONLINEKF_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
     target_link_options(onlinekf_warnings INTERFACE
-      -fsanitize=${ONLINEKF_SANITIZE} -fno-omit-frame-pointer)
+      -fsanitize=${ONLINEKF_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
   endif()
 elseif(MSVC)
   target_compile_options(onlinekf_warnings INTERFACE /W4 /WX /permissive-)

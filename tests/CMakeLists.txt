@@ -23,8 +23,15 @@ if(ONLINEKF_TEST_SOURCES)
     Catch2::Catch2WithMain onlinekf::onlinekf onlinekf_warnings)
   # A Catch2 2.x test whose name cannot be passed back as a filter (e.g. it
   # contains ';') would silently run nothing and pass; make that a failure.
-  catch_discover_tests(onlinekf_tests
-    PROPERTIES FAIL_REGULAR_EXPRESSION "No test cases matched")
+  # ONLINEKF_TEST_SPEC (a Catch2 test spec) can leave test cases out of ctest,
+  # e.g. the slow statistical ones in the sanitizer build of tests/run_all.sh.
+  # The label "unit" selects the Catch2 tests (ctest -L unit).
+  set(_onlinekf_spec_args "")
+  if(ONLINEKF_TEST_SPEC)
+    set(_onlinekf_spec_args TEST_SPEC "${ONLINEKF_TEST_SPEC}")
+  endif()
+  catch_discover_tests(onlinekf_tests ${_onlinekf_spec_args}
+    PROPERTIES FAIL_REGULAR_EXPRESSION "No test cases matched" LABELS unit)
 else()
   message(WARNING "onlinekf: no tests/cpp/test_*.cpp found; onlinekf_tests not built")
 endif()
@@ -44,7 +51,7 @@ if(ONLINEKF_NOMALLOC_TEST_SOURCES)
     Catch2::Catch2WithMain onlinekf::onlinekf onlinekf_warnings)
   # Prefix so that test names cannot clash with those of onlinekf_tests.
   catch_discover_tests(onlinekf_nomalloc_tests TEST_PREFIX "nomalloc/"
-    PROPERTIES FAIL_REGULAR_EXPRESSION "No test cases matched")
+    PROPERTIES FAIL_REGULAR_EXPRESSION "No test cases matched" LABELS unit)
 endif()
 
 # ---------------------------------------------------------------------------

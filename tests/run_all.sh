@@ -3,12 +3,16 @@
 #
 # Installs missing build tools (Debian/apt), configures a Release build in
 # ${ONLINEKF_BUILD_DIR:-build/ci}, builds it and runs every ctest (Catch2 unit
-# tests, no-malloc tests, README example, install/add_subdirectory consumers).
+# tests, no-malloc tests, README example, install/add_subdirectory consumers),
+# then the unit tests again under AddressSanitizer + UBSan (see below).
 #
 # Environment knobs:
 #   ONLINEKF_BUILD_DIR       build directory of the main run   (default build/ci)
-#   ONLINEKF_SANITIZERS=1    also run an address,undefined Debug build
+#   ONLINEKF_SANITIZERS=0    skip the AddressSanitizer + UBSan run of the
+#                            C++ unit tests (on by default) that is built
 #                            in ${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}
+#   ONLINEKF_SANITIZE_TEST_SPEC  Catch2 test spec of that run
+#                            (default '~[slow]': all but the slow ones)
 set -euo pipefail
 
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -106,32 +110,53 @@ fi
 SUMMARY="C++ tests passed ($BUILD_DIR)"
 
 # ---------------------------------------------------------------------------
-# Sanitizer build (opt-in, too slow for the default run):
-#   ONLINEKF_SANITIZERS=1 bash tests/run_all.sh
+# Sanitizer run (default; ONLINEKF_SANITIZERS=0 turns it off): the Catch2
+# unit tests and the no-malloc tests built with -fsanitize=address,undefined
+# -fno-sanitize-recover=all, so that any report fails the test.
+#
+# Kept cheap for a 2-core CI machine (see the timing in the log):
+#   * -O1 -g rather than -O0: Eigen at -O0 runs many times slower and does
+#     not compile faster.  No NDEBUG, so Eigen's own asserts (index and size
+#     checks) are on, and -D_GLIBCXX_ASSERTIONS checks std::vector indexing;
+#   * only the two unit test executables are built: no README example, no
+#     consumer projects, no examples, no install rules;
+#   * test cases tagged [slow] (large statistical runs) are left out; every
+#     test file still has fast test cases in the run.
 # ---------------------------------------------------------------------------
-if [[ "${ONLINEKF_SANITIZERS:-0}" == 1 ]]; then
+if [[ "${ONLINEKF_SANITIZERS:-1}" != 0 ]]; then
   SAN_DIR="${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}"
+  SAN_SPEC="${ONLINEKF_SANITIZE_TEST_SPEC-~[slow]}"
+  san_start=$SECONDS
   STEP="configure ($SAN_DIR)"
-  log "configuring sanitizer build $SAN_DIR"
+  log "configuring sanitizer build $SAN_DIR (test spec '${SAN_SPEC}')"
   # shellcheck disable=SC2046
   cmake -S "$ROOT" -B "$SAN_DIR" $(generator_args_for "$SAN_DIR") \
     -DCMAKE_BUILD_TYPE=Debug \
+    "-DCMAKE_CXX_FLAGS_DEBUG=-O1 -g -D_GLIBCXX_ASSERTIONS" \
     -DONLINEKF_BUILD_TESTS=ON \
-    -DONLINEKF_SANITIZE=address,undefined
+    -DONLINEKF_BUILD_EXAMPLES=OFF \
+    -DONLINEKF_INSTALL=OFF \
+    -DONLINEKF_SANITIZE=address,undefined \
+    "-DONLINEKF_TEST_SPEC=${SAN_SPEC}"
   STEP="build ($SAN_DIR)"
-  cmake --build "$SAN_DIR" --parallel "$JOBS"
+  log "building the sanitizer unit tests with $JOBS jobs"
+  cmake --build "$SAN_DIR" --parallel "$JOBS" --target onlinekf_tests onlinekf_nomalloc_tests
   STEP="ctest ($SAN_DIR)"
+  log "running the unit tests under AddressSanitizer + UBSan"
   san_status=0
-  # The consumer tests do not use the sanitizer flags; skip them here.
+  # halt_on_error / abort_on_error: stop at the first report (with
+  # -fno-sanitize-recover=all UBSan aborts anyway); the user's own
+  # ASAN_OPTIONS / UBSAN_OPTIONS are kept and come after ours.
   (cd "$SAN_DIR" \
-    && ASAN_OPTIONS="${ASAN_OPTIONS:-abort_on_error=1:detect_leaks=1}" \
-       UBSAN_OPTIONS="${UBSAN_OPTIONS:-halt_on_error=1:print_stacktrace=1}" \
-       ctest --output-on-failure -j2 -E '_consumer$') || san_status=$?
+    && ASAN_OPTIONS="halt_on_error=1:abort_on_error=1:detect_leaks=1:detect_stack_use_after_return=1:strict_string_checks=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}" \
+       UBSAN_OPTIONS="halt_on_error=1:abort_on_error=1:print_stacktrace=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}" \
+       ctest --output-on-failure -j2 -L unit) || san_status=$?
   if [[ $san_status -ne 0 ]]; then
     log "sanitizer ctest failed in $SAN_DIR (exit $san_status)"
     exit "$san_status"
   fi
-  SUMMARY="$SUMMARY; sanitizer tests passed ($SAN_DIR)"
+  log "sanitizer run took $((SECONDS - san_start))s"
+  SUMMARY="$SUMMARY; sanitizer tests passed ($SAN_DIR, $((SECONDS - san_start))s)"
 fi
 
 # ---------------------------------------------------------------------------

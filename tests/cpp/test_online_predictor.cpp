@@ -600,7 +600,7 @@ TEST_CASE("online_predictor: all update methods agree on a stable system and mat
 // ===========================================================================
 
 TEST_CASE("online_predictor: paper system to N = 1e5, square-root form tracks the exact solve",
-          "[online_predictor][paper]") {
+          "[online_predictor][paper][slow]") {
   const std::size_t t_init = 20, N = 100000;
   const double beta = 2.0;
   const OpSystem sys = op_paper_system();

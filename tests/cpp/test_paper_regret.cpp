@@ -70,7 +70,7 @@ IncrementStats increment_statistic(const onlinekf::OnlinePredictorOptions& optio
 
 }  // namespace
 
-TEST_CASE("paper regret: beta ln T horizon gives logarithmic regret", "[paper][regret]") {
+TEST_CASE("paper regret: beta ln T horizon gives logarithmic regret", "[paper][regret][slow]") {
   for (double beta : {1.0, 2.0}) {
     onlinekf::OnlinePredictorOptions o;
     o.beta = beta;
@@ -91,7 +91,7 @@ TEST_CASE("paper regret: constant horizon p = 4 gives linear regret", "[paper][r
   CHECK(st.mean - 5 * st.se > 0);
 }
 
-TEST_CASE("paper regret: default Auto stays polylogarithmic to N = 1e5", "[paper][regret][long]") {
+TEST_CASE("paper regret: default Auto stays polylogarithmic to N = 1e5", "[paper][regret][long][slow]") {
   // Regret at N = 1e5 is a few thousand (about 14 log^2 N, measured); a
   // numerically broken update (explicit inverse, normal equations) gives
   // millions.  Bound it by 100 log^2 N = 13255 for each of several seeds,
