@@ -19,14 +19,19 @@
 //     half of the past (t < T_i / 2) and on all of it, extrapolates the growth
 //     over the coming doubling, kappa_end = kappa * max(1, kappa / kappa_half),
 //     and uses Sherman-Morrison while kappa_end <= auto_condition_threshold
-//     (default 1 / sqrt(eps): about 6.7e7 in double, 2.9e3 in float, where
-//     the cond * eps relative error of P = V_bar^{-1} reaches sqrt(eps)),
-//     otherwise the square-root (QR-RLS) update, whose error grows only like
-//     sqrt(kappa) * eps.
+//     (default 0.01 / eps: 4.5e13 in double, 8.4e4 in float), otherwise the
+//     square-root (QR-RLS) update, whose error grows only like
+//     sqrt(kappa) * eps.  The default comes from measurement
+//     (bench/long_run_accuracy.cpp, paper's Section V system, 5 seeds to
+//     N = 1e6): Sherman-Morrison's prediction error stayed below
+//     0.001 sqrt(R_bar) up to cond(V_bar) ~ 3.5e14 in double (~0.04 / eps in
+//     float as well), about 0.01-0.02 cond eps, far below the worst case
+//     cond * eps; 0.01 / eps leaves a factor ~8 for the extrapolation.
 #pragma once
 
 #include <Eigen/Dense>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <limits>
@@ -72,7 +77,8 @@ struct OnlinePredictorOptions {
   /// Rank-one update form inside an epoch.
   UpdateMethod method = UpdateMethod::Auto;
   /// Auto switches to SquareRoot when the predicted cond(V_bar) at the end
-  /// of the epoch exceeds this; 0 selects 1 / sqrt(eps) of the Scalar type.
+  /// of the epoch exceeds this; 0 selects default_condition_threshold(),
+  /// 0.01 / eps of the Scalar type.
   double auto_condition_threshold = 0.0;
 };
 
@@ -105,11 +111,27 @@ class OnlinePredictor {
       detail::throw_invalid_argument(std::string(who) + ": auto_condition_threshold must be >= 0 and finite");
     if (options.past_horizon && *options.past_horizon < 1)
       detail::throw_invalid_argument(std::string(who) + ": past_horizon must be >= 1, got 0");
+    const std::size_t max_t_init = kMaxHistoryEntries / static_cast<std::size_t>(m);
+    if (options.past_horizon && *options.past_horizon >= max_t_init)
+      detail::throw_invalid_argument(std::string(who) + ": past_horizon = " + std::to_string(*options.past_horizon) +
+                                     " is too large (at most " + std::to_string(max_t_init - 1) + " for m = " +
+                                     std::to_string(m) + ")");
     if (options.t_init) {
       t_init_ = *options.t_init;
       if (t_init_ < 1) detail::throw_invalid_argument(std::string(who) + ": t_init must be >= 1, got 0");
+      if (t_init_ > max_t_init)
+        detail::throw_invalid_argument(std::string(who) + ": t_init = " + std::to_string(t_init_) +
+                                       " is too large (at most " + std::to_string(max_t_init) + " for m = " +
+                                       std::to_string(m) + ")");
+      if (options.past_horizon && *options.past_horizon >= t_init_)
+        detail::throw_invalid_argument(std::string(who) + ": past_horizon = " +
+                                       std::to_string(*options.past_horizon) + " must be smaller than t_init = " +
+                                       std::to_string(t_init_));
     } else {
       t_init_ = default_t_init(options);
+      if (t_init_ > max_t_init)
+        detail::throw_invalid_argument(std::string(who) + ": beta = " + std::to_string(options.beta) +
+                                       " is too large: its default t_init exceeds " + std::to_string(max_t_init));
     }
     // p_i < T_i for every epoch: past horizons grow like ln T_i while T_i
     // doubles, so checking every epoch until T_i overflows is cheap.
@@ -120,22 +142,53 @@ class OnlinePredictor {
                                        " is too small: the epoch of length T = " + std::to_string(T) +
                                        " would need past horizon p = " + std::to_string(p) + " < T");
     }
-    threshold_ = options.auto_condition_threshold > 0.0
-                     ? Scalar(options.auto_condition_threshold)
-                     : Scalar(1) / std::sqrt(std::numeric_limits<Scalar>::epsilon());
-    history_.reserve(t_init_ * static_cast<std::size_t>(m_));
+    threshold_ = options.auto_condition_threshold > 0.0 ? Scalar(options.auto_condition_threshold)
+                                                        : default_condition_threshold();
+    // The warm-up's storage (at most 2^16 entries up front; it grows
+    // geometrically beyond, and each re-fit reserves its whole epoch).
+    history_.reserve(std::min<std::size_t>(t_init_ * static_cast<std::size_t>(m_), std::size_t(1) << 16));
     next_refit_ = t_init_;
   }
 
   /// Default T_init for the given options: ceil(2 beta ln(2 beta)) (Lemma
   /// III.1), at least 1, raised until p_1 < T_init.
+  /// Returns a value above kMaxHistoryEntries when beta is too large for any
+  /// storable T_init.
   static std::size_t default_t_init(const OnlinePredictorOptions& options) {
+    constexpr std::size_t too_large = kMaxHistoryEntries + 1;
     const double b2 = 2.0 * options.beta;
     const double raw = b2 > 1.0 ? std::ceil(b2 * std::log(b2)) : 1.0;
+    if (!(raw <= double(kMaxHistoryEntries))) return too_large;
     std::size_t T = static_cast<std::size_t>(std::max(1.0, raw));
-    while (horizon_of(options, T) >= T) ++T;
-    return T;
+    if (options.past_horizon) {
+      const std::size_t p = *options.past_horizon;
+      return p >= kMaxHistoryEntries ? too_large : std::max(T, p + 1);
+    }
+    // p(T) < T holds for every T past the smallest such T >= beta (beta ln T
+    // - T decreases there): scan a little, then bisect between doublings.
+    for (int i = 0; i < 1024; ++i, ++T)
+      if (horizon_of(options, T) < T) return T;
+    std::size_t lo = T, hi = 2 * T;
+    while (horizon_of(options, hi) >= hi) {
+      lo = hi;
+      hi *= 2;
+      if (hi > kMaxHistoryEntries) return too_large;
+    }
+    while (hi - lo > 1) {
+      const std::size_t mid = lo + (hi - lo) / 2;
+      (horizon_of(options, mid) < mid ? hi : lo) = mid;
+    }
+    return hi;
   }
+
+  /// Upper bound on T_init * m (and on past_horizon): 2^40 stored entries.
+  static constexpr std::size_t kMaxHistoryEntries = std::size_t(1) << 40;
+
+  /// Auto's default switching threshold on cond(V_bar): 0.01 / eps of the
+  /// Scalar type (see the header comment for the measurement behind it).
+  static Scalar default_condition_threshold() { return Scalar(0.01) / std::numeric_limits<Scalar>::epsilon(); }
+  /// The threshold in use (options().auto_condition_threshold or the default).
+  Scalar condition_threshold() const { return threshold_; }
 
   /// Number of outputs m.
   Eigen::Index m() const { return m_; }
@@ -172,9 +225,7 @@ class OnlinePredictor {
   /// or empty during the warm-up k < T_init.
   std::optional<Vector> predict() const {
     if (!ready()) return std::nullopt;
-    Vector out(m_);
-    predict_unchecked(out);
-    return out;
+    return std::optional<Vector>(std::in_place, prediction_ref());
   }
 
   /// Allocation-free prediction into `out` (size m).  Returns false, leaving
@@ -208,18 +259,22 @@ class OnlinePredictor {
                                      " in magnitude; rescale the observations");
     const std::size_t k = k_;
     const bool boundary = (k + 1 == next_refit_);
-    // In the epoch, the rank-one update reads Z_k from history before y_k is
-    // appended; at an epoch boundary it is skipped, since the re-fit redoes
-    // the whole past including y_k.
+    const std::size_t m = static_cast<std::size_t>(m_);
+    // Room for y_k first (only the warm-up can allocate; capacity for an
+    // epoch is reserved at its re-fit), so appending cannot throw half-way.
+    if (history_.capacity() < history_.size() + m) history_.reserve(std::max(2 * history_.capacity(), history_.size() + m));
+    for (Eigen::Index i = 0; i < m_; ++i) history_.push_back(static_cast<Scalar>(y(i)));
+    // Inside an epoch: the rank-one update with (Z_k, y_k), which also
+    // prepares the prediction for Z_{k+1} (both are windows of the history).
+    // At an epoch boundary it is skipped, since the re-fit redoes the whole
+    // past including y_k.
     bool ok = true;
     if (!boundary && ready()) {
-      const Scalar* z = history_.data() + (k - p_) * static_cast<std::size_t>(m_);
-      const Eigen::Map<const Vector> Z(z, dimension());
-      ok = active_ == UpdateMethod::SquareRoot ? sr_.update(Z, y) : sm_.update(Z, y);
+      const Scalar* z = history_.data() + (k - p_) * m;
+      const Scalar* yk = history_.data() + k * m;
+      const Scalar* z_next = z + m;
+      ok = active_ == UpdateMethod::SquareRoot ? sr_.update(z, yk, z_next) : sm_.update(z, yk, z_next);
     }
-    // Capacity for the epoch was reserved at its re-fit, so this never
-    // allocates inside an epoch.
-    for (Eigen::Index i = 0; i < m_; ++i) history_.push_back(static_cast<Scalar>(y(i)));
     if (boundary || !ok) {
       try {
         if (boundary)
@@ -227,7 +282,7 @@ class OnlinePredictor {
         else
           refit(k + 1, p_, false);
       } catch (...) {
-        history_.resize(history_.size() - static_cast<std::size_t>(m_));
+        history_.resize(history_.size() - m);
         throw;
       }
     }
@@ -249,18 +304,19 @@ class OnlinePredictor {
   static std::size_t horizon_of(const OnlinePredictorOptions& options, std::size_t T) {
     if (options.past_horizon) return *options.past_horizon;
     // p = max(1, ceil(beta ln T)), natural log, rounded up (Section III).
+    // A p beyond 2^62 (huge beta) saturates: no storable epoch has T > p.
     const double p = std::ceil(options.beta * std::log(static_cast<double>(T)));
+    if (!(p < 4.6e18)) return std::numeric_limits<std::size_t>::max();
     return p < 1.0 ? std::size_t(1) : static_cast<std::size_t>(p);
   }
 
+  // The prediction for Z_k was formed by the last update (or re-fit).
+  const Vector& prediction_ref() const {
+    return active_ == UpdateMethod::SquareRoot ? sr_.prediction() : sm_.prediction();
+  }
   template <typename Out>
   void predict_unchecked(Out& out) const {
-    const Scalar* z = history_.data() + (k_ - p_) * static_cast<std::size_t>(m_);
-    const Eigen::Map<const Vector> Z(z, dimension());
-    if (active_ == UpdateMethod::SquareRoot)
-      sr_.predict(Z, out);
-    else
-      sm_.predict(Z, out);
+    out = prediction_ref();
   }
 
   // Batch ridge fit (eq. 10) over t = p ... T - 1 of the history, where T is
@@ -274,9 +330,11 @@ class OnlinePredictor {
     const Eigen::Index d = static_cast<Eigen::Index>(p) * m_;
     detail::RidgeFactorizer<Scalar> factor(d, m_, static_cast<Scalar>(options_.lambda));
     // First half, then the rest: the growth of cond(V_bar) over one doubling.
-    const std::size_t half = std::max(p, T / 2);
+    // (Only Auto needs the first-half estimate.)
+    const bool choose = new_epoch && options_.method == UpdateMethod::Auto;
+    const std::size_t half = choose ? std::max(p, T / 2) : p;
     factor.add_rows(history_.data(), p, p, half);
-    const Scalar cond_half = detail::gram_condition_estimate(factor.R());
+    const Scalar cond_half = choose ? detail::gram_condition_estimate(factor.R()) : Scalar(0);
     factor.add_rows(history_.data(), p, half, T);
     if (!factor.R().allFinite() || !factor.S().allFinite())
       detail::throw_domain_error("OnlinePredictor::update: the ridge fit overflowed; rescale the observations");
@@ -293,10 +351,12 @@ class OnlinePredictor {
     }
     detail::ShermanMorrisonState<Scalar> sm;
     detail::SquareRootState<Scalar> sr;
+    // The regressor of the next update, Z_T = [y_{T-p}; ...; y_{T-1}].
+    const Scalar* z_next = history_.data() + (T - p) * static_cast<std::size_t>(m_);
     if (method == UpdateMethod::ShermanMorrison)
-      sm.assign(factor.R(), factor.S());
+      sm.assign(factor.R(), factor.S(), z_next);
     else
-      sr.assign(factor.R(), factor.S());
+      sr.assign(factor.R(), factor.S(), z_next);
     const std::size_t epoch_start = new_epoch ? T : T_;
     const std::size_t need = 2 * epoch_start * static_cast<std::size_t>(m_);
     if (history_.capacity() < need) history_.reserve(need);

@@ -14,8 +14,14 @@
 //   data [sqrt(lambda) I, 0; Z^T, Y^T] = Q [R, S; 0, *], so R^T R = V_bar and
 //   G~^T = R^{-1} S.  A new row [z^T | y^T] is rotated in with d Givens
 //   rotations (QR-RLS); V_bar is never formed, and the prediction
-//   y~ = S^T R^{-T} z costs one triangular solve.  Its error grows like
-//   cond(R) * eps = sqrt(cond(V_bar)) * eps.
+//   y~ = S^T R^{-T} z is one forward substitution, done in the same pass as
+//   the update.  Its error grows like cond(R) * eps = sqrt(cond(V_bar)) * eps.
+//
+// Both forms carry, from one update to the next, what the next step needs
+// (P z_{k+1}, the prediction for z_{k+1}): the update at time k already knows
+// z_{k+1} = [y_{k-p+1}; ...; y_k], so the product is formed inside the pass
+// that writes the state, and predict() costs O(m).  Regressor dimensions
+// d <= kMaxFixedDimension run kernels compiled for that size.
 //
 // The batch re-fit at each epoch start (ridge_factor) is a Householder QR of
 // the stacked data, done in chunks of rows so that memory stays O(d^2) and
@@ -25,11 +31,21 @@
 #include <Eigen/Dense>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <utility>
 
 #include "onlinekf/error.hpp"
+
+// Non-aliasing pointers in the Givens kernel (lets the compiler vectorise
+// its row loop without run-time overlap checks).
+#if defined(__GNUC__) || defined(__clang__) || defined(_MSC_VER)
+#define ONLINEKF_RESTRICT __restrict
+#else
+#define ONLINEKF_RESTRICT
+#endif
 
 namespace onlinekf {
 namespace detail {
@@ -87,152 +103,299 @@ class RidgeFactorizer {
 };
 
 /// Estimate of the 2-norm condition number of V_bar = R^T R, i.e.
-/// (sigma_max(R) / sigma_min(R))^2, from 40 steps each of power iteration on
-/// R^T R and inverse power iteration (two triangular solves per step).  Both
-/// are lower bounds that converge to the extreme singular values; O(d^2) per
+/// (sigma_max(R) / sigma_min(R))^2, by power iteration on R^T R and inverse
+/// power iteration (two triangular solves per step).  Both are lower bounds
+/// that increase monotonically to the extreme eigenvalues of V_bar; each
+/// stops once a step changes its estimate by less than 1e-3 relatively (at
+/// most 40 steps), which is ample for choosing an update method.  O(d^2) per
 /// step, done once per epoch.
 template <typename DR>
 typename DR::Scalar gram_condition_estimate(const Eigen::MatrixBase<DR>& R) {
   using Scalar = typename DR::Scalar;
   const Eigen::Index d = R.rows();
   const auto U = R.template triangularView<Eigen::Upper>();
+  constexpr int kMaxSteps = 40;
+  const Scalar rtol = Scalar(1e-3);
   // A deterministic start vector with no special structure.
   Vector<Scalar> v(d);
   for (Eigen::Index i = 0; i < d; ++i) v(i) = Scalar(1) + Scalar(i % 7) / Scalar(7);
   v.normalize();
   Vector<Scalar> x = v, u(d);
   Scalar smax2 = 0, sminv2 = 0;
-  for (int it = 0; it < 40; ++it) {
+  for (int it = 0; it < kMaxSteps; ++it) {
     u.noalias() = U * x;
-    smax2 = u.squaredNorm();  // ||R x||^2 with ||x|| = 1
+    const Scalar prev = smax2;
+    smax2 = u.squaredNorm();  // ||R x||^2 = x^T V_bar x with ||x|| = 1
+    if (!std::isfinite(smax2)) return std::numeric_limits<Scalar>::infinity();
+    if (it > 0 && smax2 - prev <= rtol * smax2) break;
     x.noalias() = U.transpose() * u;
     const Scalar nx = x.norm();
-    if (!(nx > Scalar(0)) || !std::isfinite(nx)) break;
+    if (!(nx > Scalar(0))) break;
     x /= nx;
   }
   x = v;
-  for (int it = 0; it < 40; ++it) {
+  for (int it = 0; it < kMaxSteps; ++it) {
     u = x;
     U.transpose().solveInPlace(u);  // R^{-T} x
-    U.solveInPlace(u);              // R^{-1} R^{-T} x
+    const Scalar prev = sminv2;
+    sminv2 = u.squaredNorm();  // x^T V_bar^{-1} x with ||x|| = 1 -> 1 / lambda_min(V_bar)
+    if (!std::isfinite(sminv2)) return std::numeric_limits<Scalar>::infinity();
+    if (it > 0 && sminv2 - prev <= rtol * sminv2) break;
+    U.solveInPlace(u);  // V_bar^{-1} x
     const Scalar nu = u.norm();
-    if (!std::isfinite(nu)) return std::numeric_limits<Scalar>::infinity();
-    sminv2 = nu;  // ||V_bar^{-1} x|| with ||x|| = 1 -> 1 / sigma_min(V_bar)
-    if (!(nu > Scalar(0))) break;
+    if (!(nu > Scalar(0)) || !std::isfinite(nu)) break;
     x = u / nu;
   }
   return smax2 * sminv2;
 }
 
-/// Sherman-Morrison form: P = V_bar^{-1} (d x d) and G~ (m x d).
+/// Largest regressor dimension d with compile-time-sized kernels.  The past
+/// horizon changes per epoch, so the kernel is picked once per epoch, at the
+/// re-fit, from a table of fixed-size instantiations d = 1 ... 32; larger d
+/// runs the dynamic-size kernels.  (Fixed sizes let the compiler unroll and
+/// keep the d = 6 step near 20 ns; dynamic-size Eigen costs 70-140 ns there.)
+inline constexpr int kMaxFixedDimension = 32;
+
+/// Table of pointers to Kernel::template run<D> for D = 1 ... kMaxFixedDimension.
+template <typename Fn, template <int> class Kernel, int... Ds>
+constexpr auto make_kernel_table(std::integer_sequence<int, Ds...>) {
+  return std::array<Fn, sizeof...(Ds)>{{&Kernel<Ds + 1>::run...}};
+}
+
+/// The fixed-size kernel for dimension d if d <= kMaxFixedDimension, else the
+/// dynamic one (Kernel<Eigen::Dynamic>).
+template <typename Fn, template <int> class Kernel>
+Fn select_kernel(Eigen::Index d) {
+  static constexpr auto table =
+      make_kernel_table<Fn, Kernel>(std::make_integer_sequence<int, kMaxFixedDimension>{});
+  if (d >= 1 && d <= kMaxFixedDimension) return table[static_cast<std::size_t>(d - 1)];
+  return &Kernel<Eigen::Dynamic>::run;
+}
+
+/// x^T y for a compile-time length D, with four partial sums so that the
+/// multiply-adds do not form one serial dependency chain.
+template <int D, typename Scalar>
+inline Scalar dot(const Scalar* x, const Scalar* y) {
+  static_assert(D >= 1, "dot<D> needs a compile-time length");
+  constexpr int kBody = D - D % 4;
+  Scalar acc[4] = {Scalar(0), Scalar(0), Scalar(0), Scalar(0)};
+  for (int i = 0; i < kBody; i += 4)
+    for (int l = 0; l < 4; ++l) acc[l] += x[i + l] * y[i + l];
+  for (int l = 0; l < D % 4; ++l) acc[l] += x[kBody + l] * y[kBody + l];
+  return (acc[0] + acc[1]) + (acc[2] + acc[3]);
+}
+
+/// Sherman-Morrison form: P = V_bar^{-1} (d x d), G~^T (d x m), and the
+/// products the next step needs, g = P z_{k+1} and the prediction G~ z_{k+1}.
+///
+/// One step (Section III, after eq. 11), with z = z_k, y = y_k and
+/// g = P_{k-1} z_k carried over from the previous step:
+///   a = 1 / (1 + z^T g),  e = y - G~ z,  P <- P - a g g^T,  G~ <- G~ + a e g^T,
+/// then g <- P_k z_{k+1}.  The dynamic-size kernel keeps only the upper
+/// triangle of P and forms P_k z_{k+1} inside the same pass over P that
+/// applies the rank-one update, so each step reads and writes P once (half
+/// the memory traffic of a symv followed by a syr).  The fixed-size kernels
+/// (d <= kMaxFixedDimension) update the full, L1-resident matrix.
 template <typename Scalar>
 class ShermanMorrisonState {
  public:
   /// Initialises from a ridge factor: P = R^{-1} R^{-T} (two triangular
-  /// solves against the identity, never an inverse of V_bar), G~ = (R^{-1} S)^T.
+  /// solves against the identity, never an inverse of V_bar), G~^T = R^{-1} S.
+  /// `z_next` (d entries) is the regressor of the next update.
   template <typename DR, typename DS>
-  void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S) {
-    const Eigen::Index d = R.rows();
-    const Eigen::Index m = S.cols();
-    Matrix<Scalar> Rinv = Matrix<Scalar>::Identity(d, d);
+  void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* z_next) {
+    d_ = R.rows();
+    m_ = S.cols();
+    Matrix<Scalar> Rinv = Matrix<Scalar>::Identity(d_, d_);
     R.template triangularView<Eigen::Upper>().solveInPlace(Rinv);
     P_.noalias() = Rinv * Rinv.transpose();
-    Matrix<Scalar> Gt = S;
-    R.template triangularView<Eigen::Upper>().solveInPlace(Gt);
-    G_ = Gt.transpose();
-    g_.resize(d);
-    e_.resize(m);
+    Gt_ = S;
+    R.template triangularView<Eigen::Upper>().solveInPlace(Gt_);
+    const Eigen::Map<const Vector<Scalar>> zn(z_next, d_);
+    g_.noalias() = P_ * zn;
+    pred_.noalias() = Gt_.transpose() * zn;
+    h_.resize(d_);
+    gn_.resize(d_);
+    step_ = select_kernel<StepFn, Step>(d_);
   }
 
-  /// y~ = G~ z (eq. 11).
-  template <typename DZ, typename DO>
-  void predict(const Eigen::MatrixBase<DZ>& z, Eigen::MatrixBase<DO>& out) const {
-    out.noalias() = G_ * z;
-  }
+  /// The prediction G~ z_{k+1} for the regressor given to the last
+  /// assign() or update().
+  const Vector<Scalar>& prediction() const { return pred_; }
 
-  /// Applies the rank-one update.  Returns false and changes nothing when P
-  /// has broken down: 1 + z^T P z is not finite (overflow), or z^T P z is
+  /// One rank-one update with z = z_k (d), y = y_k (m), then prepares for
+  /// z_next = z_{k+1} (d).  Returns false and changes nothing when P has
+  /// broken down: 1 + z^T P z is not finite (overflow), or z^T P z is
   /// negative beyond its rounding error 10 d eps |z| |P z| -- impossible in
   /// exact arithmetic, since P is positive definite.
-  template <typename DZ, typename DY>
-  bool update(const Eigen::MatrixBase<DZ>& z, const Eigen::MatrixBase<DY>& y) {
-    g_.noalias() = P_ * z;
-    const Scalar zg = z.dot(g_);
-    const Scalar denom = Scalar(1) + zg;
-    if (!std::isfinite(denom)) return false;
-    if (zg < Scalar(0) &&
-        -zg > Scalar(10) * Scalar(z.size()) * std::numeric_limits<Scalar>::epsilon() * z.norm() * g_.norm())
-      return false;
-    const Scalar a = Scalar(1) / denom;
-    e_.noalias() = y - G_ * z;
-    // P <- P - a g g^T (symmetric rank-one; g g^T is exactly symmetric).
-    P_.noalias() -= (a * g_) * g_.transpose();
-    // G~ <- G~ + a e g^T  (= e z^T V_bar_k^{-1}, since V_bar_k^{-1} z = a g).
-    G_.noalias() += (a * e_) * g_.transpose();
-    return true;
+  bool update(const Scalar* z, const Scalar* y, const Scalar* z_next) { return step_(*this, z, y, z_next); }
+
+  /// update() through the kernel compiled for dimension D (Eigen::Dynamic:
+  /// the dynamic-size one), whatever d is; for tests.  D must be d or Dynamic.
+  template <int D>
+  static bool run_kernel(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* z_next) {
+    eigen_assert(D == Eigen::Dynamic || D == s.d_);
+    return Step<D>::run(s, z, y, z_next);
   }
 
-  /// G~ (m x d).
-  const Matrix<Scalar>& coefficients() const { return G_; }
-  /// P = V_bar^{-1}.
-  const Matrix<Scalar>& inverse_gram() const { return P_; }
+  /// G~ (m x d); allocates, not for the hot path.
+  Matrix<Scalar> coefficients() const { return Gt_.transpose(); }
+  /// P = V_bar^{-1} (symmetrised from its upper triangle); allocates.
+  Matrix<Scalar> inverse_gram() const {
+    Matrix<Scalar> P = P_.template selfadjointView<Eigen::Upper>();
+    return P;
+  }
 
  private:
-  Matrix<Scalar> P_, G_;
-  Vector<Scalar> g_, e_;
+  using StepFn = bool (*)(ShermanMorrisonState&, const Scalar*, const Scalar*, const Scalar*);
+
+  // Breakdown test of update(); zg = z^T g.
+  template <typename DZ, typename DG>
+  static bool broken(Scalar zg, const Eigen::MatrixBase<DZ>& z, const Eigen::MatrixBase<DG>& g) {
+    if (!std::isfinite(Scalar(1) + zg)) return true;
+    return zg < Scalar(0) &&
+           -zg > Scalar(10) * Scalar(z.size()) * std::numeric_limits<Scalar>::epsilon() * z.norm() * g.norm();
+  }
+
+  // Step<D> for a compile-time d = D: plain loops, which the compiler
+  // unrolls and vectorises for the size (Eigen's fixed-size expressions do
+  // the same but cost seconds of compile time per size).  The full,
+  // L1-resident matrix is updated in one pass that also accumulates
+  // P_k z_next column by column.
+  template <int D>
+  struct Step {
+    static bool run(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* zn) {
+      if constexpr (D == Eigen::Dynamic) {
+        return run_dynamic(s, z, y, zn);
+      } else {
+        return run_fixed(s, z, y, zn);
+      }
+    }
+    static bool run_fixed(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* zn) {
+      const Eigen::Index m = s.m_;
+      Scalar* ONLINEKF_RESTRICT g = s.g_.data();
+      Scalar* ONLINEKF_RESTRICT h = s.h_.data();
+      Scalar* ONLINEKF_RESTRICT gn = s.gn_.data();
+      Scalar* ONLINEKF_RESTRICT P = s.P_.data();
+      using Col = Eigen::Map<Eigen::Matrix<Scalar, D, 1>>;
+      const Scalar zg = dot<D>(z, g);
+      if (broken(zg, Eigen::Map<const Vector<Scalar>>(z, D), s.g_)) return false;
+      const Scalar a = Scalar(1) / (Scalar(1) + zg);
+      Col hv(h), gnv(gn);
+      hv = a * Col(g);
+      gnv.setZero();
+      // P <- P - h g^T and gn = P_k z_next, column by column (fixed-size
+      // vector operations: explicit SIMD packets, cheap to compile).
+      for (int j = 0; j < D; ++j) {
+        Col Pj(P + j * D);
+        Pj -= g[j] * hv;
+        gnv += zn[j] * Pj;
+      }
+      // G~ <- G~ + a e g^T (= e z^T V_bar_k^{-1}, since V_bar_k^{-1} z = a g),
+      // then the prediction for z_next.
+      for (Eigen::Index r = 0; r < m; ++r) {
+        Scalar* ONLINEKF_RESTRICT Gr = s.Gt_.data() + r * D;
+        const Scalar e = y[r] - dot<D>(Gr, z);
+        Col(Gr) += e * hv;
+        s.pred_(r) = dot<D>(Gr, zn);
+      }
+      s.g_.swap(s.gn_);  // g <- P_k z_next (swaps buffers, no copy)
+      return true;
+    }
+    // Dynamic d: the upper triangle only, one fused pass per column j:
+    // P(0:j, j) -= h(0:j) g_j, then that column's contributions to P_k z_next.
+    static bool run_dynamic(ShermanMorrisonState& s, const Scalar* zp, const Scalar* yp, const Scalar* znp) {
+      const Eigen::Index d = s.d_, m = s.m_;
+      const Eigen::Map<const Vector<Scalar>> z(zp, d), zn(znp, d);
+      Vector<Scalar>& g = s.g_;
+      Vector<Scalar>& h = s.h_;
+      Vector<Scalar>& gn = s.gn_;
+      const Scalar zg = z.dot(g);
+      if (broken(zg, z, g)) return false;
+      const Scalar a = Scalar(1) / (Scalar(1) + zg);
+      h = a * g;
+      gn.setZero();
+      for (Eigen::Index j = 0; j < d; ++j) {
+        auto col = s.P_.col(j).head(j + 1);
+        col -= g(j) * h.head(j + 1);
+        gn(j) += col.dot(zn.head(j + 1));
+        gn.head(j) += zn(j) * col.head(j);
+      }
+      for (Eigen::Index r = 0; r < m; ++r) {
+        auto Gr = s.Gt_.col(r);
+        const Scalar e = yp[r] - Gr.dot(z);
+        Gr += e * h;
+        s.pred_(r) = Gr.dot(zn);
+      }
+      s.g_.swap(s.gn_);
+      return true;
+    }
+  };
+
+  Matrix<Scalar> P_, Gt_;
+  Vector<Scalar> g_, h_, gn_, pred_;
+  Eigen::Index d_ = 0, m_ = 0;
+  StepFn step_ = nullptr;
 };
 
-/// Square-root (QR-RLS) form: the factor [R | S] (d x (d + m)), row-major.
+/// Square-root (QR-RLS) form: the upper-trapezoidal factor [R | S]
+/// (d x (d + m), row-major) with R^T R = V_bar and G~^T = R^{-1} S.
+///
+/// A new row [z^T | y^T] is rotated in with d Givens rotations; the same pass
+/// over each updated row j also runs the forward substitution
+/// w = R'^{-T} z_{k+1} (w_j = (z_{k+1,j} - sum_{i<j} R'_ij w_i) / R'_jj), so
+/// the next prediction S'^T w costs nothing extra.  Errors grow like
+/// cond(R) eps = sqrt(cond(V_bar)) eps.
+///
+/// Numerical choice: plain Givens with one square root and one reciprocal
+/// per row.  Gentleman's square-root-free rotations were tried (about 1.5x
+/// faster at d = 6, measured on a loaded machine) but carry
+/// x / sqrt(delta), which overflows or loses
+/// all accuracy on rows with a huge dynamic range (an accepted 1e148
+/// outlier); rotations stay bounded by the norms of the data.
 template <typename Scalar>
 class SquareRootState {
  public:
-  /// Takes the factor from the batch re-fit.
+  /// Takes the factor [R | S] of the batch re-fit (R upper triangular with a
+  /// nonzero diagonal, as lambda > 0 guarantees).  `z_next` (d entries) is the
+  /// regressor of the next update.
   template <typename DR, typename DS>
-  void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S) {
-    const Eigen::Index d = R.rows();
-    const Eigen::Index m = S.cols();
-    RS_.resize(d, d + m);
-    RS_.leftCols(d) = R.template triangularView<Eigen::Upper>();
-    RS_.rightCols(m) = S;
-    row_.resize(d + m);
-    w_.resize(d);
-    d_ = d;
-    m_ = m;
-  }
-
-  /// y~ = S^T R^{-T} z: one forward substitution and an m x d product.
-  template <typename DZ, typename DO>
-  void predict(const Eigen::MatrixBase<DZ>& z, Eigen::MatrixBase<DO>& out) const {
-    w_ = z;
-    RS_.leftCols(d_).template triangularView<Eigen::Upper>().transpose().solveInPlace(w_);
-    out.noalias() = RS_.rightCols(m_).transpose() * w_;
-  }
-
-  /// Rotates the row [z^T | y^T] into [R | S] with d Givens rotations.
-  /// Always succeeds for finite input (returns true, for symmetry with
-  /// ShermanMorrisonState).
-  template <typename DZ, typename DY>
-  bool update(const Eigen::MatrixBase<DZ>& z, const Eigen::MatrixBase<DY>& y) {
-    row_.head(d_) = z;
-    row_.tail(m_) = y;
+  void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* z_next) {
+    d_ = R.rows();
+    m_ = S.cols();
     const Eigen::Index w = d_ + m_;
-    Scalar* r = row_.data();
+    RS_.resize(d_, w);
+    RS_.leftCols(d_) = R.template triangularView<Eigen::Upper>();
+    RS_.rightCols(m_) = S;
+    x_.resize(w);
+    w_.resize(w);
+    pred_.resize(m_);
+    // w = R^{-T} z_next by forward substitution along the rows.
+    w_.head(d_) = Eigen::Map<const Vector<Scalar>>(z_next, d_);
+    w_.tail(m_).setZero();
     for (Eigen::Index j = 0; j < d_; ++j) {
-      const Scalar b = r[j];
-      if (b == Scalar(0)) continue;
-      Scalar* Rj = RS_.data() + j * w;
-      const Scalar a = Rj[j];
-      const Scalar rad = std::sqrt(a * a + b * b);
-      const Scalar c = a / rad;
-      const Scalar s = b / rad;
-      Rj[j] = rad;
-      for (Eigen::Index l = j + 1; l < w; ++l) {
-        const Scalar t = Rj[l];
-        Rj[l] = c * t + s * r[l];
-        r[l] = c * r[l] - s * t;
-      }
+      w_(j) /= RS_(j, j);
+      w_.tail(w - j - 1) -= w_(j) * RS_.row(j).tail(w - j - 1).transpose();
     }
-    return true;
+    pred_ = -w_.tail(m_);
+    step_ = select_kernel<StepFn, Step>(d_);
+  }
+
+  /// The prediction S^T R^{-T} z_{k+1} for the regressor given to the last
+  /// assign() or update().
+  const Vector<Scalar>& prediction() const { return pred_; }
+
+  /// Rotates the row [z^T | y^T] (d + m entries from z and y) into the
+  /// factor, then prepares the prediction for z_next.  Always succeeds
+  /// (returns true, for symmetry with ShermanMorrisonState).
+  bool update(const Scalar* z, const Scalar* y, const Scalar* z_next) { return step_(*this, z, y, z_next); }
+
+  /// update() through the kernel compiled for dimension D (Eigen::Dynamic:
+  /// the dynamic-size one), whatever d is; for tests.  D must be d or Dynamic.
+  template <int D>
+  static bool run_kernel(SquareRootState& s, const Scalar* z, const Scalar* y, const Scalar* z_next) {
+    eigen_assert(D == Eigen::Dynamic || D == s.d_);
+    return Step<D>::run(s, z, y, z_next);
   }
 
   /// G~ = (R^{-1} S)^T (m x d); allocates, not for the hot path.
@@ -241,14 +404,54 @@ class SquareRootState {
     RS_.leftCols(d_).template triangularView<Eigen::Upper>().solveInPlace(Gt);
     return Gt.transpose();
   }
-  /// The factor [R | S].
+  /// The triangular factor [R | S] with R^T R = V_bar.
   const RowMatrix<Scalar>& factor() const { return RS_; }
 
  private:
+  using StepFn = bool (*)(SquareRootState&, const Scalar*, const Scalar*, const Scalar*);
+
+  template <int D>
+  struct Step {
+    static bool run(SquareRootState& s, const Scalar* zp, const Scalar* yp, const Scalar* znp) {
+      const Eigen::Index d = D == Eigen::Dynamic ? s.d_ : D;
+      const Eigen::Index m = s.m_;
+      const Eigen::Index w = d + m;
+      Scalar* ONLINEKF_RESTRICT x = s.x_.data();
+      Scalar* ONLINEKF_RESTRICT wn = s.w_.data();
+      for (Eigen::Index l = 0; l < d; ++l) x[l] = zp[l], wn[l] = znp[l];
+      for (Eigen::Index l = 0; l < m; ++l) x[d + l] = yp[l], wn[d + l] = Scalar(0);
+      Scalar* RS = s.RS_.data();
+      for (Eigen::Index j = 0; j < d; ++j) {
+        Scalar* ONLINEKF_RESTRICT Rj = RS + j * w;
+        const Scalar b = x[j];
+        // |y| <= max_observation() keeps a^2 + b^2 finite (see OnlinePredictor).
+        const Scalar a = Rj[j];
+        const Scalar rad = b == Scalar(0) ? a : std::sqrt(a * a + b * b);
+        const Scalar inv = Scalar(1) / rad;
+        const Scalar c = a * inv, sn = b * inv;
+        Rj[j] = rad;
+        const Scalar wj = wn[j] * inv;  // w_j = (z_next,j - ...) / R'_jj
+        if (b != Scalar(0)) {
+          for (Eigen::Index l = j + 1; l < w; ++l) {
+            const Scalar t = Rj[l];
+            const Scalar r = c * t + sn * x[l];
+            x[l] = c * x[l] - sn * t;
+            Rj[l] = r;
+            wn[l] -= r * wj;
+          }
+        } else {
+          for (Eigen::Index l = j + 1; l < w; ++l) wn[l] -= Rj[l] * wj;
+        }
+      }
+      for (Eigen::Index l = 0; l < m; ++l) s.pred_(l) = -wn[d + l];
+      return true;
+    }
+  };
+
   RowMatrix<Scalar> RS_;
-  Vector<Scalar> row_;
-  mutable Vector<Scalar> w_;
+  Vector<Scalar> x_, w_, pred_;
   Eigen::Index d_ = 0, m_ = 0;
+  StepFn step_ = nullptr;
 };
 
 }  // namespace detail

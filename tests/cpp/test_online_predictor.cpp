@@ -635,11 +635,11 @@ TEST_CASE("online_predictor: paper system to N = 1e5, square-root form tracks th
     au.update(y);
     if (au.epoch() != epoch_before) {
       // Auto's rule: Sherman-Morrison only while the predicted end-of-epoch
-      // cond(V_bar) = cond * max(1, growth) <= 1 / sqrt(eps); so a re-fit
-      // whose own condition estimate already exceeds 1 / sqrt(eps) must pick
+      // cond(V_bar) = cond * max(1, growth) <= 0.01 / eps; so a re-fit
+      // whose own condition estimate already exceeds 0.01 / eps must pick
       // the square-root form.
       INFO("re-fit at k = " << k + 1 << ", cond estimate " << au.condition_estimate());
-      if (au.condition_estimate() > 1.0 / std::sqrt(std::numeric_limits<double>::epsilon()))
+      if (au.condition_estimate() > 0.01 / std::numeric_limits<double>::epsilon())
         REQUIRE(au.active_method() == UpdateMethod::SquareRoot);
     }
   }
@@ -648,7 +648,7 @@ TEST_CASE("online_predictor: paper system to N = 1e5, square-root form tracks th
   REQUIRE(au.epoch() == 13);
   REQUIRE(au.active_method() == UpdateMethod::SquareRoot);
   REQUIRE(std::isfinite(au.condition_estimate()));
-  REQUIRE(au.condition_estimate() > 1.0 / std::sqrt(std::numeric_limits<double>::epsilon()));
+  REQUIRE(au.condition_estimate() > 0.01 / std::numeric_limits<double>::epsilon());
   // Auto switched at a re-fit, not through a Sherman-Morrison breakdown.
   REQUIRE(au.recoveries() == 0);
 }

@@ -745,24 +745,25 @@ TEST_CASE("properties: OnlinePredictor on random systems with bad observations m
 }
 
 TEST_CASE("properties: OnlinePredictor with beta, t_init or past_horizon near the size_t range",
-          "[properties][online_predictor][!mayfail]") {
+          "[properties][online_predictor]") {
   // Documented: the constructor throws std::invalid_argument for invalid
   // options and accepts every finite beta > 0 and every T_init with p_1 <
   // T_init.  Values whose schedule does not fit in memory must be refused
   // with a documented error type, never with std::length_error/bad_alloc.
   // Sizes are chosen above vector::max_size() so that nothing is allocated.
   onlinekf::OnlinePredictorOptions o;
-  const int which = GENERATE(0, 1, 2);
+  const int which = GENERATE(0, 1, 2, 3);
   if (which == 0) o.beta = 1e300;                                          // ceil(beta ln T) overflows size_t
   if (which == 1) o.beta = 1e17;                                           // default T_init ~ 7.9e18
   if (which == 2) o.t_init = std::numeric_limits<std::size_t>::max() / 2;  // reserve(t_init * m)
+  if (which == 3) o.past_horizon = std::size_t(1) << 60;                   // default T_init = p + 1
   INFO("case " << which);
   std::optional<onlinekf::OnlinePredictor<double>> pred;
   const prop_Outcome out = prop_run([&] { pred.emplace(1, o); });
   INFO(out.message);
   REQUIRE((out.kind == prop_Thrown::Nothing || out.kind == prop_Thrown::InvalidArgument));
   if (out.kind == prop_Thrown::InvalidArgument) {
-    REQUIRE(prop_names_one_of(out.message, "OnlinePredictor: ", {"beta", "t_init"}));
+    REQUIRE(prop_names_one_of(out.message, "OnlinePredictor: ", {"beta", "t_init", "past_horizon"}));
     return;
   }
   // Accepted: then the schedule must be the documented one, 1 <= p_1 < T_init.

@@ -195,7 +195,7 @@ const Window kWindows[] = {{20, 39, 1}, {160, 319, 4}};
 // checks: no allocation, still in the same epoch, and the predictions equal
 // those of a twin predictor driven through the allocating predict().
 void check_predictor_hot_loop(const System& sys, UpdateMethod method, std::uint64_t seed,
-                              UpdateMethod expected_active_in_last_window) {
+                              UpdateMethod expected_active_in_last_window, double auto_threshold = 0.0) {
   const Eigen::Index m = sys.m();
   const std::size_t N = 320;
   const Eigen::MatrixXd Y = simulate_outputs(sys, seed, N);
@@ -203,6 +203,7 @@ void check_predictor_hot_loop(const System& sys, UpdateMethod method, std::uint6
   o.t_init = 20;
   o.beta = 2.0;
   o.method = method;
+  o.auto_condition_threshold = auto_threshold;
   OnlinePredictor<double> pred(m, o);
   Eigen::VectorXd out(m), y(m);
   Eigen::MatrixXd got = Eigen::MatrixXd::Zero(m, static_cast<Eigen::Index>(N));
@@ -275,9 +276,9 @@ TEST_CASE("nomalloc: OnlinePredictor predict(out) + update(y) allocate nothing i
     check_predictor_hot_loop(stable_siso(), UpdateMethod::Auto, 103, UpdateMethod::ShermanMorrison);
   }
   SECTION("Auto on the paper system (square-root form by epoch 4), m = 1") {
-    // cond(V_bar) passes 1 / sqrt(eps) = 6.7e7 by T_4 = 160 on this system
-    // (|y_k| grows like k^{3/2}), so Auto is on the square-root form there.
-    check_predictor_hot_loop(paper_system(), UpdateMethod::Auto, 104, UpdateMethod::SquareRoot);
+    // cond(V_bar) passes 1e6 by T_4 = 160 on this system (|y_k| grows like
+    // k^{3/2}), so with that threshold Auto is on the square-root form there.
+    check_predictor_hot_loop(paper_system(), UpdateMethod::Auto, 104, UpdateMethod::SquareRoot, 1e6);
   }
   SECTION("ShermanMorrison, m = 2") {
     check_predictor_hot_loop(stable_mimo(), UpdateMethod::ShermanMorrison, 105, UpdateMethod::ShermanMorrison);

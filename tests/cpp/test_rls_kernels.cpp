@@ -1,0 +1,199 @@
+// The rank-one update kernels behind OnlinePredictor
+// (include/onlinekf/recursive_least_squares.hpp), tested directly:
+//   * the fixed-size kernels (d <= kMaxFixedDimension) and the dynamic ones
+//     (d > kMaxFixedDimension, the fused upper-triangle Sherman-Morrison pass)
+//     both track an exact ridge solve computed by a second algorithm (normal
+//     equations solved by Cholesky in long double on well-conditioned data);
+//   * the square-root factor satisfies R^T R = V_bar;
+//   * the condition estimate brackets the SVD value.
+#include <catch2/catch.hpp>
+
+#include <onlinekf/random.hpp>
+#include <onlinekf/recursive_least_squares.hpp>
+
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+namespace {
+
+using LdMatrix = Eigen::Matrix<long double, Eigen::Dynamic, Eigen::Dynamic>;
+using LdVector = Eigen::Matrix<long double, Eigen::Dynamic, 1>;
+
+// A well-conditioned regression stream: rows [z_t^T | y_t^T] with z_t ~ N(0, I)
+// and y_t = Theta z_t + noise; z_{t+1} is the regressor of the next row.
+struct RlsKernelStream {
+  Eigen::MatrixXd Z;  // d x n
+  Eigen::MatrixXd Y;  // m x n
+};
+
+RlsKernelStream rls_kernel_stream(Eigen::Index d, Eigen::Index m, Eigen::Index n, std::uint64_t seed) {
+  onlinekf::NormalGenerator gen(seed);
+  RlsKernelStream s{Eigen::MatrixXd(d, n), Eigen::MatrixXd(m, n)};
+  gen.fill(s.Z);
+  Eigen::MatrixXd theta(m, d), noise(m, n);
+  gen.fill(theta);
+  gen.fill(noise);
+  s.Y = theta * s.Z + 0.1 * noise;
+  return s;
+}
+
+// Exact ridge prediction G z for G from rows t < n_rows: Cholesky of the
+// long-double normal equations (fine here: the data are well conditioned,
+// cond(V_bar) < 1e3, so long double leaves ~1e-16 relative error).
+Eigen::VectorXd rls_kernel_exact_prediction(const RlsKernelStream& s, Eigen::Index n_rows, double lambda,
+                                            const Eigen::VectorXd& z) {
+  const Eigen::Index d = s.Z.rows();
+  const LdMatrix Z = s.Z.leftCols(n_rows).cast<long double>();
+  const LdMatrix Y = s.Y.leftCols(n_rows).cast<long double>();
+  LdMatrix V = LdMatrix::Identity(d, d) * static_cast<long double>(lambda);
+  V.noalias() += Z * Z.transpose();
+  const LdMatrix B = Z * Y.transpose();  // d x m
+  const LdMatrix Gt = V.llt().solve(B);  // G^T
+  return (Gt.transpose() * z.cast<long double>()).cast<double>();
+}
+
+// Upper-triangular factor [R | S] of [sqrt(lambda) I, 0; Z^T, Y^T] over rows
+// t < n_rows, by the library's batch re-fit (itself checked below through
+// R^T R = V_bar).
+onlinekf::detail::RidgeFactorizer<double> rls_kernel_factor(const RlsKernelStream& s, Eigen::Index n_rows,
+                                                             double lambda) {
+  const Eigen::Index d = s.Z.rows(), m = s.Y.rows();
+  // RidgeFactorizer reads rows as windows of a history; build a history in
+  // which row t is the window [(t - p) m, (t + 1) m) with p = d / m... the
+  // stream is not a Hankel one, so factor through the stacked rows instead.
+  onlinekf::detail::RidgeFactorizer<double> f(d, m, lambda);
+  // add_rows(h, p, t, t + 1) appends the window h[(t - p) m', (t - p) m' + d + m)
+  // as one row; with p = t = 0 that is h[0, d + m), so pass each stacked row
+  // [z_t^T | y_t^T] as its own one-row "history".
+  std::vector<double> row(static_cast<std::size_t>(d + m));
+  for (Eigen::Index t = 0; t < n_rows; ++t) {
+    for (Eigen::Index i = 0; i < d; ++i) row[static_cast<std::size_t>(i)] = s.Z(i, t);
+    for (Eigen::Index i = 0; i < m; ++i) row[static_cast<std::size_t>(d + i)] = s.Y(i, t);
+    f.add_rows(row.data(), 0, 0, 1);
+  }
+  return f;
+}
+
+// Runs `steps` updates of a state initialised from the first n0 rows and
+// compares its cached prediction with the exact one after every update.
+template <typename State>
+void rls_kernel_check_tracking(Eigen::Index d, Eigen::Index m, std::uint64_t seed) {
+  const Eigen::Index n0 = 3 * d + 10, steps = 60;
+  const double lambda = 0.5;
+  const RlsKernelStream s = rls_kernel_stream(d, m, n0 + steps + 1, seed);
+  const auto f = rls_kernel_factor(s, n0, lambda);
+  State st;
+  Eigen::VectorXd z = s.Z.col(n0);
+  st.assign(f.R(), f.S(), z.data());
+  double worst = 0.0;
+  for (Eigen::Index t = n0; t <= n0 + steps; ++t) {
+    // The prediction for z_t from rows < t.
+    const Eigen::VectorXd exact = rls_kernel_exact_prediction(s, t, lambda, s.Z.col(t));
+    const double scale = std::max(1.0, exact.cwiseAbs().maxCoeff());
+    worst = std::max(worst, (st.prediction() - exact).cwiseAbs().maxCoeff() / scale);
+    if (t == n0 + steps) break;
+    const Eigen::VectorXd zt = s.Z.col(t), yt = s.Y.col(t), zn = s.Z.col(t + 1);
+    REQUIRE(st.update(zt.data(), yt.data(), zn.data()));
+  }
+  INFO("d = " << d << ", m = " << m << ", worst relative error " << worst);
+  // cond(V_bar) < 1e3 here: forward error of either form ~ cond * eps.
+  REQUIRE(worst < 1e-11);
+}
+
+}  // namespace
+
+TEST_CASE("rls kernels: fixed-size and dynamic kernels track the exact ridge solve", "[rls][kernels]") {
+  static_assert(onlinekf::detail::kMaxFixedDimension == 32, "update the dimensions below");
+  // Around the fixed/dynamic switch, and both ends of the table.
+  for (Eigen::Index d : {1, 2, 6, 13, 31, 32, 33, 48}) {
+    for (Eigen::Index m : {1, 3}) {
+      const std::uint64_t seed = 1000u + static_cast<std::uint64_t>(10 * d + m);
+      SECTION("Sherman-Morrison d = " + std::to_string(d) + " m = " + std::to_string(m)) {
+        rls_kernel_check_tracking<onlinekf::detail::ShermanMorrisonState<double>>(d, m, seed);
+      }
+      SECTION("square root d = " + std::to_string(d) + " m = " + std::to_string(m)) {
+        rls_kernel_check_tracking<onlinekf::detail::SquareRootState<double>>(d, m, seed);
+      }
+    }
+  }
+}
+
+TEST_CASE("rls kernels: the fixed-size and the dynamic Sherman-Morrison kernels agree", "[rls][kernels]") {
+  // The same update run through Step<D> (full matrix) and Step<Dynamic>
+  // (upper triangle, fused pass): equal up to rounding.
+  using State = onlinekf::detail::ShermanMorrisonState<double>;
+  const Eigen::Index d = 12, m = 2, n0 = 50;
+  const RlsKernelStream s = rls_kernel_stream(d, m, n0 + 41, 7);
+  const auto f = rls_kernel_factor(s, n0, 1.0);
+  State fixed_state, dynamic_state;
+  Eigen::VectorXd z = s.Z.col(n0);
+  fixed_state.assign(f.R(), f.S(), z.data());
+  dynamic_state.assign(f.R(), f.S(), z.data());
+  for (Eigen::Index t = n0; t < n0 + 40; ++t) {
+    const Eigen::VectorXd zt = s.Z.col(t), yt = s.Y.col(t), zn = s.Z.col(t + 1);
+    REQUIRE(State::run_kernel<12>(fixed_state, zt.data(), yt.data(), zn.data()));
+    REQUIRE(State::run_kernel<Eigen::Dynamic>(dynamic_state, zt.data(), yt.data(), zn.data()));
+  }
+  const double scale = fixed_state.coefficients().cwiseAbs().maxCoeff();
+  REQUIRE((fixed_state.coefficients() - dynamic_state.coefficients()).cwiseAbs().maxCoeff() <= 1e-13 * scale);
+  REQUIRE((fixed_state.inverse_gram() - dynamic_state.inverse_gram()).cwiseAbs().maxCoeff() <=
+          1e-13 * fixed_state.inverse_gram().cwiseAbs().maxCoeff());
+  REQUIRE((fixed_state.prediction() - dynamic_state.prediction()).cwiseAbs().maxCoeff() <=
+          1e-13 * std::max(1.0, fixed_state.prediction().cwiseAbs().maxCoeff()));
+}
+
+TEST_CASE("rls kernels: the square-root factor satisfies R^T R = V_bar and R^T S = Z Y^T", "[rls][kernels]") {
+  for (Eigen::Index d : {5, 40}) {
+    const Eigen::Index m = 2, n0 = 2 * d, steps = 30;
+    const double lambda = 2.0;
+    const RlsKernelStream s = rls_kernel_stream(d, m, n0 + steps + 1, 11 + static_cast<std::uint64_t>(d));
+    const auto f = rls_kernel_factor(s, n0, lambda);
+    onlinekf::detail::SquareRootState<double> st;
+    Eigen::VectorXd z = s.Z.col(n0);
+    st.assign(f.R(), f.S(), z.data());
+    for (Eigen::Index t = n0; t < n0 + steps; ++t) {
+      const Eigen::VectorXd zt = s.Z.col(t), yt = s.Y.col(t), zn = s.Z.col(t + 1);
+      st.update(zt.data(), yt.data(), zn.data());
+    }
+    const Eigen::MatrixXd F = st.factor();  // [R | S], d x (d + m)
+    const Eigen::MatrixXd R = F.leftCols(d), S = F.rightCols(m);
+    // Strictly lower part is zero and the Gram identities hold.
+    REQUIRE(R.triangularView<Eigen::StrictlyLower>().toDenseMatrix().cwiseAbs().maxCoeff() == 0.0);
+    const Eigen::MatrixXd Zs = s.Z.leftCols(n0 + steps), Ys = s.Y.leftCols(n0 + steps);
+    const Eigen::MatrixXd V = lambda * Eigen::MatrixXd::Identity(d, d) + Zs * Zs.transpose();
+    const Eigen::MatrixXd B = Zs * Ys.transpose();
+    INFO("d = " << d);
+    REQUIRE((R.transpose() * R - V).cwiseAbs().maxCoeff() <= 1e-12 * V.cwiseAbs().maxCoeff());
+    REQUIRE((R.transpose() * S - B).cwiseAbs().maxCoeff() <= 1e-12 * V.cwiseAbs().maxCoeff());
+  }
+}
+
+TEST_CASE("rls kernels: gram_condition_estimate is a tight lower bound of cond_2(R^T R)", "[rls][cond]") {
+  onlinekf::NormalGenerator gen(5);
+  for (Eigen::Index d : {1, 4, 20, 60}) {
+    for (double log_cond : {0.5, 3.0, 8.0, 14.0}) {
+      // R = U diag(sigma) W^T made triangular by QR: singular values
+      // geometrically spaced from 1 to 10^(log_cond / 2).
+      Eigen::MatrixXd X(d, d), Y(d, d);
+      gen.fill(X);
+      gen.fill(Y);
+      const Eigen::MatrixXd U = Eigen::HouseholderQR<Eigen::MatrixXd>(X).householderQ();
+      const Eigen::MatrixXd W = Eigen::HouseholderQR<Eigen::MatrixXd>(Y).householderQ();
+      Eigen::VectorXd sigma(d);
+      for (Eigen::Index i = 0; i < d; ++i)
+        sigma(i) = d == 1 ? 1.0 : std::pow(10.0, 0.5 * log_cond * double(i) / double(d - 1));
+      const Eigen::MatrixXd M = U * sigma.asDiagonal() * W.transpose();
+      const Eigen::MatrixXd R =
+          Eigen::HouseholderQR<Eigen::MatrixXd>(M).matrixQR().triangularView<Eigen::Upper>();
+      const Eigen::VectorXd sv = Eigen::JacobiSVD<Eigen::MatrixXd>(R).singularValues();
+      const double exact = std::pow(sv(0) / sv(d - 1), 2);
+      const double est = onlinekf::detail::gram_condition_estimate(R);
+      INFO("d = " << d << ", cond = " << exact << ", estimate = " << est);
+      // Rayleigh quotients: never above the true value (up to rounding) and,
+      // with geometric spacing, within 10% after the early stop.
+      REQUIRE(est <= exact * (1.0 + 1e-6));
+      REQUIRE(est >= 0.9 * exact);
+    }
+  }
+}
