@@ -151,10 +151,10 @@ typename DR::Scalar gram_condition_estimate(const Eigen::MatrixBase<DR>& R) {
 
 /// Largest regressor dimension d with compile-time-sized kernels.  The past
 /// horizon changes per epoch, so the kernel is picked once per epoch, at the
-/// re-fit, from a table of fixed-size instantiations d = 1 ... 32; larger d
+/// re-fit, from a table of fixed-size instantiations d = 1 ... 16; larger d
 /// runs the dynamic-size kernels.  (Fixed sizes let the compiler unroll and
 /// keep the d = 6 step near 20 ns; dynamic-size Eigen costs 70-140 ns there.)
-inline constexpr int kMaxFixedDimension = 32;
+inline constexpr int kMaxFixedDimension = 16;
 
 /// Table of pointers to Kernel::template run<D> for D = 1 ... kMaxFixedDimension.
 template <typename Fn, template <int> class Kernel, int... Ds>

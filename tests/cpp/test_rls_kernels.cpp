@@ -104,9 +104,9 @@ void rls_kernel_check_tracking(Eigen::Index d, Eigen::Index m, std::uint64_t see
 }  // namespace
 
 TEST_CASE("rls kernels: fixed-size and dynamic kernels track the exact ridge solve", "[rls][kernels]") {
-  static_assert(onlinekf::detail::kMaxFixedDimension == 32, "update the dimensions below");
+  static_assert(onlinekf::detail::kMaxFixedDimension == 16, "update the dimensions below");
   // Around the fixed/dynamic switch, and both ends of the table.
-  for (Eigen::Index d : {1, 2, 6, 13, 31, 32, 33, 48}) {
+  for (Eigen::Index d : {1, 2, 6, 13, 15, 16, 17, 40}) {
     for (Eigen::Index m : {1, 3}) {
       const std::uint64_t seed = 1000u + static_cast<std::uint64_t>(10 * d + m);
       SECTION("Sherman-Morrison d = " + std::to_string(d) + " m = " + std::to_string(m)) {
