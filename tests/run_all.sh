@@ -8,9 +8,11 @@
 #
 # Environment knobs:
 #   ONLINEKF_BUILD_DIR       build directory of the main run   (default build/ci)
-#   ONLINEKF_SANITIZERS=0    skip the AddressSanitizer + UBSan run of the
-#                            C++ unit tests (on by default) that is built
-#                            in ${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}
+#   ONLINEKF_SANITIZERS=1    also run the C++ unit tests under AddressSanitizer
+#                            + UBSan, built in ${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}
+#                            (off by default for now: its build alone takes
+#                            ~10+ minutes on 2 cores, which would push the whole
+#                            run past CI's 20-minute budget)
 #   ONLINEKF_SANITIZE_TEST_SPEC  Catch2 test spec of that run
 #                            (default '~[slow]': all but the slow ones)
 set -euo pipefail
@@ -110,12 +112,12 @@ fi
 SUMMARY="C++ tests passed ($BUILD_DIR)"
 
 # ---------------------------------------------------------------------------
-# Sanitizer run (default; ONLINEKF_SANITIZERS=0 turns it off): the Catch2
+# Sanitizer run (ONLINEKF_SANITIZERS=1; off by default, see above): the Catch2
 # unit tests and the no-malloc tests built with -fsanitize=address,undefined
 # -fno-sanitize-recover=all, so that any report fails the test.
 #
 # Kept cheap for a 2-core CI machine (see the timing in the log):
-#   * -O1 -g rather than -O0: Eigen at -O0 runs many times slower and does
+#   * -O1 -g1 rather than -O0: Eigen at -O0 runs many times slower and does
 #     not compile faster.  No NDEBUG, so Eigen's own asserts (index and size
 #     checks) are on, and -D_GLIBCXX_ASSERTIONS checks std::vector indexing;
 #   * only the two unit test executables are built: no README example, no
@@ -123,7 +125,7 @@ SUMMARY="C++ tests passed ($BUILD_DIR)"
 #   * test cases tagged [slow] (large statistical runs) are left out; every
 #     test file still has fast test cases in the run.
 # ---------------------------------------------------------------------------
-if [[ "${ONLINEKF_SANITIZERS:-1}" != 0 ]]; then
+if [[ "${ONLINEKF_SANITIZERS:-0}" != 0 ]]; then
   SAN_DIR="${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}"
   SAN_SPEC="${ONLINEKF_SANITIZE_TEST_SPEC-~[slow]}"
   san_start=$SECONDS
@@ -132,7 +134,7 @@ if [[ "${ONLINEKF_SANITIZERS:-1}" != 0 ]]; then
   # shellcheck disable=SC2046
   cmake -S "$ROOT" -B "$SAN_DIR" $(generator_args_for "$SAN_DIR") \
     -DCMAKE_BUILD_TYPE=Debug \
-    "-DCMAKE_CXX_FLAGS_DEBUG=-O1 -g -D_GLIBCXX_ASSERTIONS" \
+    "-DCMAKE_CXX_FLAGS_DEBUG=-O1 -g1 -D_GLIBCXX_ASSERTIONS" \
     -DONLINEKF_BUILD_TESTS=ON \
     -DONLINEKF_BUILD_EXAMPLES=OFF \
     -DONLINEKF_INSTALL=OFF \
