@@ -151,9 +151,11 @@ if((ONLINEKF_BUILD_EXAMPLES OR ONLINEKF_BUILD_BENCHMARKS)
 endif()
 # long_run_accuracy (issue 6): accuracy of the update methods up to N = 1e6
 # against a long double reference; a plain program like paper_regret_table.
+# Not part of `all` (its long double Eigen code takes minutes to compile):
+# `cmake --build <dir> --target long_run_accuracy`.
 if((ONLINEKF_BUILD_EXAMPLES OR ONLINEKF_BUILD_BENCHMARKS)
    AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/bench/long_run_accuracy.cpp")
-  add_executable(long_run_accuracy bench/long_run_accuracy.cpp)
+  add_executable(long_run_accuracy EXCLUDE_FROM_ALL bench/long_run_accuracy.cpp)
   target_link_libraries(long_run_accuracy PRIVATE onlinekf::onlinekf onlinekf_warnings)
 endif()
 

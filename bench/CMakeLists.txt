@@ -17,7 +17,11 @@ foreach(_src IN LISTS ONLINEKF_BENCH_SOURCES)
   target_link_libraries(${_name} PRIVATE
     benchmark::benchmark_main onlinekf::onlinekf onlinekf_warnings)
   if(ONLINEKF_BENCH_NATIVE)
-    target_compile_options(${_name} PRIVATE -march=native)
+    # GCC 12 reports -W(maybe-)uninitialized inside its own AVX-512 intrinsic
+    # headers (reached through Eigen's packet math); keep it a warning there.
+    target_compile_options(${_name} PRIVATE -march=native
+      $<$<CXX_COMPILER_ID:GNU>:-Wno-error=maybe-uninitialized>
+      $<$<CXX_COMPILER_ID:GNU>:-Wno-error=uninitialized>)
   endif()
 endforeach()
 
@@ -28,8 +32,3 @@ if(NOT TARGET paper_regret_table AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/paper_r
   target_link_libraries(paper_regret_table PRIVATE onlinekf::onlinekf onlinekf_warnings)
 endif()
 
-# Likewise long_run_accuracy.
-if(NOT TARGET long_run_accuracy AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/long_run_accuracy.cpp")
-  add_executable(long_run_accuracy "${CMAKE_CURRENT_SOURCE_DIR}/long_run_accuracy.cpp")
-  target_link_libraries(long_run_accuracy PRIVATE onlinekf::onlinekf onlinekf_warnings)
-endif()

@@ -6,13 +6,15 @@
 
 #include <onlinekf/onlinekf.hpp>
 
+#include <sys/resource.h>
+
 #include <vector>
 
 namespace {
 
-// Observations of a stable m-output system (the per-step cost does not
-// depend on the data; a stable system keeps Auto on Sherman-Morrison).
-std::vector<Eigen::VectorXd> stable_data(Eigen::Index m, std::size_t n, std::uint64_t seed) {
+// A stable m-output system (the per-step cost does not depend on the data;
+// a stable system keeps Auto on Sherman-Morrison).
+onlinekf::LinearSystem<double> stable_system(Eigen::Index m) {
   const Eigen::Index n_state = std::max<Eigen::Index>(2 * m, 3);
   Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n_state, n_state);
   for (Eigen::Index i = 0; i < n_state; ++i) {
@@ -21,9 +23,13 @@ std::vector<Eigen::VectorXd> stable_data(Eigen::Index m, std::size_t n, std::uin
   }
   Eigen::MatrixXd C = Eigen::MatrixXd::Zero(m, n_state);
   for (Eigen::Index i = 0; i < m; ++i) C(i, i) = 1, C(i, n_state - 1) = 0.5;
-  const onlinekf::LinearSystem<double> sys(A, C, Eigen::MatrixXd::Identity(n_state, n_state),
-                                           Eigen::MatrixXd::Identity(m, m));
-  onlinekf::Simulator<double> sim(sys, seed);
+  return onlinekf::LinearSystem<double>(A, C, Eigen::MatrixXd::Identity(n_state, n_state),
+                                        Eigen::MatrixXd::Identity(m, m));
+}
+
+// n observations of stable_system(m).
+std::vector<Eigen::VectorXd> stable_data(Eigen::Index m, std::size_t n, std::uint64_t seed) {
+  onlinekf::Simulator<double> sim(stable_system(m), seed);
   std::vector<Eigen::VectorXd> ys(n);
   for (auto& y : ys) y = sim.step();
   return ys;
@@ -76,8 +82,12 @@ void predict_update_args(benchmark::internal::Benchmark* b) {
     for (int m : {1, 4})
       for (int d : {6, 16, 64, 256, 512})
         if (d % m == 0 && !(m == 4 && d == 6)) b->Args({method, m, d});
-  b->Args({0, 1, 13});
-  b->Args({1, 1, 13});
+  // d = 13: p of the paper's last epoch at N = 1000; d = 27: the last
+  // epochs of a default run to N = 1e6 (for BM_WholeRun).
+  for (int d : {13, 27}) {
+    b->Args({0, 1, d});
+    b->Args({1, 1, d});
+  }
   b->ArgNames({"method", "m", "d"});
 }
 BENCHMARK(BM_PredictUpdate)->Apply(predict_update_args)->Complexity(benchmark::oNSquared);
@@ -104,21 +114,41 @@ void BM_EpochRefit(benchmark::State& state) {
 BENCHMARK(BM_EpochRefit)->Arg(1000)->Arg(10000)->Arg(100000)->Unit(benchmark::kMicrosecond)->Complexity(benchmark::oN);
 
 // Amortised cost per step of a whole run with the default options (beta = 2,
-// Auto), epoch re-fits included: args (N); reported per step.
+// Auto), epoch re-fits included: args (N); reported per step as "ns_per_step"
+// (compare with BM_PredictUpdate at d = 27 = m p of the last epochs at
+// N = 1e6).  The observations come from one flat array (8 N bytes), so the
+// peak resident set size reported ("peak_rss_MB", getrusage) is the data
+// plus the predictor: its O(N m) history and O(d^2) state.
 void BM_WholeRun(benchmark::State& state) {
   const std::size_t N = static_cast<std::size_t>(state.range(0));
-  const auto ys = stable_data(1, N, 3);
+  std::vector<double> ys(N);
+  {
+    const auto sys = stable_system(1);
+    onlinekf::Simulator<double> sim(sys, 3);
+    Eigen::VectorXd y(1);
+    for (auto& v : ys) {
+      sim.step_into(y);
+      v = y(0);
+    }
+  }
   Eigen::VectorXd out(1);
   for (auto _ : state) {
     onlinekf::OnlinePredictor<double> pred(1);
     for (std::size_t k = 0; k < N; ++k) {
       pred.predict(out);
       benchmark::DoNotOptimize(out.data());
-      pred.update(ys[k]);
+      pred.update(Eigen::Map<const Eigen::Matrix<double, 1, 1>>(&ys[k]));
     }
+    state.counters["final_d"] = double(pred.dimension());
   }
-  state.SetItemsProcessed(static_cast<int64_t>(state.iterations()) * state.range(0));
+  state.counters["ns_per_step"] = benchmark::Counter(
+      double(state.iterations()) * double(N) * 1e-9, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  state.counters["peak_rss_MB"] = double(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
 }
-BENCHMARK(BM_WholeRun)->Arg(1000000)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(BM_WholeRun)->Arg(1000000)->Unit(benchmark::kMillisecond)->Iterations(3)->UseRealTime();
+// Peak memory at N = 1e7, m = 1 (run it alone: --benchmark_filter=BM_WholeRun/10000000).
+BENCHMARK(BM_WholeRun)->Arg(10000000)->Unit(benchmark::kMillisecond)->Iterations(1)->UseRealTime();
 
 }  // namespace
