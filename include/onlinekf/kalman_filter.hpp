@@ -7,6 +7,7 @@
 
 #include <Eigen/Dense>
 
+#include <cstddef>
 #include <string>
 
 #include "onlinekf/error.hpp"
@@ -62,6 +63,8 @@ class SteadyStateKalmanFilter {
     rho_closed_ = detail::spectral_radius(closed_loop_);
     xhat_ = StateVector::Zero(system.n());
     tmp_ = StateVector::Zero(system.n());
+    ahead_ = StateVector::Zero(system.n());
+    tmp_ahead_ = StateVector::Zero(system.n());
     yhat_ = OutputVector::Zero(system.m());
   }
 
@@ -90,6 +93,36 @@ class SteadyStateKalmanFilter {
   void predict(Eigen::Ref<OutputVector> out) const {
     check_out(out);
     out.noalias() = system_.C() * xhat_;
+  }
+
+  /// The f-step oracle of Section VI: C A^j x^_k for j = 0 ... f, as the
+  /// columns of an m x (f + 1) matrix (the forecast of y_k ... y_{k+f} from
+  /// y_0 ... y_{k-1}, with no future inputs).  Allocates.
+  Eigen::Matrix<Scalar, M, Eigen::Dynamic> predict_ahead(std::size_t horizon) const {
+    Eigen::Matrix<Scalar, M, Eigen::Dynamic> out(system_.m(), static_cast<Eigen::Index>(horizon) + 1);
+    StateVector x = xhat_;
+    for (Eigen::Index j = 0; j < out.cols(); ++j) {
+      out.col(j).noalias() = system_.C() * x;
+      if (j + 1 < out.cols()) x = system_.A() * x;
+    }
+    return out;
+  }
+
+  /// Allocation-free f-step oracle: column j of `out` (m x (f + 1), any
+  /// f >= 0) becomes C A^j x^_k.
+  void predict_ahead(Eigen::Ref<Eigen::Matrix<Scalar, M, Eigen::Dynamic>> out) const {
+    if (out.rows() != system_.m() || out.cols() < 1)
+      detail::throw_invalid_argument("SteadyStateKalmanFilter::predict_ahead: out must have " +
+                                     std::to_string(system_.m()) + " rows and at least one column, got " +
+                                     detail::shape_string(out.rows(), out.cols()));
+    ahead_ = xhat_;
+    for (Eigen::Index j = 0; j < out.cols(); ++j) {
+      out.col(j).noalias() = system_.C() * ahead_;
+      if (j + 1 < out.cols()) {
+        tmp_ahead_.noalias() = system_.A() * ahead_;
+        ahead_.swap(tmp_ahead_);
+      }
+    }
   }
 
   /// Consumes y_k: x^_{k+1} = A x^_k + K (y_k - C x^_k) (eq. 3).  Throws
@@ -155,6 +188,7 @@ class SteadyStateKalmanFilter {
   Scalar rho_closed_{};
   StateVector xhat_;
   StateVector tmp_;
+  mutable StateVector ahead_, tmp_ahead_;  // scratch of predict_ahead(out)
   OutputVector yhat_;  // scratch: the innovation e_k
   std::size_t k_ = 0;
 };

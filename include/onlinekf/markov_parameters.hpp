@@ -1,7 +1,9 @@
 // onlinekf: the Markov parameters of the innovation form (eq. 8):
 //   G_p = [C (A - K C)^{p-1} K, ..., C (A - K C) K, C K]   (m x m p),
 // ordered oldest first to match Z_{k,p} = [y_{k-p}; ...; y_{k-1}] (eq. 7), so
-// that y_k = G_p Z_{k,p} + C (A - K C)^p x^_{k-p} + e_k (eq. 9).
+// that y_k = G_p Z_{k,p} + C (A - K C)^p x^_{k-p} + e_k (eq. 9); and the
+// input Markov parameters of Section VI,
+//   G_p^in = [C (A - K C)^{p-1} B, ..., C (A - K C) B, C B]   (m x q p).
 #pragma once
 
 #include <Eigen/Dense>
@@ -29,6 +31,27 @@ Eigen::Matrix<Scalar, M, Eigen::Dynamic> markov_parameters(const SteadyStateKalm
   for (Eigen::Index j = 0; j < pp; ++j) {
     G.middleCols((pp - 1 - j) * m, m).noalias() = C * FjK;
     FjK = F * FjK;
+  }
+  return G;
+}
+
+/// G_p^in of Section VI ("Prediction with inputs") for a steady-state Kalman
+/// filter of a system with inputs; p >= 1, oldest lag first.
+template <typename Scalar, int N, int M, int U>
+Eigen::Matrix<Scalar, M, Eigen::Dynamic> input_markov_parameters(
+    const SteadyStateKalmanFilter<Scalar, N, M, U>& filter, std::size_t p) {
+  if (p < 1) detail::throw_invalid_argument("input_markov_parameters: p must be >= 1, got 0");
+  const auto& C = filter.system().C();
+  const auto& B = filter.system().B();
+  const auto& F = filter.closed_loop_matrix();
+  const Eigen::Index m = C.rows(), q = B.cols();
+  if (q < 1) detail::throw_invalid_argument("input_markov_parameters: the system has no inputs (q = 0)");
+  const Eigen::Index pp = static_cast<Eigen::Index>(p);
+  Eigen::Matrix<Scalar, M, Eigen::Dynamic> G(m, q * pp);
+  Eigen::Matrix<Scalar, N, U> FjB = B;
+  for (Eigen::Index j = 0; j < pp; ++j) {
+    G.middleCols((pp - 1 - j) * q, q).noalias() = C * FjB;
+    FjB = F * FjB;
   }
   return G;
 }

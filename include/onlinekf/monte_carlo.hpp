@@ -1,7 +1,16 @@
-// onlinekf: Monte Carlo regret experiments (the paper's Section V), run on
-// std::threads.  Each run simulates the system once and scores every
+// onlinekf: Monte Carlo regret experiments (the paper's Sections V and VI),
+// run on std::threads.  Each run simulates the system once and scores every
 // predictor and the Kalman oracle on the same data.  Run r uses the seed
 // derive_seed(seed, r), so results do not depend on the number of threads.
+//
+// Predictors: the one-step predictor (Algorithm 1), the f-step predictor and
+// the predictor with inputs (Section VI).  Inputs: none, open loop (white
+// u_k ~ N(0, sigma^2 I)) or closed loop (u_k = -L x^_k + sigma xi_k, see
+// closed_loop.hpp); with inputs the oracle is the input-driven filter
+// x^_{k+1} = A x^_k + B u_k + K e_k.  The f-step regret is eq. (4) with Y in
+// place of y: the prediction of y_{k+j} made at time k (from y_0 ... y_{k-1})
+// against the oracle's C A^j x^_k, scored when y_{k+j} arrives, per step j
+// and summed.
 #pragma once
 
 #include <Eigen/Dense>
@@ -11,16 +20,39 @@
 #include <cstdint>
 #include <exception>
 #include <mutex>
+#include <optional>
+#include <string>
 #include <thread>
 #include <vector>
 
+#include "onlinekf/closed_loop.hpp"
 #include "onlinekf/error.hpp"
+#include "onlinekf/input_predictor.hpp"
 #include "onlinekf/kalman_filter.hpp"
 #include "onlinekf/linear_system.hpp"
+#include "onlinekf/multi_step_predictor.hpp"
 #include "onlinekf/online_predictor.hpp"
+#include "onlinekf/random.hpp"
 #include "onlinekf/simulator.hpp"
 
 namespace onlinekf {
+
+/// How the inputs u_k of a Monte Carlo run are produced.
+enum class InputMode {
+  None,       ///< no inputs (u_k = 0)
+  OpenLoop,   ///< white u_k ~ N(0, excitation^2 I_q)
+  ClosedLoop  ///< u_k = -L x^_k + excitation xi_k (ClosedLoopSimulator)
+};
+
+/// The inputs of monte_carlo() runs.
+struct MonteCarloInputs {
+  /// Which inputs.
+  InputMode mode = InputMode::None;
+  /// Standard deviation of the white input (OpenLoop) or excitation (ClosedLoop).
+  double excitation = 1.0;
+  /// Feedback gain L (q x n) for ClosedLoop.
+  Eigen::MatrixXd feedback{};
+};
 
 /// Settings of monte_carlo().
 struct MonteCarloOptions {
@@ -34,6 +66,25 @@ struct MonteCarloOptions {
   std::size_t first_run = 0;
   /// Worker threads; 0 means std::thread::hardware_concurrency().
   unsigned threads = 0;
+  /// Inputs of the runs (none by default).
+  MonteCarloInputs inputs{};
+};
+
+/// Which predictor a PredictorSpec runs.
+enum class PredictorKind {
+  OneStep,    ///< OnlinePredictor (Algorithm 1)
+  MultiStep,  ///< MultiStepPredictor with the spec's horizon (Section VI)
+  Input       ///< InputPredictor (Section VI); needs inputs
+};
+
+/// One predictor of a monte_carlo() experiment.
+struct PredictorSpec {
+  /// The predictor class.
+  PredictorKind kind = PredictorKind::OneStep;
+  /// Its options.
+  OnlinePredictorOptions options{};
+  /// Future horizon f of a MultiStep predictor (ignored otherwise).
+  std::size_t horizon = 0;
 };
 
 /// Per-predictor output of monte_carlo(): one row per run, one column per
@@ -43,10 +94,15 @@ struct MonteCarloSeries {
   using Table = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   /// First scored step (the predictor's T_init).
   std::size_t t_init = 0;
-  /// Cumulative regret R_k (eq. 4) from k = t_init.
+  /// Cumulative regret R_k (eq. 4) from k = t_init; for a MultiStep
+  /// predictor the sum over the steps j of regret_by_step.
   Table regret;
-  /// Cumulative square loss L_k (eq. 16) from k = t_init.
+  /// Cumulative square loss L_k (eq. 16) from k = t_init (summed over j).
   Table square_loss;
+  /// MultiStep only: f + 1 tables, the cumulative regret of the step-j
+  /// predictions, column k - t_init holding the sum over the targets
+  /// y_{t_init + j} ... y_k.  Empty for the other kinds.
+  std::vector<Table> regret_by_step;
 };
 
 /// The seed of run r: a SplitMix64 hash of (seed, r), so neighbouring runs
@@ -58,55 +114,168 @@ inline std::uint64_t derive_seed(std::uint64_t seed, std::uint64_t run) {
   return z ^ (z >> 31);
 }
 
+namespace detail {
+
+// One predictor of one run, with the ring of its last f + 1 predictions.
+template <typename Scalar>
+struct MonteCarloSlot {
+  using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  std::optional<OnlinePredictor<Scalar>> one;
+  std::optional<MultiStepPredictor<Scalar>> multi;
+  std::optional<InputPredictor<Scalar>> input;
+  std::size_t f = 0;
+  Matrix ring;                 // m x (f + 1) per slot, slots side by side
+  std::vector<double> regret;  // per step j
+  double loss = 0;
+
+  MonteCarloSlot(const PredictorSpec& spec, Eigen::Index m, Eigen::Index q) {
+    switch (spec.kind) {
+      case PredictorKind::OneStep: one.emplace(m, spec.options); break;
+      case PredictorKind::MultiStep: multi.emplace(m, spec.horizon, spec.options); f = spec.horizon; break;
+      case PredictorKind::Input: input.emplace(m, q, spec.options); break;
+    }
+    const Eigen::Index w = static_cast<Eigen::Index>(f + 1);
+    ring.setZero(m, w * w);
+    regret.assign(f + 1, 0.0);
+  }
+  std::size_t t_init() const { return one ? one->t_init() : multi ? multi->t_init() : input->t_init(); }
+};
+
+}  // namespace detail
+
 /// Runs options.runs independent simulations of `system` for options.n_steps
 /// steps and scores each predictor against the Kalman filter.  Throws
-/// std::invalid_argument for an empty predictor list, zero runs or steps, or
-/// invalid predictor options; DareError if the Kalman filter does not exist.
+/// std::invalid_argument for an empty predictor list, zero runs or steps,
+/// invalid predictor options, inputs the system cannot take (no B, a
+/// feedback of the wrong shape or not stabilising), an Input predictor
+/// without inputs or a MultiStep predictor with them; DareError if the
+/// Kalman filter does not exist.
 template <typename Scalar, int N, int M, int U>
 std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& system,
-                                          const std::vector<OnlinePredictorOptions>& predictors,
+                                          const std::vector<PredictorSpec>& predictors,
                                           const MonteCarloOptions& options) {
   if (predictors.empty()) detail::throw_invalid_argument("monte_carlo: predictors must not be empty");
   if (options.runs == 0) detail::throw_invalid_argument("monte_carlo: runs must be >= 1");
   if (options.n_steps == 0) detail::throw_invalid_argument("monte_carlo: n_steps must be >= 1");
-  const Eigen::Index m = system.m();
+  const Eigen::Index m = system.m(), q = system.q();
+  const MonteCarloInputs& inputs = options.inputs;
+  const bool with_inputs = inputs.mode != InputMode::None;
+  if (with_inputs) {
+    if (q < 1) detail::throw_invalid_argument("monte_carlo: inputs were asked for but the system has no B");
+    if (!(inputs.excitation >= 0.0) || !std::isfinite(inputs.excitation))
+      detail::throw_invalid_argument("monte_carlo: inputs.excitation must be >= 0 and finite");
+  }
   // Validates the options and the model before any thread starts.
   const SteadyStateKalmanFilter<Scalar, N, M, U> kalman_proto(system);
+  using Feedback = typename ClosedLoopSimulator<Scalar, N, M, U>::FeedbackMatrix;
+  Feedback L;
+  if (inputs.mode == InputMode::ClosedLoop) {
+    L = inputs.feedback.template cast<Scalar>();
+    ClosedLoopSimulator<Scalar, N, M, U> probe(system, inputs.feedback.template cast<Scalar>(), 0,
+                                               ClosedLoopOptions{inputs.excitation});
+  }
   std::vector<MonteCarloSeries> out(predictors.size());
+  std::size_t f_max = 0;
+  bool any_multi = false;
   for (std::size_t j = 0; j < predictors.size(); ++j) {
-    const OnlinePredictor<Scalar> probe(m, predictors[j]);
+    const PredictorSpec& spec = predictors[j];
+    const std::string where = "monte_carlo: predictors[" + std::to_string(j) + "]";
+    if (spec.kind == PredictorKind::Input && !with_inputs)
+      detail::throw_invalid_argument(where + " is an Input predictor but options.inputs.mode is None");
+    if (spec.kind == PredictorKind::MultiStep && with_inputs)
+      detail::throw_invalid_argument(where + " is a MultiStep predictor, which is scored without inputs");
+    const detail::MonteCarloSlot<Scalar> probe(spec, m, q);
     const std::size_t t0 = std::min(probe.t_init(), options.n_steps);
     out[j].t_init = probe.t_init();
     out[j].regret.setZero(static_cast<Eigen::Index>(options.runs), static_cast<Eigen::Index>(options.n_steps - t0));
     out[j].square_loss.setZero(out[j].regret.rows(), out[j].regret.cols());
+    if (spec.kind == PredictorKind::MultiStep) {
+      out[j].regret_by_step.assign(spec.horizon + 1, out[j].regret);
+      f_max = std::max(f_max, spec.horizon);
+      any_multi = true;
+    }
   }
 
   auto run_one = [&](std::size_t r) {
-    Simulator<Scalar, N, M, U> sim(system, derive_seed(options.seed, options.first_run + r),
-                                   kalman_proto.error_covariance());
+    using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+    const std::uint64_t seed = derive_seed(options.seed, options.first_run + r);
+    std::optional<Simulator<Scalar, N, M, U>> sim;
+    std::optional<ClosedLoopSimulator<Scalar, N, M, U>> loop;
+    if (inputs.mode == InputMode::ClosedLoop)
+      loop.emplace(system, L, seed, ClosedLoopOptions{inputs.excitation});
+    else
+      sim.emplace(system, seed, kalman_proto.error_covariance());
+    NormalGenerator input_rng(seed ^ 0xA0761D6478BD642Full);
     SteadyStateKalmanFilter<Scalar, N, M, U> kalman = kalman_proto;
-    std::vector<OnlinePredictor<Scalar>> online;
+    std::vector<detail::MonteCarloSlot<Scalar>> online;
     online.reserve(predictors.size());
-    for (const auto& o : predictors) online.emplace_back(m, o);
-    std::vector<double> regret(predictors.size(), 0.0), loss(predictors.size(), 0.0);
+    for (const auto& spec : predictors) online.emplace_back(spec, m, q);
     typename LinearSystem<Scalar, N, M, U>::OutputVector y(m), yk(m);
+    typename LinearSystem<Scalar, N, M, U>::InputVector u = LinearSystem<Scalar, N, M, U>::InputVector::Zero(q);
     Eigen::Matrix<Scalar, Eigen::Dynamic, 1> yo(m);
+    const Eigen::Index W = static_cast<Eigen::Index>(f_max + 1);
+    Matrix kring = Matrix::Zero(m, W * W);  // the oracle's C A^j x^_k of the last f_max + 1 times
     const Eigen::Index row = static_cast<Eigen::Index>(r);
     for (std::size_t k = 0; k < options.n_steps; ++k) {
-      sim.step_into(y);
-      kalman.predict(yk);
-      for (std::size_t j = 0; j < online.size(); ++j) {
-        if (online[j].predict(yo)) {
-          // eq. (4) and eq. (16), scored from k = T_init.
-          regret[j] += static_cast<double>((y - yo).squaredNorm() - (y - yk).squaredNorm());
-          loss[j] += static_cast<double>((yk - yo).squaredNorm());
-          const Eigen::Index col = static_cast<Eigen::Index>(k - out[j].t_init);
-          out[j].regret(row, col) = regret[j];
-          out[j].square_loss(row, col) = loss[j];
-        }
-        online[j].update(y);
+      if (loop) {
+        loop->step_into(y, u);
+      } else if (with_inputs) {
+        input_rng.fill(u);
+        u *= static_cast<Scalar>(inputs.excitation);
+        sim->step_into(y, u);
+      } else {
+        sim->step_into(y);
       }
-      kalman.update(y);
+      kalman.predict(yk);
+      if (any_multi) kalman.predict_ahead(kring.middleCols(static_cast<Eigen::Index>(k % (f_max + 1)) * W, W));
+      for (std::size_t j = 0; j < online.size(); ++j) {
+        auto& s = online[j];
+        const std::size_t t0 = out[j].t_init;
+        if (s.multi) {
+          const std::size_t w = s.f + 1;
+          const Eigen::Index ww = static_cast<Eigen::Index>(w);
+          auto mine = s.ring.middleCols(static_cast<Eigen::Index>(k % w) * ww, ww);
+          const bool ready = s.multi->predict(mine);
+          if (ready) {
+            // Score every prediction of y_k: made at k - i for step i.
+            double total = 0, loss_k = 0;
+            for (std::size_t i = 0; i < w && i <= k; ++i) {
+              const std::size_t made = k - i;
+              if (made >= t0) {
+                const auto pred = s.ring.col(static_cast<Eigen::Index>((made % w) * w + i));
+                const auto orac = kring.col(static_cast<Eigen::Index>((made % (f_max + 1)) * (f_max + 1) + i));
+                s.regret[i] += static_cast<double>((y - pred).squaredNorm() - (y - orac).squaredNorm());
+                loss_k += static_cast<double>((orac - pred).squaredNorm());
+              }
+            }
+            for (std::size_t i = 0; i < w; ++i) total += s.regret[i];
+            s.loss += loss_k;
+            const Eigen::Index col = static_cast<Eigen::Index>(k - t0);
+            for (std::size_t i = 0; i < w; ++i) out[j].regret_by_step[i](row, col) = s.regret[i];
+            out[j].regret(row, col) = total;
+            out[j].square_loss(row, col) = s.loss;
+          }
+          s.multi->update(y);
+          continue;
+        }
+        const bool ready = s.one ? s.one->predict(yo) : s.input->predict(yo);
+        if (ready) {
+          // eq. (4) and eq. (16), scored from k = T_init.
+          s.regret[0] += static_cast<double>((y - yo).squaredNorm() - (y - yk).squaredNorm());
+          s.loss += static_cast<double>((yk - yo).squaredNorm());
+          const Eigen::Index col = static_cast<Eigen::Index>(k - t0);
+          out[j].regret(row, col) = s.regret[0];
+          out[j].square_loss(row, col) = s.loss;
+        }
+        if (s.one)
+          s.one->update(y);
+        else
+          s.input->update(y, u);
+      }
+      if (with_inputs)
+        kalman.update(y, u);
+      else
+        kalman.update(y);
     }
   };
 
@@ -137,6 +306,17 @@ std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& s
   for (auto& t : pool) t.join();
   if (error) std::rethrow_exception(error);
   return out;
+}
+
+/// monte_carlo() with one-step predictors (Algorithm 1) only.
+template <typename Scalar, int N, int M, int U>
+std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& system,
+                                          const std::vector<OnlinePredictorOptions>& predictors,
+                                          const MonteCarloOptions& options) {
+  std::vector<PredictorSpec> specs;
+  specs.reserve(predictors.size());
+  for (const auto& o : predictors) specs.push_back(PredictorSpec{PredictorKind::OneStep, o, 0});
+  return monte_carlo(system, specs, options);
 }
 
 }  // namespace onlinekf

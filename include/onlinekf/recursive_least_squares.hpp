@@ -62,14 +62,21 @@ using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
 
 /// Accumulates the triangular factor of the augmented ridge data matrix
 ///   [sqrt(lambda) I_d, 0_{d x m}; Z_t^T, y_t^T  (t = t_begin ... t_end - 1)]
-/// by chunked Householder QR.  Row t is the contiguous window
-/// history[(t - p) m, (t + 1) m) = [y_{t-p}; ...; y_{t-1}; y_t], i.e.
-/// [Z_t^T | y_t^T] with Z_t oldest first (eq. 7).
+/// by chunked Householder QR.  The history is a sequence of records of
+/// `stride` entries (y_t for the one-step predictor, [y_t; u_t] with inputs),
+/// and row t is the contiguous window of d + m entries starting at record
+/// t - p: [y_{t-p}; ...; y_{t-1} | y_t], i.e. [Z_t^T | y_t^T] with Z_t
+/// oldest first (eq. 7); with f-step targets the window simply runs on to
+/// y_{t+f} (Section VI).
 template <typename Scalar>
 class RidgeFactorizer {
  public:
-  /// d = m p regressors, m targets, ridge lambda > 0.
-  RidgeFactorizer(Eigen::Index d, Eigen::Index m, Scalar lambda) : d_(d), m_(m), F_(Matrix<Scalar>::Zero(d + m, d + m)) {
+  /// d = m p regressors, m targets, ridge lambda > 0, records of m entries.
+  RidgeFactorizer(Eigen::Index d, Eigen::Index m, Scalar lambda) : RidgeFactorizer(d, m, lambda, m) {}
+  /// d regressors, m targets, ridge lambda > 0, records of `stride` entries
+  /// (row t starts at history + (t - p) stride).
+  RidgeFactorizer(Eigen::Index d, Eigen::Index m, Scalar lambda, Eigen::Index stride)
+      : d_(d), m_(m), stride_(stride), F_(Matrix<Scalar>::Zero(d + m, d + m)) {
     F_.topLeftCorner(d, d).diagonal().setConstant(std::sqrt(lambda));
   }
 
@@ -84,7 +91,7 @@ class RidgeFactorizer {
       for (Eigen::Index r = 0; r < rows; ++r) {
         const std::size_t t = t0 + static_cast<std::size_t>(r);
         stack.row(w + r) = Eigen::Map<const Eigen::Matrix<Scalar, 1, Eigen::Dynamic>>(
-            history + (t - p) * static_cast<std::size_t>(m_), w);
+            history + (t - p) * static_cast<std::size_t>(stride_), w);
       }
       Eigen::Ref<Matrix<Scalar>> block = stack.topRows(w + rows);
       Eigen::HouseholderQR<Eigen::Ref<Matrix<Scalar>>> qr(block);  // in place
@@ -98,7 +105,7 @@ class RidgeFactorizer {
   auto S() const { return F_.topRightCorner(d_, m_); }
 
  private:
-  Eigen::Index d_, m_;
+  Eigen::Index d_, m_, stride_;
   Matrix<Scalar> F_;
 };
 
@@ -201,9 +208,19 @@ class ShermanMorrisonState {
  public:
   /// Initialises from a ridge factor: P = R^{-1} R^{-T} (two triangular
   /// solves against the identity, never an inverse of V_bar), G~^T = R^{-1} S.
-  /// `z_next` (d entries) is the regressor of the next update.
+  /// `z_next` (d entries) is the regressor of the next update, which is also
+  /// the regressor to predict from.
   template <typename DR, typename DS>
   void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* z_next) {
+    assign(R, S, z_next, z_next);
+  }
+
+  /// As above, with a separate regressor `z_pred` (d entries) to predict
+  /// from: the f-step predictor (Section VI) updates with Z_{k-f} but
+  /// predicts from Z_k.
+  template <typename DR, typename DS>
+  void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* z_next,
+              const Scalar* z_pred) {
     d_ = R.rows();
     m_ = S.cols();
     Matrix<Scalar> Rinv = Matrix<Scalar>::Identity(d_, d_);
@@ -211,31 +228,35 @@ class ShermanMorrisonState {
     P_.noalias() = Rinv * Rinv.transpose();
     Gt_ = S;
     R.template triangularView<Eigen::Upper>().solveInPlace(Gt_);
-    const Eigen::Map<const Vector<Scalar>> zn(z_next, d_);
-    g_.noalias() = P_ * zn;
-    pred_.noalias() = Gt_.transpose() * zn;
+    g_.noalias() = P_ * Eigen::Map<const Vector<Scalar>>(z_next, d_);
+    pred_.noalias() = Gt_.transpose() * Eigen::Map<const Vector<Scalar>>(z_pred, d_);
     h_.resize(d_);
     gn_.resize(d_);
     step_ = select_kernel<StepFn, Step>(d_);
   }
 
-  /// The prediction G~ z_{k+1} for the regressor given to the last
+  /// The prediction G~ z_pred for the regressor given to the last
   /// assign() or update().
   const Vector<Scalar>& prediction() const { return pred_; }
 
   /// One rank-one update with z = z_k (d), y = y_k (m), then prepares for
-  /// z_next = z_{k+1} (d).  Returns false and changes nothing when P has
-  /// broken down: 1 + z^T P z is not finite (overflow), or z^T P z is
-  /// negative beyond its rounding error 10 d eps |z| |P z| -- impossible in
-  /// exact arithmetic, since P is positive definite.
-  bool update(const Scalar* z, const Scalar* y, const Scalar* z_next) { return step_(*this, z, y, z_next); }
+  /// z_next = z_{k+1} (d) and predicts from it.  Returns false and changes
+  /// nothing when P has broken down: 1 + z^T P z is not finite (overflow),
+  /// or z^T P z is negative beyond its rounding error 10 d eps |z| |P z| --
+  /// impossible in exact arithmetic, since P is positive definite.
+  bool update(const Scalar* z, const Scalar* y, const Scalar* z_next) { return step_(*this, z, y, z_next, z_next); }
+
+  /// As above, but predicts from `z_pred` (d entries) instead of z_next.
+  bool update(const Scalar* z, const Scalar* y, const Scalar* z_next, const Scalar* z_pred) {
+    return step_(*this, z, y, z_next, z_pred);
+  }
 
   /// update() through the kernel compiled for dimension D (Eigen::Dynamic:
   /// the dynamic-size one), whatever d is; for tests.  D must be d or Dynamic.
   template <int D>
   static bool run_kernel(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* z_next) {
     eigen_assert(D == Eigen::Dynamic || D == s.d_);
-    return Step<D>::run(s, z, y, z_next);
+    return Step<D>::run(s, z, y, z_next, z_next);
   }
 
   /// G~ (m x d); allocates, not for the hot path.
@@ -247,7 +268,7 @@ class ShermanMorrisonState {
   }
 
  private:
-  using StepFn = bool (*)(ShermanMorrisonState&, const Scalar*, const Scalar*, const Scalar*);
+  using StepFn = bool (*)(ShermanMorrisonState&, const Scalar*, const Scalar*, const Scalar*, const Scalar*);
 
   // Breakdown test of update(); zg = z^T g.
   template <typename DZ, typename DG>
@@ -264,14 +285,15 @@ class ShermanMorrisonState {
   // P_k z_next column by column.
   template <int D>
   struct Step {
-    static bool run(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* zn) {
+    static bool run(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* zn, const Scalar* zp) {
       if constexpr (D == Eigen::Dynamic) {
-        return run_dynamic(s, z, y, zn);
+        return run_dynamic(s, z, y, zn, zp);
       } else {
-        return run_fixed(s, z, y, zn);
+        return run_fixed(s, z, y, zn, zp);
       }
     }
-    static bool run_fixed(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* zn) {
+    static bool run_fixed(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* zn,
+                          const Scalar* zp) {
       const Eigen::Index m = s.m_;
       Scalar* ONLINEKF_RESTRICT g = s.g_.data();
       Scalar* ONLINEKF_RESTRICT h = s.h_.data();
@@ -297,16 +319,17 @@ class ShermanMorrisonState {
         Scalar* ONLINEKF_RESTRICT Gr = s.Gt_.data() + r * D;
         const Scalar e = y[r] - dot<D>(Gr, z);
         Col(Gr) += e * hv;
-        s.pred_(r) = dot<D>(Gr, zn);
+        s.pred_(r) = dot<D>(Gr, zp);
       }
       s.g_.swap(s.gn_);  // g <- P_k z_next (swaps buffers, no copy)
       return true;
     }
     // Dynamic d: the upper triangle only, one fused pass per column j:
     // P(0:j, j) -= h(0:j) g_j, then that column's contributions to P_k z_next.
-    static bool run_dynamic(ShermanMorrisonState& s, const Scalar* zp, const Scalar* yp, const Scalar* znp) {
+    static bool run_dynamic(ShermanMorrisonState& s, const Scalar* zptr, const Scalar* yp, const Scalar* znp,
+                            const Scalar* zpp) {
       const Eigen::Index d = s.d_, m = s.m_;
-      const Eigen::Map<const Vector<Scalar>> z(zp, d), zn(znp, d);
+      const Eigen::Map<const Vector<Scalar>> z(zptr, d), zn(znp, d), zpred(zpp, d);
       Vector<Scalar>& g = s.g_;
       Vector<Scalar>& h = s.h_;
       Vector<Scalar>& gn = s.gn_;
@@ -325,7 +348,7 @@ class ShermanMorrisonState {
         auto Gr = s.Gt_.col(r);
         const Scalar e = yp[r] - Gr.dot(z);
         Gr += e * h;
-        s.pred_(r) = Gr.dot(zn);
+        s.pred_(r) = Gr.dot(zpred);
       }
       s.g_.swap(s.gn_);
       return true;
@@ -358,9 +381,17 @@ class SquareRootState {
  public:
   /// Takes the factor [R | S] of the batch re-fit (R upper triangular with a
   /// nonzero diagonal, as lambda > 0 guarantees).  `z_next` (d entries) is the
-  /// regressor of the next update.
+  /// regressor of the next update, which is also the one to predict from.
   template <typename DR, typename DS>
   void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* z_next) {
+    assign(R, S, z_next, z_next);
+  }
+
+  /// As above, predicting from `z_pred` (d entries); the square-root update
+  /// itself does not need z_next.
+  template <typename DR, typename DS>
+  void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* /*z_next*/,
+              const Scalar* z_pred) {
     d_ = R.rows();
     m_ = S.cols();
     const Eigen::Index w = d_ + m_;
@@ -370,8 +401,8 @@ class SquareRootState {
     x_.resize(w);
     w_.resize(w);
     pred_.resize(m_);
-    // w = R^{-T} z_next by forward substitution along the rows.
-    w_.head(d_) = Eigen::Map<const Vector<Scalar>>(z_next, d_);
+    // w = R^{-T} z_pred by forward substitution along the rows.
+    w_.head(d_) = Eigen::Map<const Vector<Scalar>>(z_pred, d_);
     w_.tail(m_).setZero();
     for (Eigen::Index j = 0; j < d_; ++j) {
       w_(j) /= RS_(j, j);
@@ -381,7 +412,7 @@ class SquareRootState {
     step_ = select_kernel<StepFn, Step>(d_);
   }
 
-  /// The prediction S^T R^{-T} z_{k+1} for the regressor given to the last
+  /// The prediction S^T R^{-T} z_pred for the regressor given to the last
   /// assign() or update().
   const Vector<Scalar>& prediction() const { return pred_; }
 
@@ -389,6 +420,11 @@ class SquareRootState {
   /// factor, then prepares the prediction for z_next.  Always succeeds
   /// (returns true, for symmetry with ShermanMorrisonState).
   bool update(const Scalar* z, const Scalar* y, const Scalar* z_next) { return step_(*this, z, y, z_next); }
+
+  /// As above, predicting from `z_pred`; z_next is not needed by this form.
+  bool update(const Scalar* z, const Scalar* y, const Scalar* /*z_next*/, const Scalar* z_pred) {
+    return step_(*this, z, y, z_pred);
+  }
 
   /// update() through the kernel compiled for dimension D (Eigen::Dynamic:
   /// the dynamic-size one), whatever d is; for tests.  D must be d or Dynamic.

@@ -1,0 +1,451 @@
+// onlinekf: the machinery shared by every predictor of the paper -- doubling
+// epochs, the past-horizon schedule, the batch ridge re-fit at each epoch
+// start and the rank-one updates inside an epoch (Algorithm 1, Section III),
+// for the three regressions of the paper:
+//
+//   * one-step prediction (eq. 11):        y_k            on Z_k = [y_{k-p}; ...; y_{k-1}];
+//   * f-step prediction (Section VI):      Y_k = [y_k; ...; y_{k+f}] on Z_k;
+//   * prediction with inputs (Section VI): y_k on Z^c_k, the past p outputs
+//                                          and inputs.
+//
+// All three store the data as one flat history of records, one record per
+// time step (y_t, or [y_t; u_t] with inputs), so that every sample
+// [regressor | target] of the regression is a contiguous window of it:
+//
+//   regressor of time t:  records t - p ... t - 1   (d = p * record entries)
+//   target of time t:     the next m (f + 1) entries: y_t ... y_{t+f}
+//                         (with inputs: the first m entries of record t, y_t)
+//
+// With inputs the regressor is therefore interleaved,
+// [y_{t-p}; u_{t-p}; ...; y_{t-1}; u_{t-1}], a fixed permutation of the
+// paper's Z^c_t = [y_{t-p}; ...; y_{t-1}; u_{t-p}; ...; u_{t-1}]: the ridge
+// problem is the same up to that permutation (lambda I is invariant under
+// it), and InputPredictor un-permutes the coefficients into [G_p  G_p^in].
+//
+// Schedule (Section III): warm-up k = 0 ... T_init - 1; epoch i >= 1 covers
+// k = T_i ... 2 T_i - 1 with T_i = 2^{i-1} T_init and past horizon
+// p_i = max(1, ceil(beta ln T_i)) (natural logarithm, rounded up), or a
+// constant past_horizon.  At time k the samples whose targets are complete
+// are t = p ... k - 1 - f (t + f <= k - 1: the data y_0 ... y_{k-1}); the
+// re-fit at T_i uses t = p_i ... T_i - 1 - f, so every epoch needs
+// p_i + f < T_i (at least one sample).
+//
+// Numerical choices (see recursive_least_squares.hpp for the forms):
+//   * the re-fit never forms V_bar or an inverse: chunked Householder QR of
+//     the stacked data [sqrt(lambda) I; Z^T | Y^T];
+//   * UpdateMethod::Auto picks the rank-one form once per epoch, at the re-fit:
+//     it estimates kappa = cond_2(V_bar) from the factor R, both on the first
+//     half of the past (t < T_i / 2) and on all of it, extrapolates the growth
+//     over the coming doubling, kappa_end = kappa * max(1, kappa / kappa_half),
+//     and uses Sherman-Morrison while kappa_end <= auto_condition_threshold
+//     (default 0.01 / eps: 4.5e13 in double, 8.4e4 in float), otherwise the
+//     square-root (QR-RLS) update, whose error grows only like
+//     sqrt(kappa) * eps.  The default comes from measurement
+//     (bench/long_run_accuracy.cpp, paper's Section V system, 5 seeds to
+//     N = 1e6): Sherman-Morrison's prediction error stayed below
+//     0.001 sqrt(R_bar) up to cond(V_bar) ~ 3.5e14 in double (~0.04 / eps in
+//     float as well), about 0.01-0.02 cond eps, far below the worst case
+//     cond * eps; 0.01 / eps leaves a factor ~8 for the extrapolation.
+#pragma once
+
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <limits>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "onlinekf/error.hpp"
+#include "onlinekf/recursive_least_squares.hpp"
+
+namespace onlinekf {
+
+/// How the ridge estimate is updated inside an epoch.
+enum class UpdateMethod {
+  Auto,             ///< chosen per epoch from the conditioning of V_bar (default)
+  ShermanMorrison,  ///< recursion on V_bar^{-1} and G~ (Section III); fastest
+  SquareRoot        ///< Givens QR-RLS on the factor of the data; robust
+};
+
+/// Name of an UpdateMethod ("auto", "sherman_morrison", "square_root").
+inline const char* to_string(UpdateMethod method) {
+  switch (method) {
+    case UpdateMethod::Auto: return "auto";
+    case UpdateMethod::ShermanMorrison: return "sherman_morrison";
+    case UpdateMethod::SquareRoot: return "square_root";
+  }
+  return "unknown";
+}
+
+/// Settings of OnlinePredictor, MultiStepPredictor and InputPredictor
+/// (Algorithm 1's inputs beta, lambda, T_init).
+struct OnlinePredictorOptions {
+  /// beta > 0: past horizon p_i = max(1, ceil(beta ln T_i)) (Theorem 1, eq. 12).
+  double beta = 2.0;
+  /// lambda > 0: ridge regularisation of V_bar (eq. 10).
+  double lambda = 1.0;
+  /// Length of the warm-up / first epoch.  Default ceil(2 beta ln 2 beta)
+  /// (Lemma III.1), raised to the smallest value with p_1 + f < T_init
+  /// (f = 0 for one-step prediction).
+  std::optional<std::size_t> t_init{};
+  /// A constant past horizon p instead of the beta ln T schedule (e.g. the
+  /// paper's p = 4 baseline); needs p + f < T_init.
+  std::optional<std::size_t> past_horizon{};
+  /// Rank-one update form inside an epoch.
+  UpdateMethod method = UpdateMethod::Auto;
+  /// Auto switches to SquareRoot when the predicted cond(V_bar) at the end
+  /// of the epoch exceeds this; 0 selects default_condition_threshold(),
+  /// 0.01 / eps of the Scalar type.
+  double auto_condition_threshold = 0.0;
+};
+
+namespace detail {
+
+/// Shape of one regression: m outputs, q inputs per record, f extra future
+/// outputs in the target (see the header comment).
+struct RegressionLayout {
+  /// Outputs m >= 1.
+  Eigen::Index outputs = 1;
+  /// Inputs q >= 0 stored beside each output (only with lead == 0).
+  Eigen::Index inputs = 0;
+  /// f >= 0: the target is y_t ... y_{t+f}.
+  std::size_t lead = 0;
+  /// Entries per stored record (m + q).
+  Eigen::Index record() const { return outputs + inputs; }
+  /// Entries of one target, m (f + 1).
+  Eigen::Index targets() const { return outputs * static_cast<Eigen::Index>(lead + 1); }
+};
+
+/// Epochs, horizon schedule, batch re-fits and rank-one updates shared by
+/// the predictors (Algorithm 1 and its Section VI variants).  The public
+/// members are the predictors' common read-only interface; the predictors
+/// add predict()/update() for their own data.
+template <typename Scalar_>
+class EpochRegression {
+ public:
+  /// The floating-point type (float or double).
+  using Scalar = Scalar_;
+  /// Dynamic column vector of Scalar.
+  using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
+  /// Dynamic column-major matrix of Scalar.
+  using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+
+  /// Upper bound on T_init times the record size (and on past_horizon):
+  /// 2^40 stored entries.
+  static constexpr std::size_t kMaxHistoryEntries = std::size_t(1) << 40;
+
+  /// Default T_init for the given options and future horizon f:
+  /// ceil(2 beta ln(2 beta)) (Lemma III.1), at least 1, raised until
+  /// p_1 + f < T_init.  Returns a value above kMaxHistoryEntries when beta is
+  /// too large for any storable T_init.
+  static std::size_t default_t_init(const OnlinePredictorOptions& options, std::size_t lead = 0) {
+    constexpr std::size_t too_large = kMaxHistoryEntries + 1;
+    if (lead >= kMaxHistoryEntries) return too_large;
+    const double b2 = 2.0 * options.beta;
+    const double raw = b2 > 1.0 ? std::ceil(b2 * std::log(b2)) : 1.0;
+    if (!(raw <= double(kMaxHistoryEntries))) return too_large;
+    std::size_t T = static_cast<std::size_t>(std::max(1.0, raw));
+    if (options.past_horizon) {
+      const std::size_t p = *options.past_horizon;
+      return p >= kMaxHistoryEntries ? too_large : std::max(T, p + lead + 1);
+    }
+    // p(T) + f < T holds for every T past the smallest such T >= beta
+    // (beta ln T - T decreases there): scan a little, then bisect between
+    // doublings.
+    auto fits = [&](std::size_t t) {
+      const std::size_t p = horizon_of(options, t);
+      return p < t && lead < t - p;
+    };
+    for (int i = 0; i < 1024; ++i, ++T)
+      if (fits(T)) return T;
+    std::size_t lo = T, hi = 2 * T;
+    while (!fits(hi)) {
+      lo = hi;
+      hi *= 2;
+      if (hi > kMaxHistoryEntries) return too_large;
+    }
+    while (hi - lo > 1) {
+      const std::size_t mid = lo + (hi - lo) / 2;
+      (fits(mid) ? hi : lo) = mid;
+    }
+    return hi;
+  }
+
+  /// Auto's default switching threshold on cond(V_bar): 0.01 / eps of the
+  /// Scalar type (see the header comment for the measurement behind it).
+  static Scalar default_condition_threshold() { return Scalar(0.01) / std::numeric_limits<Scalar>::epsilon(); }
+  /// The threshold in use (options().auto_condition_threshold or the default).
+  Scalar condition_threshold() const { return threshold_; }
+
+  /// Largest accepted |y| (and |u|) entry: sqrt(numeric max) * 1e-6.  Then
+  /// every square in the Givens rotations, the Gram products and the re-fit
+  /// stays finite for up to 1e12 observations, so no update can overflow
+  /// half-way and leave a corrupted state.
+  static Scalar max_observation() { return std::sqrt(std::numeric_limits<Scalar>::max()) * Scalar(1e-6); }
+
+  /// Number of outputs m.
+  Eigen::Index m() const { return layout_.outputs; }
+  /// The options the predictor was built with.
+  const OnlinePredictorOptions& options() const { return options_; }
+  /// Warm-up length T_init.
+  std::size_t t_init() const { return t_init_; }
+  /// Number of observations consumed (k: the next update is y_k).
+  std::size_t n_observed() const { return k_; }
+  /// Current epoch i (0 during warm-up).
+  std::size_t epoch() const { return epoch_; }
+  /// Length T_i of the current epoch (T_init during warm-up).
+  std::size_t epoch_length() const { return epoch_ == 0 ? t_init_ : T_; }
+  /// Past horizon p_i of the current epoch (0 during warm-up).
+  std::size_t past_horizon() const { return p_; }
+  /// Regressor dimension d = p_i (m + q) (0 during warm-up).
+  Eigen::Index dimension() const { return static_cast<Eigen::Index>(p_) * layout_.record(); }
+  /// Past horizon p that the schedule gives an epoch of length T.
+  std::size_t horizon_for(std::size_t T) const { return horizon_of(options_, T); }
+  /// Update form of the current epoch (Auto only before the first epoch).
+  UpdateMethod active_method() const { return active_; }
+  /// Estimated cond_2(V_bar) at the last re-fit (0 during warm-up).
+  Scalar condition_estimate() const { return cond_; }
+  /// Whether a prediction is available (k >= T_init).
+  bool ready() const { return epoch_ > 0; }
+  /// How many times a Sherman-Morrison step broke down (P lost positive
+  /// definiteness to rounding, or overflowed) and the epoch was re-fitted
+  /// from the stored history instead.
+  std::size_t recoveries() const { return recoveries_; }
+  /// The stored records (y_t, or [y_t; u_t] with inputs) of t = 0 ... k - 1,
+  /// flattened.
+  const std::vector<Scalar>& history() const { return history_; }
+
+ protected:
+  /// Validates the options for `layout` (messages start with `who`) and
+  /// sets up the warm-up.  Throws std::invalid_argument.
+  EpochRegression(const char* who, const RegressionLayout& layout, const OnlinePredictorOptions& options)
+      : who_(who), layout_(layout), options_(options) {
+    const std::string w(who);
+    const Eigen::Index m = layout.outputs;
+    if (m < 1) detail::throw_invalid_argument(w + ": m must be >= 1, got " + std::to_string(m));
+    if (layout.inputs < 0) detail::throw_invalid_argument(w + ": q must be >= 0, got " + std::to_string(layout.inputs));
+    if (!(options.beta > 0.0) || !std::isfinite(options.beta))
+      detail::throw_invalid_argument(w + ": beta must be positive and finite, got " + std::to_string(options.beta));
+    if (!(options.lambda > 0.0) || !std::isfinite(options.lambda))
+      detail::throw_invalid_argument(w + ": lambda must be positive and finite, got " + std::to_string(options.lambda));
+    if (!(options.auto_condition_threshold >= 0.0) || !std::isfinite(options.auto_condition_threshold))
+      detail::throw_invalid_argument(w + ": auto_condition_threshold must be >= 0 and finite");
+    if (options.past_horizon && *options.past_horizon < 1)
+      detail::throw_invalid_argument(w + ": past_horizon must be >= 1, got 0");
+    const std::size_t r = static_cast<std::size_t>(layout.record());
+    if (r > kMaxHistoryEntries || layout.lead >= kMaxHistoryEntries)
+      detail::throw_invalid_argument(w + ": the record (m + q = " + std::to_string(r) + ") or the horizon f = " +
+                                     std::to_string(layout.lead) + " is too large");
+    const std::size_t max_t_init = kMaxHistoryEntries / r;
+    const std::string per = " for m + q = " + std::to_string(r) + ")";
+    if (options.past_horizon && *options.past_horizon >= max_t_init)
+      detail::throw_invalid_argument(w + ": past_horizon = " + std::to_string(*options.past_horizon) +
+                                     " is too large (at most " + std::to_string(max_t_init - 1) + per);
+    const std::size_t f = layout.lead;
+    if (options.t_init) {
+      t_init_ = *options.t_init;
+      if (t_init_ < 1) detail::throw_invalid_argument(w + ": t_init must be >= 1, got 0");
+      if (t_init_ > max_t_init)
+        detail::throw_invalid_argument(w + ": t_init = " + std::to_string(t_init_) + " is too large (at most " +
+                                       std::to_string(max_t_init) + per);
+      if (options.past_horizon && *options.past_horizon + f >= t_init_)
+        detail::throw_invalid_argument(w + ": past_horizon = " + std::to_string(*options.past_horizon) +
+                                       (f ? " plus the horizon f = " + std::to_string(f) : std::string()) +
+                                       " must be smaller than t_init = " + std::to_string(t_init_));
+    } else {
+      t_init_ = default_t_init(options, f);
+      if (t_init_ > max_t_init)
+        detail::throw_invalid_argument(w + ": beta = " + std::to_string(options.beta) +
+                                       " is too large: its default t_init exceeds " + std::to_string(max_t_init));
+    }
+    // p_i + f < T_i for every epoch: past horizons grow like ln T_i while
+    // T_i doubles, so checking every epoch until T_i overflows is cheap.
+    for (std::size_t T = t_init_; T <= std::numeric_limits<std::size_t>::max() / 4; T *= 2) {
+      const std::size_t p = horizon_for(T);
+      if (p >= T || f >= T - p)
+        detail::throw_invalid_argument(w + ": t_init = " + std::to_string(t_init_) +
+                                       " is too small: the epoch of length T = " + std::to_string(T) +
+                                       " would need past horizon p = " + std::to_string(p) +
+                                       (f ? " and horizon f = " + std::to_string(f) + " with p + f < T"
+                                          : std::string(" < T")));
+    }
+    threshold_ = options.auto_condition_threshold > 0.0 ? Scalar(options.auto_condition_threshold)
+                                                        : default_condition_threshold();
+    // The warm-up's storage (at most 2^16 entries up front; it grows
+    // geometrically beyond, and each re-fit reserves its whole epoch).
+    history_.reserve(std::min<std::size_t>(t_init_ * r, std::size_t(1) << 16));
+    next_refit_ = t_init_;
+  }
+
+  /// The shape of the regression.
+  const RegressionLayout& layout() const { return layout_; }
+
+  /// Throws std::invalid_argument unless v has `size` finite entries of
+  /// magnitude <= max_observation(); `who` and `name` go into the message.
+  template <typename DV>
+  static void check_entries(const char* who, const char* name, const Eigen::MatrixBase<DV>& v, Eigen::Index size) {
+    if (v.size() != size)
+      detail::throw_invalid_argument(std::string(who) + ": " + name + " must have " + std::to_string(size) +
+                                     " entries, got " + std::to_string(v.size()));
+    if (!v.allFinite()) detail::throw_invalid_argument(std::string(who) + ": " + name + " has a NaN or infinite entry");
+    if (size > 0 && !(v.cwiseAbs().maxCoeff() <= max_observation()))
+      detail::throw_invalid_argument(std::string(who) + ": " + name + " has an entry larger than " +
+                                     std::to_string(double(max_observation())) + " in magnitude; rescale the observations");
+  }
+
+  /// Room for one more record (only the warm-up can allocate: each re-fit
+  /// reserves its whole epoch), so that append() cannot throw half-way.
+  void reserve_record() {
+    const std::size_t r = static_cast<std::size_t>(layout_.record());
+    if (history_.capacity() < history_.size() + r)
+      history_.reserve(std::max(2 * history_.capacity(), history_.size() + r));
+  }
+
+  /// Appends entries of the current record (after reserve_record(); the
+  /// entries of one record must add up to m + q before advance()).
+  template <typename DV>
+  void append(const Eigen::MatrixBase<DV>& v) {
+    for (Eigen::Index i = 0; i < v.size(); ++i) history_.push_back(static_cast<Scalar>(v(i)));
+  }
+
+  /// Consumes the record just appended (time k): inside an epoch the
+  /// rank-one update with the sample that has just become complete,
+  /// t = k - f, which also prepares the prediction from Z_{k+1}; at an epoch
+  /// boundary the re-fit.  If it throws (std::domain_error: the re-fit
+  /// overflowed) the record is removed again and nothing has changed.
+  void advance() {
+    const std::size_t k = k_;
+    const bool boundary = (k + 1 == next_refit_);
+    const std::size_t r = static_cast<std::size_t>(layout_.record());
+    bool ok = true;
+    if (!boundary && ready()) {
+      // Sample t = k - f: regressor records t - p ... t - 1, target right
+      // after it; the next sample's regressor is one record later, and the
+      // next prediction's regressor is records k + 1 - p ... k.
+      const std::size_t t = k - layout_.lead;
+      const Scalar* z = history_.data() + (t - p_) * r;
+      const Scalar* y = z + p_ * r;
+      const Scalar* z_pred = history_.data() + (k + 1 - p_) * r;
+      ok = active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
+    }
+    if (boundary || !ok) {
+      try {
+        if (boundary)
+          refit(k + 1, horizon_for(k + 1), true);
+        else
+          refit(k + 1, p_, false);
+      } catch (...) {
+        history_.resize(history_.size() - r);
+        throw;
+      }
+    }
+    k_ = k + 1;
+  }
+
+  /// The prediction (m (f + 1) entries) for the regressor Z_k, formed by the
+  /// last advance(); only when ready().
+  const Vector& prediction() const { return active_ == UpdateMethod::SquareRoot ? sr_.prediction() : sm_.prediction(); }
+
+  /// Current coefficients (targets x d, in the record-interleaved regressor
+  /// order; empty during warm-up).  Allocates.
+  Matrix raw_coefficients() const {
+    if (!ready()) return Matrix(layout_.targets(), 0);
+    return active_ == UpdateMethod::SquareRoot ? sr_.coefficients() : sm_.coefficients();
+  }
+
+ private:
+  static std::size_t horizon_of(const OnlinePredictorOptions& options, std::size_t T) {
+    if (options.past_horizon) return *options.past_horizon;
+    // p = max(1, ceil(beta ln T)), natural log, rounded up (Section III).
+    // A p beyond 2^62 (huge beta) saturates: no storable epoch has T > p.
+    const double p = std::ceil(options.beta * std::log(static_cast<double>(T)));
+    if (!(p < 4.6e18)) return std::numeric_limits<std::size_t>::max();
+    return p < 1.0 ? std::size_t(1) : static_cast<std::size_t>(p);
+  }
+
+  // Batch ridge fit (eq. 10; Section VI for the variants) over the samples
+  // t = p ... T - 1 - f of the history, where T is the number of stored
+  // records.  With new_epoch, T starts epoch i + 1 and the update method is
+  // chosen afresh; otherwise it is the recovery from a Sherman-Morrison
+  // breakdown inside the epoch, which rebuilds the state at the current time
+  // (Auto moves to SquareRoot for the rest of the epoch; an explicit
+  // ShermanMorrison rebuilds P).  Builds everything into locals and commits
+  // with non-throwing swaps.
+  void refit(std::size_t T, std::size_t p, bool new_epoch) {
+    const Eigen::Index rec = layout_.record();
+    const std::size_t r = static_cast<std::size_t>(rec);
+    const Eigen::Index d = static_cast<Eigen::Index>(p) * rec;
+    const std::size_t end = T - layout_.lead;  // one past the last complete sample
+    detail::RidgeFactorizer<Scalar> factor(d, layout_.targets(), static_cast<Scalar>(options_.lambda), rec);
+    // First half, then the rest: the growth of cond(V_bar) over one doubling.
+    // (Only Auto needs the first-half estimate.)
+    const bool choose = new_epoch && options_.method == UpdateMethod::Auto;
+    const std::size_t half = choose ? std::clamp(end / 2, p, end) : p;
+    factor.add_rows(history_.data(), p, p, half);
+    const Scalar cond_half = choose ? detail::gram_condition_estimate(factor.R()) : Scalar(0);
+    factor.add_rows(history_.data(), p, half, end);
+    if (!factor.R().allFinite() || !factor.S().allFinite())
+      detail::throw_domain_error(std::string(who_) + "::update: the ridge fit overflowed; rescale the observations");
+    const Scalar cond = detail::gram_condition_estimate(factor.R());
+
+    UpdateMethod method = options_.method;
+    if (!new_epoch) {
+      if (method == UpdateMethod::Auto) method = UpdateMethod::SquareRoot;
+    } else if (method == UpdateMethod::Auto) {
+      const Scalar growth = cond_half > Scalar(0) ? std::max(Scalar(1), cond / cond_half) : Scalar(1);
+      const Scalar predicted = cond * growth;
+      method = (std::isfinite(predicted) && predicted <= threshold_) ? UpdateMethod::ShermanMorrison
+                                                                     : UpdateMethod::SquareRoot;
+    }
+    detail::ShermanMorrisonState<Scalar> sm;
+    detail::SquareRootState<Scalar> sr;
+    // The regressor of the next update (sample T - f) and of the next
+    // prediction, Z_T = records T - p ... T - 1.
+    const Scalar* z_next = history_.data() + (end - p) * r;
+    const Scalar* z_pred = history_.data() + (T - p) * r;
+    if (method == UpdateMethod::ShermanMorrison)
+      sm.assign(factor.R(), factor.S(), z_next, z_pred);
+    else
+      sr.assign(factor.R(), factor.S(), z_next, z_pred);
+    const std::size_t epoch_start = new_epoch ? T : T_;
+    const std::size_t need = 2 * epoch_start * r;
+    if (history_.capacity() < need) history_.reserve(need);
+    // Commit (nothing below throws).
+    std::swap(sm_, sm);
+    std::swap(sr_, sr);
+    active_ = method;
+    cond_ = cond;
+    if (new_epoch) {
+      p_ = p;
+      T_ = T;
+      next_refit_ = 2 * T;
+      ++epoch_;
+    } else {
+      ++recoveries_;
+    }
+  }
+
+  const char* who_;  // class name for messages (a string literal)
+  RegressionLayout layout_;
+  OnlinePredictorOptions options_;
+  std::size_t t_init_ = 0;
+  Scalar threshold_{};
+  std::vector<Scalar> history_;
+  std::size_t k_ = 0;
+  std::size_t epoch_ = 0;
+  std::size_t T_ = 0;
+  std::size_t p_ = 0;
+  std::size_t next_refit_ = 0;  // k + 1 at which the next epoch starts
+  UpdateMethod active_ = UpdateMethod::Auto;
+  Scalar cond_{};
+  std::size_t recoveries_ = 0;
+  detail::ShermanMorrisonState<Scalar> sm_;
+  detail::SquareRootState<Scalar> sr_;
+};
+
+}  // namespace detail
+}  // namespace onlinekf
