@@ -1,0 +1,162 @@
+// libFuzzer harness for the state file reader (include/onlinekf/serialization.hpp).
+//
+// Build and run: tests/fuzz/run_fuzz.sh (clang++ -fsanitize=fuzzer,address,undefined).
+//
+// Each input is read twice:
+//   1. as it is, expecting kind "OnlinePredictor" and payload version <= 2:
+//      the magic, version, length and CRC checks;
+//   2. "resealed": with the header's length field and the CRC-32 rewritten to
+//      match the input, and the kind the input itself declares, so that
+//      mutations reach the record parser instead of stopping at the checksum.
+// Whenever the reader accepts a file, the harness calls every accessor on
+// every record (and on a missing name), checks that the accessor of the
+// record's own type succeeds, and rebuilds the file with StateWriter from the
+// values read: the rebuilt image must equal the input byte for byte (the
+// format is canonical, so a difference is a reader or writer bug).
+//
+// The only exception allowed to leave StateReader or its accessors is
+// onlinekf::StateFormatError; any other exception, a sanitizer report, an
+// allocation above -malloc_limit_mb, or a failed check aborts: a finding.
+#include <onlinekf/serialization.hpp>
+
+#include <cstddef>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <string_view>
+
+namespace {
+
+[[noreturn]] void fuzz_state_fail(const char* what, const std::string& name) {
+  std::fprintf(stderr, "fuzz_state_reader: %s (record '%s')\n", what, name.c_str());
+  std::abort();
+}
+
+// Calls f(); a StateFormatError counts as "rejected", anything else escapes.
+template <typename F>
+bool fuzz_state_accepts(F&& f) {
+  try {
+    f();
+    return true;
+  } catch (const onlinekf::StateFormatError&) {
+    return false;
+  }
+}
+
+// Every accessor on every record; then the rebuilt image must equal `bytes`.
+void fuzz_state_exercise(const onlinekf::StateReader& r, const std::string& bytes) {
+  using onlinekf::StateType;
+  onlinekf::StateWriter w(r.kind(), r.payload_version());
+  for (const std::string& name : r.names()) {
+    if (!r.has(name)) fuzz_state_fail("names() lists a record that has() denies", name);
+    const StateType type = r.type(name);
+    // Every accessor must either succeed or throw StateFormatError.
+    const bool u64 = fuzz_state_accepts([&] { (void)r.get_u64(name); });
+    const bool i64 = fuzz_state_accepts([&] { (void)r.get_i64(name); });
+    const bool f64 = fuzz_state_accepts([&] { (void)r.get_f64(name); });
+    const bool f32 = fuzz_state_accepts([&] { (void)r.get_f32(name); });
+    const bool b = fuzz_state_accepts([&] { (void)r.get_bool(name); });
+    const bool s = fuzz_state_accepts([&] { (void)r.get_string(name); });
+    const bool ad = fuzz_state_accepts([&] { (void)r.get_array<double>(name); });
+    const bool af = fuzz_state_accepts([&] { (void)r.get_array<float>(name); });
+    const bool au = fuzz_state_accepts([&] { (void)r.get_array<std::uint64_t>(name); });
+    fuzz_state_accepts([&] { (void)r.get_vector<double>(name); });
+    fuzz_state_accepts([&] { (void)r.get_vector<float>(name, 3); });
+    fuzz_state_accepts([&] { (void)r.get_vector<std::uint64_t>(name); });
+    fuzz_state_accepts([&] { (void)r.get_array<double>(name, 2, 2); });
+    const bool shaped = fuzz_state_accepts([&] { (void)r.shape(name); });
+    // Exactly the accessor of the record's own type succeeds.
+    const int accepted = int(u64) + int(i64) + int(f64) + int(f32) + int(b) + int(s) + int(ad) + int(af) + int(au);
+    if (accepted != 1) fuzz_state_fail("not exactly one typed accessor accepts the record", name);
+    const bool is_array = type == StateType::F64Array || type == StateType::F32Array || type == StateType::U64Array;
+    if (shaped != is_array) fuzz_state_fail("shape() disagrees with type()", name);
+    switch (type) {
+      case StateType::U64:
+        if (!u64) fuzz_state_fail("get_u64 refuses a u64 record", name);
+        w.put(name, r.get_u64(name));
+        break;
+      case StateType::I64:
+        if (!i64) fuzz_state_fail("get_i64 refuses an i64 record", name);
+        w.put(name, r.get_i64(name));
+        break;
+      case StateType::F64:
+        if (!f64) fuzz_state_fail("get_f64 refuses an f64 record", name);
+        w.put(name, r.get_f64(name));
+        break;
+      case StateType::F32:
+        if (!f32) fuzz_state_fail("get_f32 refuses an f32 record", name);
+        w.put(name, r.get_f32(name));
+        break;
+      case StateType::Bool:
+        if (!b) fuzz_state_fail("get_bool refuses a bool record", name);
+        w.put(name, r.get_bool(name));
+        break;
+      case StateType::String:
+        if (!s) fuzz_state_fail("get_string refuses a string record", name);
+        w.put(name, r.get_string(name));
+        break;
+      case StateType::F64Array: {
+        if (!ad) fuzz_state_fail("get_array<double> refuses an f64 array", name);
+        const auto a = r.get_array<double>(name);
+        if (std::make_pair(a.rows(), a.cols()) != r.shape(name)) fuzz_state_fail("array shape differs", name);
+        w.put_array(name, a);
+        break;
+      }
+      case StateType::F32Array: {
+        if (!af) fuzz_state_fail("get_array<float> refuses an f32 array", name);
+        const auto a = r.get_array<float>(name);
+        if (std::make_pair(a.rows(), a.cols()) != r.shape(name)) fuzz_state_fail("array shape differs", name);
+        w.put_array(name, a);
+        break;
+      }
+      case StateType::U64Array: {
+        if (!au) fuzz_state_fail("get_array<uint64_t> refuses a u64 array", name);
+        const auto a = r.get_array<std::uint64_t>(name);
+        if (std::make_pair(a.rows(), a.cols()) != r.shape(name)) fuzz_state_fail("array shape differs", name);
+        w.put_array(name, a);
+        break;
+      }
+      default:
+        fuzz_state_fail("type() returned an unknown tag", name);
+    }
+  }
+  // A name that is not in the file (a record name is at most 255 bytes).
+  const std::string missing(256, 'x');
+  if (r.has(missing) || fuzz_state_accepts([&] { (void)r.get_f64(missing); }))
+    fuzz_state_fail("a missing record was found", missing.substr(0, 8));
+  if (r.record_count() != w.record_count()) fuzz_state_fail("record count differs after rebuilding", "");
+  if (w.bytes() != bytes) fuzz_state_fail("the rebuilt file differs from the input", "");
+}
+
+void fuzz_state_read(const std::string& bytes, std::string_view kind, std::uint32_t max_version) {
+  try {
+    const onlinekf::StateReader r(bytes, kind, max_version);
+    if (r.kind() != kind) fuzz_state_fail("accepted a file of another kind", "");
+    if (r.payload_version() > max_version) fuzz_state_fail("accepted a newer payload version", "");
+    fuzz_state_exercise(r, bytes);
+  } catch (const onlinekf::StateFormatError& e) {
+    // Rejected: the only allowed failure.  Messages start with "state file".
+    if (std::string_view(e.what()).substr(0, 10) != "state file") fuzz_state_fail("message without prefix", e.what());
+  }
+}
+
+}  // namespace
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  const std::string input(reinterpret_cast<const char*>(data), size);
+  fuzz_state_read(input, "OnlinePredictor", 2);
+
+  // Resealed: length field and CRC made valid, the input's own kind expected.
+  if (input.size() >= 24) {
+    std::string sealed = input;
+    for (int i = 0; i < 8; ++i) sealed[12 + std::size_t(i)] = static_cast<char>((std::uint64_t(size) >> (8 * i)) & 0xFF);
+    const std::uint32_t crc = onlinekf::detail::crc32(std::string_view(sealed).substr(0, size - 4));
+    for (int i = 0; i < 4; ++i) sealed[size - 4 + std::size_t(i)] = static_cast<char>((crc >> (8 * i)) & 0xFF);
+    const std::size_t kind_length = static_cast<unsigned char>(sealed[20]);
+    const std::string_view kind =
+        21 + kind_length <= size ? std::string_view(sealed).substr(21, kind_length) : std::string_view("OnlinePredictor");
+    fuzz_state_read(sealed, kind, 0xFFFFFFFFu);
+  }
+  return 0;
+}

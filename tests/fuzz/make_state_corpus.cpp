@@ -1,0 +1,64 @@
+// Writes the seed corpus of fuzz_state_reader (tests/fuzz/corpus_state/):
+// a few small, valid state files that together use every record type.
+//
+//   g++ -std=c++17 -Iinclude -isystem /usr/include/eigen3 tests/fuzz/make_state_corpus.cpp -o make_state_corpus
+//   ./make_state_corpus tests/fuzz/corpus_state
+#include <onlinekf/serialization.hpp>
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <cstdio>
+#include <limits>
+#include <string>
+
+int main(int argc, char** argv) {
+  if (argc != 2) {
+    std::fprintf(stderr, "usage: %s OUTPUT_DIRECTORY\n", argv[0]);
+    return 2;
+  }
+  const std::string dir = argv[1];
+  using onlinekf::StateWriter;
+
+  {  // Shaped like an OnlinePredictor's state (m = 1, p = 4).
+    StateWriter w("OnlinePredictor", 1);
+    w.put("m", std::uint64_t(1)).put("t_init", std::uint64_t(20)).put("k", std::uint64_t(37));
+    w.put("beta", 2.0).put("lambda", 1.0).put("method", "auto").put("square_root", false);
+    Eigen::MatrixXd G(1, 4);
+    G << 0.9, -0.3, 0.05, 0.01;
+    w.put_array("G", G);
+    w.put_array("P", (Eigen::MatrixXd::Identity(4, 4) * 0.25).eval());
+    w.put_array("history", Eigen::VectorXd::LinSpaced(8, -1.0, 1.0));
+    onlinekf::save_state_file(dir + "/online_predictor.state", w.bytes());
+  }
+  {  // Shaped like a Kalman filter's state, in float.
+    StateWriter w("KalmanFilter", 1);
+    w.put("n", std::uint64_t(3)).put("steady_state", true).put("offset", std::int64_t(-5));
+    w.put("eps", std::numeric_limits<float>::epsilon());
+    Eigen::VectorXf x(3);
+    x << 1.0f, -0.0f, 2.5f;
+    w.put_array("x", x);
+    w.put_array("Sigma", Eigen::MatrixXf::Identity(3, 3));
+    onlinekf::save_state_file(dir + "/kalman_filter.state", w.bytes());
+  }
+  {  // Every type once, with special values and empty arrays.
+    StateWriter w("OnlinePredictor", 2);
+    w.put("u", std::numeric_limits<std::uint64_t>::max());
+    w.put("i", std::numeric_limits<std::int64_t>::min());
+    w.put("nan", std::numeric_limits<double>::quiet_NaN());
+    w.put("inf", -std::numeric_limits<float>::infinity());
+    w.put("b", true);
+    w.put("s", std::string("a\0b", 3));
+    w.put_array("e", Eigen::MatrixXd(0, 3));
+    w.put_array("ef", Eigen::MatrixXf(2, 0));
+    Eigen::Matrix<std::uint64_t, Eigen::Dynamic, Eigen::Dynamic> counts(2, 1);
+    counts << 0, 42;
+    w.put_array("counts", counts);
+    onlinekf::save_state_file(dir + "/all_types.state", w.bytes());
+  }
+  {  // No record at all.
+    StateWriter w("OnlinePredictor", 0);
+    onlinekf::save_state_file(dir + "/empty.state", w.bytes());
+  }
+  return 0;
+}
