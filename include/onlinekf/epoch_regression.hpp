@@ -56,11 +56,13 @@
 #include <limits>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
 #include "onlinekf/error.hpp"
 #include "onlinekf/recursive_least_squares.hpp"
+#include "onlinekf/serialization.hpp"
 
 namespace onlinekf {
 
@@ -284,6 +286,159 @@ class EpochRegression {
   /// The shape of the regression.
   const RegressionLayout& layout() const { return layout_; }
 
+  /// Payload version of the predictors' state files (serialization.hpp).
+  static constexpr std::uint32_t kStateVersion = 1;
+
+  /// Settings stored in a state file: the layout and the options.
+  struct StoredSettings {
+    RegressionLayout layout;        ///< m, q, f
+    OnlinePredictorOptions options; ///< as given to the constructor
+  };
+
+  /// Writes the settings and the exact state: everything the next predict()
+  /// and update() read, so that a restored predictor continues bit for bit.
+  void write_state(StateWriter& w) const {
+    w.put("scalar", scalar_name());
+    w.put("m", static_cast<std::uint64_t>(layout_.outputs))
+        .put("q", static_cast<std::uint64_t>(layout_.inputs))
+        .put("f", static_cast<std::uint64_t>(layout_.lead));
+    w.put("beta", options_.beta).put("lambda", options_.lambda);
+    w.put("has_t_init", bool(options_.t_init)).put("t_init", static_cast<std::uint64_t>(options_.t_init.value_or(0)));
+    w.put("has_past_horizon", bool(options_.past_horizon))
+        .put("past_horizon", static_cast<std::uint64_t>(options_.past_horizon.value_or(0)));
+    w.put("method", static_cast<std::uint64_t>(options_.method));
+    w.put("auto_condition_threshold", options_.auto_condition_threshold);
+    w.put("k", static_cast<std::uint64_t>(k_))
+        .put("epoch", static_cast<std::uint64_t>(epoch_))
+        .put("T", static_cast<std::uint64_t>(T_))
+        .put("p", static_cast<std::uint64_t>(p_))
+        .put("recoveries", static_cast<std::uint64_t>(recoveries_))
+        .put("active", static_cast<std::uint64_t>(active_))
+        .put("cond", static_cast<double>(cond_));
+    w.put_array("history", history_.data(), static_cast<Eigen::Index>(history_.size()), 1);
+    if (ready()) {
+      if (active_ == UpdateMethod::SquareRoot)
+        sr_.write(w);
+      else
+        sm_.write(w);
+    }
+  }
+
+  /// The settings of a state file (StateFormatError if they are missing or
+  /// out of range; the constructor validates them further).
+  static StoredSettings read_settings(const StateReader& r) {
+    auto count = [&](const char* name) {
+      const std::uint64_t v = r.get_u64(name);
+      if (v > kMaxHistoryEntries)
+        detail::throw_state_format_error(std::string("state file: record '") + name + "' = " + std::to_string(v) +
+                                         " is out of range");
+      return v;
+    };
+    StoredSettings s;
+    s.layout.outputs = static_cast<Eigen::Index>(count("m"));
+    s.layout.inputs = static_cast<Eigen::Index>(count("q"));
+    s.layout.lead = static_cast<std::size_t>(count("f"));
+    s.options.beta = r.get_f64("beta");
+    s.options.lambda = r.get_f64("lambda");
+    if (r.get_bool("has_t_init")) s.options.t_init = static_cast<std::size_t>(count("t_init"));
+    if (r.get_bool("has_past_horizon")) s.options.past_horizon = static_cast<std::size_t>(count("past_horizon"));
+    const std::uint64_t method = r.get_u64("method");
+    if (method > static_cast<std::uint64_t>(UpdateMethod::SquareRoot))
+      detail::throw_state_format_error("state file: record 'method' = " + std::to_string(method) + " is not a method");
+    s.options.method = static_cast<UpdateMethod>(method);
+    s.options.auto_condition_threshold = r.get_f64("auto_condition_threshold");
+    return s;
+  }
+
+  /// Builds a predictor with `make` from the settings of a state file and
+  /// restores its state.  Errors of the settings (the constructor's
+  /// std::invalid_argument) become StateFormatError.
+  template <typename Derived, typename Make>
+  static Derived restore(const StateReader& r, Make make) {
+    const StoredSettings s = read_settings(r);
+    std::optional<Derived> out;
+    try {
+      out.emplace(make(s));
+    } catch (const StateFormatError&) {
+      throw;
+    } catch (const std::invalid_argument& e) {
+      detail::throw_state_format_error(std::string("state file: invalid settings: ") + e.what());
+    }
+    static_cast<EpochRegression&>(*out).read_state(r, s.layout);
+    return std::move(*out);
+  }
+
+  /// Restores the state written by write_state() into a predictor freshly
+  /// built with the file's settings.  Checks that the state is one the
+  /// algorithm can reach (epoch schedule, shapes, finite values), so that a
+  /// crafted file with a valid checksum cannot cause out-of-range access;
+  /// throws StateFormatError, leaving *this unchanged, otherwise.
+  void read_state(const StateReader& r, const RegressionLayout& layout) {
+    auto fail = [](const std::string& what) { detail::throw_state_format_error("state file: " + what); };
+    const std::string scalar = r.get_string("scalar");
+    if (scalar != scalar_name()) fail("scalar type '" + scalar + "', expected '" + scalar_name() + "'");
+    if (layout.outputs != layout_.outputs || layout.inputs != layout_.inputs || layout.lead != layout_.lead)
+      fail("m, q, f = " + std::to_string(layout.outputs) + ", " + std::to_string(layout.inputs) + ", " +
+           std::to_string(layout.lead) + " do not fit this predictor (" + std::to_string(layout_.outputs) + ", " +
+           std::to_string(layout_.inputs) + ", " + std::to_string(layout_.lead) + ")");
+    const std::uint64_t k = r.get_u64("k"), epoch = r.get_u64("epoch"), T = r.get_u64("T"), p = r.get_u64("p");
+    const std::uint64_t recoveries = r.get_u64("recoveries"), active = r.get_u64("active");
+    const double cond = r.get_f64("cond");
+    const std::size_t rec = static_cast<std::size_t>(layout_.record());
+    // The schedule: epoch 0 is the warm-up k < T_init; epoch i >= 1 has
+    // T = 2^{i-1} T_init <= k < 2 T and p = the schedule's p(T).
+    if (epoch == 0) {
+      if (k >= t_init_ || T != 0 || p != 0 || active != 0 || cond != 0.0 || recoveries != 0)
+        fail("inconsistent warm-up state (k = " + std::to_string(k) + ", T_init = " + std::to_string(t_init_) + ")");
+    } else {
+      if (epoch > 64) fail("epoch = " + std::to_string(epoch) + " is out of range");
+      std::uint64_t expected_T = t_init_;
+      for (std::uint64_t i = 1; i < epoch; ++i) {
+        if (expected_T > kMaxHistoryEntries) fail("epoch = " + std::to_string(epoch) + " is out of range");
+        expected_T *= 2;
+      }
+      if (T != expected_T || p != horizon_for(T) || k < T || k >= 2 * T)
+        fail("inconsistent epoch state (epoch " + std::to_string(epoch) + ", T = " + std::to_string(T) +
+             ", p = " + std::to_string(p) + ", k = " + std::to_string(k) + ")");
+      if (active != static_cast<std::uint64_t>(UpdateMethod::ShermanMorrison) &&
+          active != static_cast<std::uint64_t>(UpdateMethod::SquareRoot))
+        fail("record 'active' = " + std::to_string(active) + " is not an update method");
+      if (options_.method != UpdateMethod::Auto && active != static_cast<std::uint64_t>(options_.method))
+        fail("record 'active' does not match the requested method");
+      if (!(cond >= 0.0) || recoveries > k) fail("inconsistent records 'cond' / 'recoveries'");
+    }
+    if (k > kMaxHistoryEntries / rec) fail("k = " + std::to_string(k) + " is out of range");
+    const Matrix hist = detail::read_finite_array<Scalar>(r, "history", static_cast<Eigen::Index>(k * rec), 1);
+    if (hist.size() > 0 && !(hist.cwiseAbs().maxCoeff() <= max_observation()))
+      fail("record 'history' has an entry larger than max_observation()");
+    detail::ShermanMorrisonState<Scalar> sm;
+    detail::SquareRootState<Scalar> sr;
+    const UpdateMethod method = static_cast<UpdateMethod>(active);
+    if (epoch > 0) {
+      const Eigen::Index d = static_cast<Eigen::Index>(p) * layout_.record();
+      if (method == UpdateMethod::SquareRoot)
+        sr.read(r, d, layout_.targets());
+      else
+        sm.read(r, d, layout_.targets());
+    }
+    std::vector<Scalar> history(hist.data(), hist.data() + hist.size());
+    const std::size_t need = epoch > 0 ? 2 * static_cast<std::size_t>(T) * rec
+                                       : std::min<std::size_t>(t_init_ * rec, std::size_t(1) << 16);
+    history.reserve(std::max(need, history.size()));
+    // Commit (nothing below throws).
+    history_.swap(history);
+    std::swap(sm_, sm);
+    std::swap(sr_, sr);
+    k_ = static_cast<std::size_t>(k);
+    epoch_ = static_cast<std::size_t>(epoch);
+    T_ = static_cast<std::size_t>(T);
+    p_ = static_cast<std::size_t>(p);
+    next_refit_ = epoch > 0 ? 2 * T_ : t_init_;
+    active_ = method;
+    cond_ = static_cast<Scalar>(cond);
+    recoveries_ = static_cast<std::size_t>(recoveries);
+  }
+
   /// Throws std::invalid_argument unless v has `size` finite entries of
   /// magnitude <= max_observation(); `who` and `name` go into the message.
   template <typename DV>
@@ -358,6 +513,10 @@ class EpochRegression {
   }
 
  private:
+  static std::string scalar_name() {
+    return std::is_same_v<Scalar, float> ? "float32" : std::is_same_v<Scalar, double> ? "float64" : "other";
+  }
+
   static std::size_t horizon_of(const OnlinePredictorOptions& options, std::size_t T) {
     if (options.past_horizon) return *options.past_horizon;
     // p = max(1, ceil(beta ln T)), natural log, rounded up (Section III).

@@ -18,9 +18,11 @@
 
 #include <optional>
 #include <string>
+#include <string_view>
 
 #include "onlinekf/epoch_regression.hpp"
 #include "onlinekf/error.hpp"
+#include "onlinekf/serialization.hpp"
 
 namespace onlinekf {
 
@@ -95,6 +97,29 @@ class InputPredictor : public detail::EpochRegression<Scalar_> {
     this->append(u);
     this->advance();
   }
+
+  /// The exact state as a versioned binary image (serialization.hpp):
+  /// deserialize() of it continues bit for bit like this predictor.
+  std::string serialize() const {
+    StateWriter w("InputPredictor", Base::kStateVersion);
+    this->write_state(w);
+    return w.bytes();
+  }
+
+  /// The predictor saved by serialize().  Throws StateFormatError (a
+  /// std::invalid_argument) for a corrupted, truncated or foreign image.
+  static InputPredictor deserialize(std::string_view bytes) {
+    const StateReader r(bytes, "InputPredictor", Base::kStateVersion);
+    return Base::template restore<InputPredictor>(r, [](const typename Base::StoredSettings& s) {
+      return InputPredictor(s.layout.outputs, s.layout.inputs, s.options);
+    });
+  }
+
+  /// Writes serialize() to the file `path` (std::runtime_error if it cannot).
+  void save(const std::string& path) const { save_state_file(path, serialize()); }
+
+  /// The predictor saved to `path` by save(); StateFormatError for a bad file.
+  static InputPredictor load(const std::string& path) { return deserialize(load_state_file(path)); }
 
  private:
   static detail::RegressionLayout layout_for(Eigen::Index m, Eigen::Index q) {

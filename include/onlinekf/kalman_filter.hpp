@@ -8,12 +8,17 @@
 #include <Eigen/Dense>
 
 #include <cstddef>
+#include <cstdint>
+#include <type_traits>
+#include <optional>
 #include <string>
+#include <string_view>
 
 #include "onlinekf/error.hpp"
 #include "onlinekf/linalg.hpp"
 #include "onlinekf/linear_system.hpp"
 #include "onlinekf/riccati.hpp"
+#include "onlinekf/serialization.hpp"
 
 namespace onlinekf {
 
@@ -156,6 +161,53 @@ class SteadyStateKalmanFilter {
     xhat_.setZero();
     k_ = 0;
   }
+
+  /// Payload version of the filter's state files (serialization.hpp).
+  static constexpr std::uint32_t kStateVersion = 1;
+
+  /// The model and the exact filter state (x^_k, k) as a versioned binary
+  /// image; deserialize() re-solves the DARE for the model (deterministic)
+  /// and continues bit for bit.
+  std::string serialize() const {
+    StateWriter w("SteadyStateKalmanFilter", kStateVersion);
+    w.put("scalar", std::is_same_v<Scalar, float> ? "float32" : "float64");
+    w.put_array("A", system_.A()).put_array("B", system_.B()).put_array("C", system_.C());
+    w.put_array("Q", system_.Q()).put_array("R", system_.R());
+    w.put_array("xhat", xhat_).put("k", static_cast<std::uint64_t>(k_));
+    return w.bytes();
+  }
+
+  /// The filter saved by serialize().  Throws StateFormatError (a
+  /// std::invalid_argument) for a corrupted, truncated or foreign image or
+  /// a model that is not valid; DareError if its DARE has no solution.
+  static SteadyStateKalmanFilter deserialize(std::string_view bytes) {
+    const StateReader r(bytes, "SteadyStateKalmanFilter", kStateVersion);
+    const std::string scalar = r.get_string("scalar");
+    const char* expected = std::is_same_v<Scalar, float> ? "float32" : "float64";
+    if (scalar != expected)
+      detail::throw_state_format_error("state file: scalar type '" + scalar + "', expected '" + expected + "'");
+    using Dyn = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+    const Dyn A = r.get_array<Scalar>("A"), B = r.get_array<Scalar>("B"), C = r.get_array<Scalar>("C");
+    const Dyn Q = r.get_array<Scalar>("Q"), R = r.get_array<Scalar>("R");
+    std::optional<System> sys;
+    try {
+      sys.emplace(A, B, C, Q, R);
+    } catch (const std::invalid_argument& e) {
+      detail::throw_state_format_error(std::string("state file: invalid model: ") + e.what());
+    }
+    SteadyStateKalmanFilter f(*sys);
+    const Dyn x = r.get_array<Scalar>("xhat", sys->n(), 1);
+    if (!x.allFinite()) detail::throw_state_format_error("state file: record 'xhat' has a non-finite entry");
+    f.xhat_ = x;
+    f.k_ = static_cast<std::size_t>(r.get_u64("k"));
+    return f;
+  }
+
+  /// Writes serialize() to the file `path` (std::runtime_error if it cannot).
+  void save(const std::string& path) const { save_state_file(path, serialize()); }
+
+  /// The filter saved to `path` by save(); StateFormatError for a bad file.
+  static SteadyStateKalmanFilter load(const std::string& path) { return deserialize(load_state_file(path)); }
 
  private:
   template <typename DY>

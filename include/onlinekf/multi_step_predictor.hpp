@@ -16,9 +16,11 @@
 #include <cstddef>
 #include <optional>
 #include <string>
+#include <string_view>
 
 #include "onlinekf/epoch_regression.hpp"
 #include "onlinekf/error.hpp"
+#include "onlinekf/serialization.hpp"
 
 namespace onlinekf {
 
@@ -81,6 +83,29 @@ class MultiStepPredictor : public detail::EpochRegression<Scalar_> {
     this->append(y);
     this->advance();
   }
+
+  /// The exact state as a versioned binary image (serialization.hpp):
+  /// deserialize() of it continues bit for bit like this predictor.
+  std::string serialize() const {
+    StateWriter w("MultiStepPredictor", Base::kStateVersion);
+    this->write_state(w);
+    return w.bytes();
+  }
+
+  /// The predictor saved by serialize().  Throws StateFormatError (a
+  /// std::invalid_argument) for a corrupted, truncated or foreign image.
+  static MultiStepPredictor deserialize(std::string_view bytes) {
+    const StateReader r(bytes, "MultiStepPredictor", Base::kStateVersion);
+    return Base::template restore<MultiStepPredictor>(r, [](const typename Base::StoredSettings& s) {
+      return MultiStepPredictor(s.layout.outputs, s.layout.lead, s.options);
+    });
+  }
+
+  /// Writes serialize() to the file `path` (std::runtime_error if it cannot).
+  void save(const std::string& path) const { save_state_file(path, serialize()); }
+
+  /// The predictor saved to `path` by save(); StateFormatError for a bad file.
+  static MultiStepPredictor load(const std::string& path) { return deserialize(load_state_file(path)); }
 };
 
 }  // namespace onlinekf

@@ -38,6 +38,7 @@
 #include <utility>
 
 #include "onlinekf/error.hpp"
+#include "onlinekf/serialization.hpp"
 
 // Non-aliasing pointers in the Givens kernel (lets the compiler vectorise
 // its row loop without run-time overlap checks).
@@ -59,6 +60,15 @@ using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
 /// Dynamic column vector.
 template <typename Scalar>
 using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
+
+/// Reads the array record `name` of shape rows x cols and checks that every
+/// entry is finite (StateFormatError otherwise).
+template <typename Scalar>
+Matrix<Scalar> read_finite_array(const StateReader& r, const char* name, Eigen::Index rows, Eigen::Index cols) {
+  Matrix<Scalar> a = r.get_array<Scalar>(name, rows, cols);
+  if (!a.allFinite()) throw_state_format_error(std::string("state file: record '") + name + "' has a non-finite entry");
+  return a;
+}
 
 /// Accumulates the triangular factor of the augmented ridge data matrix
 ///   [sqrt(lambda) I_d, 0_{d x m}; Z_t^T, y_t^T  (t = t_begin ... t_end - 1)]
@@ -261,6 +271,31 @@ class ShermanMorrisonState {
 
   /// G~ (m x d); allocates, not for the hot path.
   Matrix<Scalar> coefficients() const { return Gt_.transpose(); }
+
+  /// Writes the exact state (P, G~^T, g = P z_next, the prediction).
+  void write(StateWriter& w) const {
+    w.put_array("sm_P", P_).put_array("sm_Gt", Gt_).put_array("sm_g", g_).put_array("sm_pred", pred_);
+  }
+  /// Reads a state of dimension d with m targets written by write();
+  /// throws StateFormatError (and changes nothing) for other shapes or
+  /// non-finite entries.
+  void read(const StateReader& r, Eigen::Index d, Eigen::Index m) {
+    Matrix<Scalar> P = read_finite_array<Scalar>(r, "sm_P", d, d);
+    Matrix<Scalar> Gt = read_finite_array<Scalar>(r, "sm_Gt", d, m);
+    Vector<Scalar> g = read_finite_array<Scalar>(r, "sm_g", d, 1);
+    Vector<Scalar> pred = read_finite_array<Scalar>(r, "sm_pred", m, 1);
+    Vector<Scalar> h(d), gn(d);
+    P_.swap(P);
+    Gt_.swap(Gt);
+    g_.swap(g);
+    pred_.swap(pred);
+    h_.swap(h);
+    gn_.swap(gn);
+    d_ = d;
+    m_ = m;
+    step_ = select_kernel<StepFn, Step>(d_);
+  }
+
   /// P = V_bar^{-1} (symmetrised from its upper triangle); allocates.
   Matrix<Scalar> inverse_gram() const {
     Matrix<Scalar> P = P_.template selfadjointView<Eigen::Upper>();
@@ -442,6 +477,31 @@ class SquareRootState {
   }
   /// The triangular factor [R | S] with R^T R = V_bar.
   const RowMatrix<Scalar>& factor() const { return RS_; }
+
+  /// Writes the exact state ([R | S], the prediction).
+  void write(StateWriter& w) const { w.put_array("sr_RS", RS_).put_array("sr_pred", pred_); }
+  /// Reads a state of dimension d with m targets written by write();
+  /// throws StateFormatError (and changes nothing) for other shapes,
+  /// non-finite entries, a nonzero entry below the diagonal of R or a zero
+  /// on it.
+  void read(const StateReader& r, Eigen::Index d, Eigen::Index m) {
+    RowMatrix<Scalar> RS = read_finite_array<Scalar>(r, "sr_RS", d, d + m);
+    Vector<Scalar> pred = read_finite_array<Scalar>(r, "sr_pred", m, 1);
+    for (Eigen::Index j = 0; j < d; ++j) {
+      if (RS(j, j) == Scalar(0))
+        throw_state_format_error("state file: record 'sr_RS' has a zero on the diagonal of R");
+      if (!RS.row(j).head(j).isZero(Scalar(0)))
+        throw_state_format_error("state file: record 'sr_RS' is not upper triangular");
+    }
+    Vector<Scalar> x(d + m), w(d + m);
+    RS_.swap(RS);
+    pred_.swap(pred);
+    x_.swap(x);
+    w_.swap(w);
+    d_ = d;
+    m_ = m;
+    step_ = select_kernel<StepFn, Step>(d_);
+  }
 
  private:
   using StepFn = bool (*)(SquareRootState&, const Scalar*, const Scalar*, const Scalar*);
