@@ -6,8 +6,9 @@
 //   1. as it is, expecting kind "OnlinePredictor" and payload version <= 2:
 //      the magic, version, length and CRC checks;
 //   2. "resealed": with the header's length field and the CRC-32 rewritten to
-//      match the input, and the kind the input itself declares, so that
-//      mutations reach the record parser instead of stopping at the checksum.
+//      match the input, expecting the kind the input itself declares and a
+//      payload version <= 7, so that mutations reach the kind, version and
+//      record checks instead of stopping at the checksum.
 // Whenever the reader accepts a file, the harness calls every accessor on
 // every record (and on a missing name), checks that the accessor of the
 // record's own type succeeds, and rebuilds the file with StateWriter from the
@@ -148,6 +149,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   fuzz_state_read(input, "OnlinePredictor", 2);
 
   // Resealed: length field and CRC made valid, the input's own kind expected.
+  // (Payload versions 8 and up are refused: that check gets fuzzed too.)
   if (input.size() >= 24) {
     std::string sealed = input;
     for (int i = 0; i < 8; ++i) sealed[12 + std::size_t(i)] = static_cast<char>((std::uint64_t(size) >> (8 * i)) & 0xFF);
@@ -156,7 +158,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const std::size_t kind_length = static_cast<unsigned char>(sealed[20]);
     const std::string_view kind =
         21 + kind_length <= size ? std::string_view(sealed).substr(21, kind_length) : std::string_view("OnlinePredictor");
-    fuzz_state_read(sealed, kind, 0xFFFFFFFFu);
+    fuzz_state_read(sealed, kind, 7);
   }
   return 0;
 }
