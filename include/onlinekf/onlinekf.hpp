@@ -4,6 +4,7 @@
 
 #include "onlinekf/version.hpp"
 #include "onlinekf/error.hpp"
+#include "onlinekf/serialization.hpp"
 #include "onlinekf/linalg.hpp"
 #include "onlinekf/random.hpp"
 #include "onlinekf/linear_system.hpp"

@@ -15,15 +15,30 @@
 // values read: the rebuilt image must equal the input byte for byte (the
 // format is canonical, so a difference is a reader or writer bug).
 //
+// Then, if the file declares the kind of one of the persistent classes
+// (OnlinePredictor, MultiStepPredictor, InputPredictor, the Kalman filter),
+// that class's deserialize() runs on it: its consistency checks (epoch
+// schedule, shapes, finite values) must turn every impossible state into a
+// StateFormatError (or, for the filter, a DareError for a model without a
+// filter), and a restored object must then predict and update a few steps
+// without any sanitizer report (update() may only throw std::domain_error,
+// the documented overflow of a re-fit).
+//
 // The only exception allowed to leave StateReader or its accessors is
 // onlinekf::StateFormatError; any other exception, a sanitizer report, an
 // allocation above -malloc_limit_mb, or a failed check aborts: a finding.
+#include <onlinekf/input_predictor.hpp>
+#include <onlinekf/kalman_filter.hpp>
+#include <onlinekf/multi_step_predictor.hpp>
+#include <onlinekf/online_predictor.hpp>
 #include <onlinekf/serialization.hpp>
 
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <optional>
+#include <stdexcept>
 #include <string>
 #include <string_view>
 
@@ -142,6 +157,52 @@ void fuzz_state_read(const std::string& bytes, std::string_view kind, std::uint3
   }
 }
 
+// deserialize() of class P, then a few steps with `step`.
+template <typename P, typename Step>
+void fuzz_state_restore(const std::string& bytes, Step step) {
+  std::optional<P> p;
+  try {
+    p.emplace(P::deserialize(bytes));
+  } catch (const onlinekf::StateFormatError&) {
+    return;
+  } catch (const onlinekf::DareError&) {
+    return;  // the filter's model has no stabilizing DARE solution
+  }
+  try {
+    for (int i = 0; i < 3; ++i) step(*p, i);
+  } catch (const std::domain_error&) {
+    // a re-fit overflowed: documented, and the object is unchanged
+  }
+}
+
+void fuzz_state_classes(const std::string& bytes, std::string_view kind) {
+  // Steps only for small objects (a hostile m would make the harness allocate).
+  if (kind == "OnlinePredictor") {
+    fuzz_state_restore<onlinekf::OnlinePredictor<double>>(bytes, [](auto& p, int i) {
+      if (p.m() > 16) return;
+      (void)p.predict();
+      p.update(Eigen::VectorXd::Constant(p.m(), 0.5 + i));
+    });
+  } else if (kind == "MultiStepPredictor") {
+    fuzz_state_restore<onlinekf::MultiStepPredictor<double>>(bytes, [](auto& p, int i) {
+      if (p.m() > 16) return;
+      (void)p.predict();
+      p.update(Eigen::VectorXd::Constant(p.m(), 0.5 - i));
+    });
+  } else if (kind == "InputPredictor") {
+    fuzz_state_restore<onlinekf::InputPredictor<double>>(bytes, [](auto& p, int i) {
+      if (p.m() > 16 || p.q() > 16) return;
+      (void)p.predict();
+      p.update(Eigen::VectorXd::Constant(p.m(), 0.5 * i), Eigen::VectorXd::Constant(p.q(), 1.0));
+    });
+  } else if (kind == "SteadyStateKalmanFilter") {
+    fuzz_state_restore<onlinekf::SteadyStateKalmanFilter<double>>(bytes, [](auto& f, int i) {
+      (void)f.predict();
+      f.update(Eigen::VectorXd::Constant(f.system().m(), 1.0 + i));
+    });
+  }
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
@@ -159,6 +220,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const std::string_view kind =
         21 + kind_length <= size ? std::string_view(sealed).substr(21, kind_length) : std::string_view("OnlinePredictor");
     fuzz_state_read(sealed, kind, 7);
+    fuzz_state_classes(sealed, kind);
   }
   return 0;
 }

@@ -3,11 +3,16 @@
 //
 //   g++ -std=c++17 -Iinclude -isystem /usr/include/eigen3 tests/fuzz/make_state_corpus.cpp -o make_state_corpus
 //   ./make_state_corpus tests/fuzz/corpus_state
+#include <onlinekf/input_predictor.hpp>
+#include <onlinekf/kalman_filter.hpp>
+#include <onlinekf/multi_step_predictor.hpp>
+#include <onlinekf/online_predictor.hpp>
 #include <onlinekf/serialization.hpp>
 
 #include <Eigen/Core>
 
 #include <cstdint>
+#include <cmath>
 #include <cstdio>
 #include <limits>
 #include <string>
@@ -55,6 +60,36 @@ int main(int argc, char** argv) {
     counts << 0, 42;
     w.put_array("counts", counts);
     onlinekf::save_state_file(dir + "/all_types.state", w.bytes());
+  }
+  {  // Real predictor and filter states: warm-up, Sherman-Morrison and
+     // square-root epochs, the f-step and input predictors, a filter.
+    Eigen::MatrixXd A(2, 2), B(2, 1), C(1, 2);
+    A << 0.9, 0.3, 0, 0.7;
+    B << 0, 1;
+    C << 1, 0;
+    const onlinekf::LinearSystem<double> sys(A, B, C, Eigen::MatrixXd::Identity(2, 2), Eigen::MatrixXd::Identity(1, 1));
+    onlinekf::OnlinePredictorOptions sr;
+    sr.method = onlinekf::UpdateMethod::SquareRoot;
+    onlinekf::OnlinePredictor<double> warm(1), sm(1), root(1, sr);
+    onlinekf::MultiStepPredictor<double> multi(1, 2);
+    onlinekf::InputPredictor<double> input(1, 1);
+    onlinekf::SteadyStateKalmanFilter<double> kf(sys);
+    for (int k = 0; k < 20; ++k) {
+      const Eigen::VectorXd y = Eigen::VectorXd::Constant(1, std::sin(0.7 * k) + 0.1 * k);
+      const Eigen::VectorXd u = Eigen::VectorXd::Constant(1, std::cos(1.3 * k));
+      if (k < 3) warm.update(y);
+      sm.update(y);
+      root.update(y);
+      multi.update(y);
+      input.update(y, u);
+      kf.update(y, u);
+    }
+    onlinekf::save_state_file(dir + "/predictor_warmup.state", warm.serialize());
+    onlinekf::save_state_file(dir + "/predictor_sherman_morrison.state", sm.serialize());
+    onlinekf::save_state_file(dir + "/predictor_square_root.state", root.serialize());
+    onlinekf::save_state_file(dir + "/multi_step_predictor.state", multi.serialize());
+    onlinekf::save_state_file(dir + "/input_predictor.state", input.serialize());
+    onlinekf::save_state_file(dir + "/steady_state_kalman_filter.state", kf.serialize());
   }
   {  // No record at all.
     StateWriter w("OnlinePredictor", 0);
