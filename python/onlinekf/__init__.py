@@ -3,7 +3,9 @@
 Implements Algorithm 1 of Tsiamis & Pappas, "Online Learning of the Kalman Filter With
 Logarithmic Regret" (IEEE TAC 2023): an online predictor that, knowing nothing of the
 model, predicts the next observation of a linear Gaussian system with regret against the
-Kalman filter that grows only polylogarithmically.
+Kalman filter that grows only polylogarithmically.  Section VI's extensions are here too:
+``MultiStepPredictor`` forecasts f steps ahead and ``InputPredictor`` predicts systems
+driven by exogenous (open- or closed-loop) inputs.
 
 The compiled core (``onlinekf._core``) does every loop over time steps and Monte Carlo
 runs; this package adds the experiment runner and plotting (``onlinekf.plotting``, the
@@ -11,10 +13,13 @@ only module that imports matplotlib).
 """
 
 from ._core import (
+    InputPredictor,
     LinearSystem,
+    MultiStepPredictor,
     OnlinePredictor,
     SteadyStateKalmanFilter,
     __version__,
+    input_markov_parameters,
     markov_parameters,
     paper_system,
     regret,
@@ -23,11 +28,14 @@ from ._core import (
 from ._experiments import MonteCarloResult, monte_carlo
 
 __all__ = [
+    "InputPredictor",
     "LinearSystem",
     "MonteCarloResult",
+    "MultiStepPredictor",
     "OnlinePredictor",
     "SteadyStateKalmanFilter",
     "__version__",
+    "input_markov_parameters",
     "markov_parameters",
     "monte_carlo",
     "paper_system",

@@ -522,7 +522,7 @@ def monte_carlo(
                     f"_core._monte_carlo returned {len(series)} series for "
                     f"{len(names)} predictors"
                 )
-            for j, (start, regret, loss) in enumerate(series):
+            for j, (start, regret, loss, _by_step) in enumerate(series):
                 if t_inits[j] is None:
                     t_inits[j] = int(start)
                 elif t_inits[j] != int(start):

@@ -2,6 +2,7 @@
 #include "convert.hpp"
 
 #include <cmath>
+#include <cstdio>
 
 namespace onlinekf_py {
 
@@ -98,6 +99,46 @@ CArray to_sequence(py::handle obj, const char* name, Eigen::Index m, bool allow_
   }
   if (!allow_nan) check_finite(a.data(), a.size(), name);
   return a;
+}
+
+MissingPolicy parse_missing(const std::string& text) {
+  if (text == "error") return MissingPolicy::Error;
+  if (text == "skip") return MissingPolicy::Skip;
+  value_error("missing must be 'error' or 'skip', got '" + text + "'");
+}
+
+void scan_rows(const CArray& a, const char* name, MissingPolicy policy, double max_abs,
+               std::vector<unsigned char>& skip) {
+  const py::ssize_t rows = a.shape(0), cols = a.ndim() > 1 ? a.shape(1) : 1;
+  if (skip.size() != static_cast<std::size_t>(rows)) skip.assign(static_cast<std::size_t>(rows), 0);
+  const double* p = a.data();
+  auto where = [&](py::ssize_t k, py::ssize_t i) {
+    return " at row " + std::to_string(k) + (cols > 1 ? ", column " + std::to_string(i) : std::string());
+  };
+  for (py::ssize_t k = 0; k < rows; ++k) {
+    for (py::ssize_t i = 0; i < cols; ++i) {
+      const double v = p[k * cols + i];
+      if (std::isnan(v)) {
+        if (policy == MissingPolicy::Error)
+          value_error(std::string(name) + " has a NaN" + where(k, i) +
+                      " (a missing observation); pass missing='skip' to leave such rows out");
+        skip[static_cast<std::size_t>(k)] = 1;
+      } else if (std::isinf(v)) {
+        value_error(std::string(name) + " has an infinite entry" + where(k, i));
+      } else if (!(std::fabs(v) <= max_abs)) {
+        char bound[32];
+        std::snprintf(bound, sizeof bound, "%.3g", max_abs);
+        value_error(std::string(name) + " has an entry larger than " + bound + " in magnitude" + where(k, i) +
+                    "; rescale the data");
+      }
+    }
+  }
+}
+
+void check_same_rows(const CArray& first, const char* first_name, const CArray& other, const char* other_name) {
+  if (other.shape(0) != first.shape(0))
+    value_error(std::string(other_name) + " must have " + std::to_string(first.shape(0)) + " rows like " +
+                first_name + ", got " + std::to_string(other.shape(0)));
 }
 
 }  // namespace onlinekf_py

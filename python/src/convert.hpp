@@ -10,6 +10,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace onlinekf_py {
 
@@ -36,6 +37,27 @@ Eigen::VectorXd to_vector(py::handle obj, const char* name, Eigen::Index size);
 /// with finite entries unless allow_nan; the returned array owns or
 /// references the data.
 CArray to_sequence(py::handle obj, const char* name, Eigen::Index m, bool allow_nan = false);
+
+/// What a whole-sequence method does with a row that holds a NaN (a missing
+/// observation): raise (the default) or leave the row out.  Inf is always an
+/// error.
+enum class MissingPolicy { Error, Skip };
+
+/// Parses the `missing` argument: "error" or "skip"; ValueError otherwise.
+MissingPolicy parse_missing(const std::string& text);
+
+/// Checks every row of the (N, width) C-ordered sequence `a` before any of
+/// it is consumed, so that a rejected sequence changes nothing.  Raises
+/// ValueError naming `name`, the row and the column for an infinite entry, an
+/// entry above `max_abs` in magnitude, or (policy Error) a NaN; with policy
+/// Skip a row holding a NaN is marked in `skip` (resized to N on first use,
+/// so several arrays of the same rows can share one mask).
+void scan_rows(const CArray& a, const char* name, MissingPolicy policy, double max_abs,
+               std::vector<unsigned char>& skip);
+
+/// Raises ValueError unless `other` has as many rows as `first` (named
+/// `first_name`).
+void check_same_rows(const CArray& first, const char* first_name, const CArray& other, const char* other_name);
 
 /// A seed: any Python integer in [0, 2^64); ValueError otherwise.
 std::uint64_t to_seed(py::handle obj);

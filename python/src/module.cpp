@@ -11,4 +11,5 @@ PYBIND11_MODULE(_core, m) {
   m.attr("__version__") = ONLINEKF_VERSION_STRING;
   onlinekf_py::bind_models(m);
   onlinekf_py::bind_predictors(m);
+  onlinekf_py::bind_extensions(m);
 }
