@@ -14,6 +14,7 @@ import re
 
 import numpy as np
 import pytest
+from support import derive_seed  # run r's seed, as documented in monte_carlo.hpp
 
 import onlinekf
 
@@ -91,18 +92,6 @@ def test_regret_rejects_bad_arguments_naming_them():
 
 # ---------------------------------------------------------------------------
 # monte_carlo
-
-_MASK = 2**64 - 1
-
-
-def derive_seed(seed: int, run: int) -> int:
-    """Seed of run r: SplitMix64 hash of (seed, r), as documented in
-    include/onlinekf/monte_carlo.hpp (derive_seed)."""
-    z = (seed + 0x9E3779B97F4A7C15 * (run + 1)) & _MASK
-    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
-    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
-    return z ^ (z >> 31)
-
 
 PREDICTORS = {
     "beta=2": {"beta": 2.0, "t_init": 20},
