@@ -8,6 +8,12 @@ Subcommands:
     Section V system; writes the figure and prints the regret table.
 ``figure2``
     The paper's Fig. 2: the β = 2 regret normalized by ``log^k t``.
+``figure-fstep``
+    Section VI's f-step-ahead predictor: regret per step j and summed, for
+    past horizons ``β ln t`` and a short constant one.
+``figure-inputs``
+    Section VI's predictor with inputs vs the output-only predictor, with
+    open-loop and with closed-loop inputs.
 ``predict``
     Runs the online predictor over a CSV file of observations and writes the
     one-step-ahead predictions as CSV.
@@ -64,6 +70,23 @@ def _int_at_least(minimum: int) -> Callable[[str], int]:
     return parse
 
 
+def _float_at_least(minimum: float, strict: bool = False) -> Callable[[str], float]:
+    """Return an argparse type that parses a finite float >= (or >) ``minimum``."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not math.isfinite(value) or value < minimum or (strict and value == minimum):
+            relation = ">" if strict else ">="
+            raise argparse.ArgumentTypeError(f"must be finite and {relation} {minimum:g}, got {text}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
 def _delimiter(text: str) -> str:
     r"""Parse ``--delimiter``: one character; ``\t`` or ``tab`` mean a tab."""
     if text in ("\\t", "tab", "TAB"):
@@ -117,8 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
     Returns
     -------
     argparse.ArgumentParser
-        The parser, with subcommands ``figure1``, ``figure2`` and
-        ``predict``; each sets ``func`` to its handler.
+        The parser, with subcommands ``figure1``, ``figure2``,
+        ``figure-fstep``, ``figure-inputs`` and ``predict``; each sets
+        ``func`` to its handler.
     """
     parser = argparse.ArgumentParser(
         prog=_PROG,
@@ -133,8 +157,15 @@ def build_parser() -> argparse.ArgumentParser:
         dest="command", metavar="command", title="commands", required=True
     )
 
-    def experiment_parser(name: str, summary: str, out: str) -> argparse.ArgumentParser:
-        sub = commands.add_parser(name, help=summary, description=summary)
+    def experiment_parser(
+        name: str, summary: str, out: str, description: str | None = None
+    ) -> argparse.ArgumentParser:
+        sub = commands.add_parser(
+            name,
+            help=summary,
+            description=description or summary,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
         sub.add_argument(
             "--runs",
             type=_int_at_least(1),
@@ -186,6 +217,62 @@ def build_parser() -> argparse.ArgumentParser:
         "fig2.png",
     )
     fig2.set_defaults(func=_cmd_figure2)
+
+    fstep = experiment_parser(
+        "figure-fstep",
+        "Section VI: regret of the f-step-ahead predictor per step j and summed, "
+        "past horizons beta ln t vs a short constant one",
+        "fig_fstep.png",
+        _FSTEP_HELP,
+    )
+    fstep.add_argument(
+        "--horizon",
+        type=_int_at_least(0),
+        default=2,
+        help="future horizon f: predictions of y_k ... y_{k+f} (default: 2)",
+    )
+    fstep.add_argument(
+        "--beta",
+        type=_float_at_least(0.0, strict=True),
+        default=2.0,
+        help="past horizon p = ceil(beta ln T) of the learning predictor (default: 2)",
+    )
+    fstep.add_argument(
+        "--past-horizon",
+        type=_int_at_least(1),
+        default=4,
+        help="the constant past horizon of the baseline (default: 4, the paper's p = 4)",
+    )
+    fstep.add_argument(
+        "--system",
+        choices=tuple(_FSTEP_SYSTEMS),
+        default="paper",
+        help="paper: the Section V system; stable: a stable two-output system "
+        "(see the description) (default: paper)",
+    )
+    fstep.set_defaults(func=_cmd_figure_fstep)
+
+    inputs = experiment_parser(
+        "figure-inputs",
+        "Section VI: regret of the predictor with inputs vs the output-only "
+        "predictor, with open-loop and closed-loop inputs",
+        "fig_inputs.png",
+        _INPUTS_HELP,
+    )
+    inputs.add_argument(
+        "--beta",
+        type=_float_at_least(0.0, strict=True),
+        default=2.0,
+        help="past horizon p = ceil(beta ln T) of both predictors (default: 2)",
+    )
+    inputs.add_argument(
+        "--excitation",
+        type=_float_at_least(0.0),
+        default=1.0,
+        help="standard deviation of the open-loop input and of the closed-loop "
+        "excitation (default: 1)",
+    )
+    inputs.set_defaults(func=_cmd_figure_inputs)
 
     predict = commands.add_parser(
         "predict",
@@ -291,9 +378,12 @@ def _save(ax: Any, path: str) -> None:
 
 
 def _run_experiment(
-    args: argparse.Namespace, predictors: dict[str, dict[str, Any]]
+    args: argparse.Namespace,
+    predictors: dict[str, dict[str, Any]],
+    system: Any = None,
+    **inputs: Any,
 ) -> Any:
-    """Run ``monte_carlo`` on the paper's system with the common flags."""
+    """Run ``monte_carlo`` (on the paper's system by default) with the common flags."""
     from . import _core
     from ._experiments import monte_carlo
 
@@ -301,13 +391,14 @@ def _run_experiment(
     if progress is None:
         progress = args.runs * args.n_steps >= _AUTO_PROGRESS_WORK
     return monte_carlo(
-        _core.paper_system(),
+        _core.paper_system() if system is None else system,
         args.n_steps,
         args.runs,
         predictors,
         seed=args.seed,
         threads=args.threads,
         progress=progress,
+        **inputs,
     )
 
 
@@ -370,6 +461,182 @@ def _cmd_figure2(args: argparse.Namespace) -> int:
     ax = plot_normalized_regret(result, name=name, powers=powers)
     ax.set_title(f"Section V system, {args.runs} runs")
     _save(ax, args.out)
+    return 0
+
+
+# --------------------------------------------------------------------------
+# figure-fstep / figure-inputs (Section VI)
+
+_STABLE_SYSTEM_TEXT = (
+    "A = [[0.8, 0.3, 0], [-0.2, 0.7, 0.1], [0, 0.1, 0.5]], C = [[1, 0, 0], [0, 1, 1]], "
+    "Q = 0.5 I, R = 0.3 I"
+)
+
+_FSTEP_HELP = f"""\
+Section VI of Tsiamis & Pappas, "f-steps ahead predictor": at each time k the
+predictor forecasts y_k ... y_(k+f) from y_0 ... y_(k-1) by regressing the
+future outputs on the past p ones.  Its regret is eq. (4) with
+Y_k = [y_k; ...; y_(k+f)] in place of y_k, against the Kalman forecast
+C A^j x^_k; it is shown per step j and summed over j, for the past horizons
+p = ceil(beta ln T) of Algorithm 1 and for a short constant past horizon.
+
+Systems: paper = the Section V system (A = [[1, 1, 0], [0, 1, 1], [0, 0, 0.9]],
+C = [1, 0, 0], Q = I, R = 1); stable = {_STABLE_SYSTEM_TEXT}.
+T_init = 20, lambda = 1.  Prints the summed regret (mean +- std over runs) and
+the mean regret of each step; writes the figure.
+"""
+
+_INPUTS_HELP = """\
+Section VI of Tsiamis & Pappas, "Prediction with inputs", on the Section V
+system driven through B = [0; 0; 1]:
+  x_(k+1) = A x_k + B u_k + w_k,  y_k = C x_k + v_k.
+The predictor with inputs regresses y_k on the past p outputs and inputs; the
+output-only predictor (Algorithm 1) sees the outputs alone.  Both are scored
+against the Kalman filter driven by the inputs, with
+  open loop:   white inputs u_k ~ N(0, excitation^2), and
+  closed loop: u_k = -L x^_k + excitation * xi_k, with L the LQR gain of
+               Q_c = I, R_c = 1 (onlinekf.solve_dare), which stabilises the
+               marginally stable plant.
+T_init = 20, lambda = 1.  Prints one regret table per experiment (mean +- std
+over runs); writes the figure (log-log axes, one panel per experiment).
+"""
+
+
+def _stable_two_output_system() -> Any:
+    """The stable two-output system of ``figure-fstep --system stable``."""
+    from . import _core
+
+    A = [[0.8, 0.3, 0.0], [-0.2, 0.7, 0.1], [0.0, 0.1, 0.5]]
+    C = [[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]]
+    return _core.LinearSystem(A, C, 0.5 * np.eye(3), 0.3 * np.eye(2))
+
+
+def _paper_system() -> Any:
+    """The Section V system."""
+    from . import _core
+
+    return _core.paper_system()
+
+
+#: figure-fstep --system choices: name -> (factory, description).
+_FSTEP_SYSTEMS: dict[str, tuple[Callable[[], Any], str]] = {
+    "paper": (_paper_system, "Section V system"),
+    "stable": (_stable_two_output_system, "stable two-output system"),
+}
+
+
+def _fstep_predictors(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """The two f-step predictors of ``figure-fstep``."""
+    common = {"horizon": args.horizon, "lam": 1.0, "t_init": 20}
+    return {
+        f"{_BETA}={args.beta:g}": {"beta": args.beta, **common},
+        f"p={args.past_horizon}": {"past_horizon": args.past_horizon, **common},
+    }
+
+
+def _step_table(result: Any) -> str:
+    """Aligned table of the mean regret of each step j of each predictor."""
+    from ._experiments import _align
+
+    columns = [(name, j) for name in result.names for j in range(result.horizon[name] + 1)]
+    lines = [["t", *(f"{name} j={j}" for name, j in columns)]]
+    tables = {j: dict(result.table(step=j)) for j in {j for _, j in columns}}
+    for t, _ in result.table():
+        line = [str(t)]
+        for name, j in columns:
+            cell = tables[j][t].get(name)
+            line.append("-" if cell is None else f"{cell[0]:.1f}")
+        lines.append(line)
+    return _align(lines)
+
+
+def _cmd_figure_fstep(args: argparse.Namespace) -> int:
+    """Run ``onlinekf figure-fstep``."""
+    from .plotting import _pyplot, plot_regret, plot_step_regret
+
+    _check_figure_output(args.out)
+    factory, label = _FSTEP_SYSTEMS[args.system]
+    predictors = _fstep_predictors(args)
+    result = _run_experiment(args, predictors, system=factory())
+    print(
+        "f-step-ahead prediction (Tsiamis & Pappas, Section VI): regret of "
+        f"Y_k = [y_k ... y_k+{args.horizon}] vs the Kalman forecast C A^j x^_k, "
+        f"{label}, {_describe(args)}"
+    )
+    print(f"Summed over j = 0 .. {args.horizon} (mean {_PM} std over runs):")
+    print(result.format_table())
+    print("Per step j (mean over runs):")
+    print(_step_table(result))
+    sys.stdout.flush()
+    plt = _pyplot()
+    figure, (left, right) = plt.subplots(1, 2, figsize=(11.0, 4.4), layout="constrained")
+    plot_regret(result, ax=left)
+    left.set_title(f"summed over j = 0 .. {args.horizon}")
+    plot_step_regret(result, ax=right)
+    right.set_yscale("log")  # the steps differ by orders of magnitude
+    right.set_title("per step j")
+    figure.suptitle(f"f-step-ahead prediction, {label}, {args.runs} runs")
+    _save(left, args.out)
+    return 0
+
+
+def _inputs_experiments(args: argparse.Namespace, system: Any, L: np.ndarray) -> list[tuple[str, Any]]:
+    """Run the open-loop and closed-loop experiments of ``figure-inputs``."""
+    predictors = {
+        f"inputs {_BETA}={args.beta:g}": {"kind": "input", "beta": args.beta, "lam": 1.0, "t_init": 20},
+        f"outputs only {_BETA}={args.beta:g}": {"beta": args.beta, "lam": 1.0, "t_init": 20},
+    }
+    return [
+        ("open loop", _run_experiment(args, predictors, system, inputs="open_loop", excitation=args.excitation)),
+        (
+            "closed loop",
+            _run_experiment(args, predictors, system, inputs="closed_loop", excitation=args.excitation, feedback=L),
+        ),
+    ]
+
+
+def _inputs_system() -> tuple[Any, np.ndarray]:
+    """The Section V system with B = [0; 0; 1] and its LQR gain (Q_c = I, R_c = 1)."""
+    from . import _core
+
+    A = np.array([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0], [0.0, 0.0, 0.9]])
+    B = np.array([[0.0], [0.0], [1.0]])
+    C = np.array([[1.0, 0.0, 0.0]])
+    system = _core.LinearSystem(A, C, np.eye(3), np.eye(1), B=B)
+    X = _core.solve_dare(A, B, np.eye(3), np.eye(1))
+    L = np.linalg.solve(np.eye(1) + B.T @ X @ B, B.T @ X @ A)
+    return system, L
+
+
+def _cmd_figure_inputs(args: argparse.Namespace) -> int:
+    """Run ``onlinekf figure-inputs``."""
+    from .plotting import _pyplot, plot_regret
+
+    _check_figure_output(args.out)
+    system, L = _inputs_system()
+    rho = float(max(abs(np.linalg.eigvals(system.A - system.B @ L))))
+    print(
+        "Prediction with inputs (Tsiamis & Pappas, Section VI): Section V system, "
+        f"B = [0; 0; 1], excitation {args.excitation:g}, {_describe(args)}"
+    )
+    print(
+        f"Closed loop: u_k = -L x^_k + excitation xi_k, L = "
+        f"[{', '.join(f'{v:.4f}' for v in L[0])}] (LQR, Q_c = I, R_c = 1), "
+        f"rho(A - B L) = {rho:.4f}"
+    )
+    experiments = _inputs_experiments(args, system, L)
+    for label, result in experiments:
+        print(f"{label.capitalize()}, regret R_t (mean {_PM} std over runs):")
+        print(result.format_table())
+    sys.stdout.flush()
+    plt = _pyplot()
+    figure, axes = plt.subplots(1, 2, figsize=(11.0, 4.4), layout="constrained")
+    for ax, (label, result) in zip(axes, experiments):
+        plot_regret(result, ax=ax)
+        ax.set_yscale("log")
+        ax.set_title(label)
+    figure.suptitle(f"Prediction with inputs, Section V system with B = [0; 0; 1], {args.runs} runs")
+    _save(axes[0], args.out)
     return 0
 
 

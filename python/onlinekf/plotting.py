@@ -1,8 +1,10 @@
 """Plots of Monte Carlo regret experiments in the style of the paper's figures.
 
 :func:`plot_regret` draws Fig. 1 (mean regret with a one standard deviation
-band on a logarithmic time axis) and :func:`plot_normalized_regret` draws
-Fig. 2 (mean regret divided by powers of ``log t``).
+band on a logarithmic time axis), :func:`plot_normalized_regret` draws
+Fig. 2 (mean regret divided by powers of ``log t``) and
+:func:`plot_step_regret` the regret of each step j of the f-step-ahead
+predictors of Section VI.
 
 matplotlib is imported only when a plot is made, so ``import onlinekf`` does
 not need it.  On Linux without ``DISPLAY`` or ``WAYLAND_DISPLAY`` (and without
@@ -30,7 +32,7 @@ if TYPE_CHECKING:
 
     from ._experiments import MonteCarloResult
 
-__all__ = ["plot_normalized_regret", "plot_regret"]
+__all__ = ["plot_normalized_regret", "plot_regret", "plot_step_regret"]
 
 
 def _pyplot() -> Any:
@@ -214,4 +216,74 @@ def plot_normalized_regret(
     ax.grid(True, which="major", alpha=0.5)
     ax.grid(True, which="minor", alpha=0.15)
     ax.legend(title=name)
+    return ax
+
+
+_LINESTYLES = ("-", "--", ":", "-.")
+
+
+def plot_step_regret(
+    result: MonteCarloResult,
+    ax: Axes | None = None,
+    names: str | Sequence[str] | None = None,
+) -> Axes:
+    """Plot the mean regret of each step ``j`` of f-step predictors (Section VI).
+
+    Parameters
+    ----------
+    result : MonteCarloResult
+        An experiment with f-step predictors (``kind == "multi_step"``).
+    ax : matplotlib.axes.Axes, optional
+        Where to draw; a new figure is made when omitted.
+    names : str or sequence of str, optional
+        Predictors to draw (default: every f-step predictor of ``result``).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes drawn on: logarithmic time axis ``time t`` (the target
+        time: column ``c`` sums the step-``j`` terms of ``y_{t_init + j}
+        ... y_k``, ``t = k + 1``), one line per predictor and step labelled
+        ``"name, j=…"``, the colour telling the step and the line style the
+        predictor; a legend and a grid.
+
+    Raises
+    ------
+    ValueError
+        If a name is unknown or not an f-step predictor, or nothing is left
+        to draw.
+    """
+    if names is None:
+        selected = [n for n in result.names if n in result.regret_by_step]
+    elif isinstance(names, str):
+        selected = [names]
+    else:
+        selected = list(names)
+    if not selected:
+        raise ValueError("no f-step predictor to draw (names is empty or result has none)")
+    for name in selected:
+        _check_name(result, name)
+        if name not in result.regret_by_step:
+            raise ValueError(f"{name!r} is not an f-step predictor (kind {result.kind[name]!r})")
+
+    ax = _axes(ax)
+    colors = _pyplot().rcParams["axes.prop_cycle"].by_key().get("color", [None])
+    t_all = {name: _time(result, name) for name in selected}
+    for i, name in enumerate(selected):
+        style = _LINESTYLES[i % len(_LINESTYLES)]
+        for j in range(result.horizon[name] + 1):
+            ax.plot(
+                t_all[name],
+                result.mean(name, step=j),
+                linestyle=style,
+                color=colors[j % len(colors)],
+                label=f"{name}, j={j}",
+                linewidth=1.5,
+            )
+    ax.set_xscale("log")
+    ax.set_xlabel("time t")
+    ax.set_ylabel("regret of step j")
+    ax.grid(True, which="major", alpha=0.5)
+    ax.grid(True, which="minor", alpha=0.15)
+    ax.legend(fontsize="small", ncol=max(1, len(selected)))
     return ax

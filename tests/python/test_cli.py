@@ -3,8 +3,10 @@
 Expected values: the PNG file signature, matplotlib reading the image back,
 numpy statistics of a monte_carlo() run with the paper's Fig. 1 / Fig. 2
 settings (T_init = 20, lambda = 1, beta = 1, 2, 3 and p = 4, typed in from the
-paper), ln(t)^k computed in the test, and OnlinePredictor.predict_sequence on
-the CSV data parsed with Python's float().
+paper), ln(t)^k computed in the test, OnlinePredictor.predict_sequence on
+the CSV data parsed with Python's float(), and for the Section VI figures
+monte_carlo() runs with the settings the commands document and the LQR gain
+from scipy's control DARE.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ import sys
 
 import numpy as np
 import pytest
+
+import support
 
 import onlinekf
 from onlinekf import cli
@@ -127,6 +131,146 @@ def test_figure_argument_errors(tmp_path, capsys, argv, code):
     captured = capsys.readouterr()
     assert "error" in captured.err
     assert not (tmp_path / "missing").exists()
+
+
+# ---------------------------------------------------------------------------
+# figure-fstep / figure-inputs (Section VI)
+
+
+def _sections(text: str) -> dict[str, list[list[str]]]:
+    """Split the CLI output into its tables: title line -> rows of cells."""
+    sections: dict[str, list[list[str]]] = {}
+    current = None
+    for line in text.strip("\n").splitlines():
+        if line.endswith(":") or line.endswith("):"):
+            current = line
+            sections[current] = []
+        elif current is not None:
+            sections[current].append(_split_cells(line))
+    return sections
+
+
+def _check_summed_table(rows, names, res, decimals=1, slack=0.0):
+    assert rows[0] == ["t", *names]
+    checked = 0
+    for row in rows[1:]:
+        t = int(row[0])
+        for name, cell in zip(names, row[1:]):
+            mean, std = _parse_pm(cell)
+            column = res.regret[name][:, t - 1 - res.t_init[name]]
+            assert abs(mean - column.mean()) <= 0.5 * 10.0**-decimals + 1e-9 + slack * abs(column.mean()), (t, name)
+            assert abs(std - column.std(ddof=1)) <= 0.5 * 10.0**-decimals + 1e-9 + slack * abs(column.std(ddof=1))
+            checked += 1
+    return checked
+
+
+def test_figure_fstep_writes_png_and_prints_summed_and_per_step_regret(tmp_path, capsys):
+    out = tmp_path / "fstep.png"
+    argv = ["figure-fstep", "--runs", "12", "--n-steps", "200", "--seed", "2", "--out", str(out)]
+    assert cli.main(argv) == 0
+    captured = capsys.readouterr()
+    _check_png(out)
+    assert f"wrote {out}" in captured.err
+    lines = captured.out.splitlines()
+    assert lines[0].startswith("f-step-ahead prediction") and "Section V system" in lines[0]
+    # Defaults: f = 2, beta = 2 and the constant p = 4 of the paper, T_init = 20, lambda = 1.
+    names = [f"{BETA}=2", "p=4"]
+    predictors = {
+        names[0]: {"horizon": 2, "beta": 2.0, "lam": 1.0, "t_init": 20},
+        names[1]: {"horizon": 2, "past_horizon": 4, "lam": 1.0, "t_init": 20},
+    }
+    res = onlinekf.monte_carlo(onlinekf.paper_system(), 200, 12, predictors, seed=2)
+    tables = _sections(captured.out)
+    summed = tables["Summed over j = 0 .. 2 (mean \u00b1 std over runs):"]
+    assert [int(r[0]) for r in summed[1:]] == [50, 100, 200]
+    assert _check_summed_table(summed, names, res) == 6
+    steps = tables["Per step j (mean over runs):"]
+    assert steps[0] == ["t", *(f"{n} j={j}" for n in names for j in range(3))]
+    for row in steps[1:]:
+        t = int(row[0])
+        cells = iter(row[1:])
+        for name in names:
+            for j in range(3):
+                mean = res.regret_by_step[name][j][:, t - 1 - 20].mean()
+                assert _within_rounding(float(next(cells)), mean, 1), (t, name, j)
+
+
+def test_figure_fstep_other_system_and_options(tmp_path, capsys):
+    out = tmp_path / "fstep.svg"
+    argv = ["figure-fstep", "--runs", "6", "--n-steps", "120", "--system", "stable", "--horizon", "1",
+            "--beta", "1.5", "--past-horizon", "2", "--threads", "1", "--out", str(out)]
+    assert cli.main(argv) == 0
+    captured = capsys.readouterr()
+    assert out.read_bytes().lstrip().startswith(b"<?xml")
+    assert "stable two-output system" in captured.out.splitlines()[0]
+    # The system stated in the command's help, typed in here.
+    A = np.array([[0.8, 0.3, 0.0], [-0.2, 0.7, 0.1], [0.0, 0.1, 0.5]])
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+    system = onlinekf.LinearSystem(A, C, 0.5 * np.eye(3), 0.3 * np.eye(2))
+    names = [f"{BETA}=1.5", "p=2"]
+    predictors = {
+        names[0]: {"horizon": 1, "beta": 1.5, "t_init": 20},
+        names[1]: {"horizon": 1, "past_horizon": 2, "t_init": 20},
+    }
+    res = onlinekf.monte_carlo(system, 120, 6, predictors, seed=0)
+    summed = _sections(captured.out)["Summed over j = 0 .. 1 (mean \u00b1 std over runs):"]
+    assert _check_summed_table(summed, names, res) == 6  # checkpoints 50, 100, 120
+
+
+def test_figure_inputs_writes_png_and_prints_open_and_closed_loop_tables(tmp_path, capsys):
+    out = tmp_path / "inputs.png"
+    argv = ["figure-inputs", "--runs", "10", "--n-steps", "200", "--seed", "4", "--excitation", "0.5", "--out", str(out)]
+    assert cli.main(argv) == 0
+    captured = capsys.readouterr()
+    _check_png(out)
+    lines = captured.out.splitlines()
+    assert lines[0].startswith("Prediction with inputs") and "B = [0; 0; 1]" in lines[0]
+    # The closed loop's gain: LQR with Q_c = I, R_c = 1 from scipy's control DARE.
+    A, B = support.PAPER_A, support.PAPER_B
+    L = support.lqr_gain(A, B, np.eye(3), np.eye(1))
+    printed = re.search(r"L = \[([^\]]*)\]", lines[1]).group(1)
+    np.testing.assert_allclose([float(v) for v in printed.split(",")], L[0], atol=5e-5)
+    rho = float(re.search(r"rho\(A - B L\) = ([0-9.]+)", lines[1]).group(1))
+    assert abs(rho - max(abs(np.linalg.eigvals(A - B @ L)))) <= 5e-5 and rho < 1
+    names = [f"inputs {BETA}=2", f"outputs only {BETA}=2"]
+    predictors = {
+        names[0]: {"kind": "input", "beta": 2.0, "lam": 1.0, "t_init": 20},
+        names[1]: {"beta": 2.0, "lam": 1.0, "t_init": 20},
+    }
+    system = support.paper_with_input()
+    tables = _sections(captured.out)
+    for title, kwargs in (
+        ("Open loop, regret R_t (mean \u00b1 std over runs)", {"inputs": "open_loop"}),
+        ("Closed loop, regret R_t (mean \u00b1 std over runs)", {"inputs": "closed_loop", "feedback": L}),
+    ):
+        # The command's L comes from onlinekf.solve_dare, this one from scipy:
+        # they agree to ~1e-15, so the regrets agree to far below the printed
+        # rounding (slack 1e-9 relative).
+        res = onlinekf.monte_carlo(system, 200, 10, predictors, seed=4, excitation=0.5, **kwargs)
+        assert _check_summed_table(tables[title + ":"], names, res, slack=1e-9) == 6
+
+
+@pytest.mark.parametrize(
+    ("argv", "code"),
+    [
+        (["figure-fstep", "--horizon", "-1"], 2),
+        (["figure-fstep", "--beta", "0"], 2),
+        (["figure-fstep", "--beta", "nan"], 2),
+        (["figure-fstep", "--past-horizon", "0"], 2),
+        (["figure-fstep", "--system", "mars"], 2),
+        # p + f must be < T_init = 20: the experiment refuses it before running.
+        (["figure-fstep", "--runs", "2", "--n-steps", "30", "--past-horizon", "18", "--horizon", "2", "--out", "OUT.png"], 2),
+        (["figure-inputs", "--excitation", "-1"], 2),
+        (["figure-inputs", "--excitation", "inf"], 2),
+        (["figure-inputs", "--runs", "2", "--n-steps", "30", "--out", "NODIR/f.png"], 1),
+    ],
+)
+def test_section_vi_figure_argument_errors(tmp_path, capsys, argv, code):
+    argv = [a.replace("OUT", str(tmp_path / "f")).replace("NODIR", str(tmp_path / "missing")) for a in argv]
+    assert cli.main(argv) == code
+    captured = capsys.readouterr()
+    assert "error" in captured.err and captured.out == ""
+    assert not list(tmp_path.iterdir())
 
 
 # ---------------------------------------------------------------------------
