@@ -10,11 +10,26 @@ import sys
 README = pathlib.Path(__file__).resolve().parents[2] / "README.md"
 
 
-def _python_block() -> str:
+def _python_blocks() -> list[str]:
     text = README.read_text(encoding="utf-8")
-    match = re.search(r"```python\n(.*?)```", text, re.S)
-    assert match, "README.md has no ```python block"
-    return match.group(1)
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert blocks, "README.md has no ```python block"
+    return blocks
+
+
+def _python_block() -> str:
+    return _python_blocks()[0]
+
+
+def _run_block(tmp_path, env, code):
+    script = tmp_path / "block.py"
+    script.write_text(code, encoding="utf-8")
+    proc = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, env=env,
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
 
 
 def test_readme_python_quick_start(tmp_path, subprocess_env):
@@ -34,3 +49,25 @@ def test_readme_python_quick_start(tmp_path, subprocess_env):
     assert re.search(r"^\s*1000\s+\S+ ± \S+\s+\S+ ± \S+\s*$", proc.stdout, re.M), proc.stdout
     png = tmp_path / "regret.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_readme_section_vi_example(tmp_path, subprocess_env):
+    blocks = _python_blocks()
+    assert len(blocks) == 2
+    out = _run_block(tmp_path, subprocess_env, blocks[1])
+    # One regret line per step j = 0 ... 3; later steps cost more (the text says so).
+    steps = [float(v) for v in re.findall(r"^step j = \d: regret (-?[0-9.]+)$", out, re.M)]
+    assert len(steps) == 4 and steps == sorted(steps), out
+    # The newest lags of G_in = [.. C(A-KC)^2 B, C(A-KC) B, C B] of the paper system with
+    # B = [0; 0; 1]: C B = 0, C (A-KC) B = C A B = 0, C (A-KC)^2 B = C A^2 B = 1 (K C B = 0),
+    # and the learned ones printed beside them, rounded to 2 decimals.
+    match = re.search(r"newest lags of G~_in \[([^\]]*)\], of G_in \[([^\]]*)\]", out)
+    assert match, out
+    learned, true = ([float(v) for v in g.split()] for g in match.groups())
+    assert true[-3:] == [1.0, 0.0, 0.0]
+    assert max(abs(a - b) for a, b in zip(learned, true)) < 0.1  # measured 0.03 (fixed seeds)
+    # The closed-loop table: the input predictor's regret is far below the
+    # output-only predictor's at every checkpoint from t = 200 on.
+    rows = re.findall(r"^\s*(\d+)\s+(-?[0-9.]+) ± \S+\s+(-?[0-9.]+) ± \S+\s*$", out, re.M)
+    assert [int(r[0]) for r in rows] == [50, 100, 200, 500, 1000], out
+    assert all(float(a) < 0.2 * float(b) for t, a, b in rows if int(t) >= 200)
