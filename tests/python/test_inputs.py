@@ -398,16 +398,16 @@ def test_monte_carlo_inputs_need_a_system_with_inputs():
 # ---------------------------------------------------------------------------
 # regret growth with inputs (support.loglog_slope, threshold and margin in
 # support.py).  Measured when the test was written (seed 1, 6 runs, T_init = 20,
-# excitation 1, N = 1e5):
-#   paper, open loop:   inputs beta = 2: R_1e3 = 1349, R_1e5 = 3267,  slope 0.192 (se 0.009)
-#                       inputs p = 2:    slope ~1 (p = 4: 0.960)
-#                       outputs only:    R_1e5 = 247697, slope 0.929
-#   paper, closed loop: inputs beta = 2: R_1e3 = 898,  R_1e5 = 2731,  slope 0.242 (se 0.006)
-#                       inputs p = 2:    R_1e3 = 1248, R_1e5 = 114588, slope 0.982 (se 0.006)
-#                       outputs only:    R_1e5 = 2.70e6, slope 0.988
-#   stable, open loop:  inputs beta = 2: R_1e3 = 410,  R_1e5 = 1020,  slope 0.198 (se 0.008)
-#                       inputs p = 1:    R_1e3 = 94,   R_1e5 = 6199,  slope 0.910 (se 0.011)
-#                       outputs only:    R_1e5 = 126973, slope 0.940
+# excitation 1, N = 1e5; slope with its se):
+#   paper, open loop:   inputs beta = 2: R_1e3 = 1349, R_1e5 = 3267,    slope 0.192 (0.009)
+#                       inputs p = 2:    R_1e3 = 7872, R_1e5 = 881052,  slope 1.024 (0.014)
+#                       outputs only:    R_1e3 = 3442, R_1e5 = 247697,  slope 0.929 (0.010)
+#   paper, closed loop: inputs beta = 2: R_1e3 = 898,  R_1e5 = 2731,    slope 0.242 (0.006)
+#                       inputs p = 2:    R_1e3 = 1248, R_1e5 = 114588,  slope 0.982 (0.006)
+#                       outputs only:    R_1e3 = 28519, R_1e5 = 2.70e6, slope 0.988 (0.004)
+#   stable, open loop:  inputs beta = 2: R_1e3 = 410,  R_1e5 = 1020,    slope 0.198 (0.008)
+#                       inputs p = 1:    R_1e3 = 94,   R_1e5 = 6199,    slope 0.910 (0.011)
+#                       outputs only:    R_1e3 = 1677, R_1e5 = 126973,  slope 0.940 (0.005)
 # In closed loop the system is stable (rho(A - B L) = 0.47), so the bias of a
 # constant p is C (A - K C)^p x^_{k-p} with rho(A - K C) = 0.48: p = 2 leaves
 # a linear regret, p = 4 a much smaller one (slope 0.52 at N = 1e5).
@@ -452,11 +452,11 @@ def test_input_predictor_with_a_short_constant_horizon_grows_linearly(input_grow
 
 def test_input_predictor_regret_is_a_small_fraction_of_the_output_only_regret(input_growth):
     # ln(mean R_in / mean R_out) at N = 1e5 with a delta-method standard
-    # error over the runs (as in support.loglog_slope).  Measured ratios:
-    # 0.013 (paper, open loop), 0.001 (closed loop), 0.008 (stable); at
-    # N = 1e4 the open-loop ratio is still 0.084 -- the output-only regret is
-    # linear, so the fraction keeps shrinking.  Claim: below 0.1 at N = 1e5,
-    # and smaller at 1e5 than at 1e4.
+    # error over the runs (as in support.loglog_slope).  Measured ratios at
+    # N = 1e4 / 1e5: 0.084 / 0.013 (paper, open loop), 0.006 / 0.001 (closed
+    # loop), 0.050 / 0.008 (stable): the output-only regret is linear, so the
+    # fraction keeps shrinking.  Claim: below 0.1 at N = 1e5, and smaller at
+    # 1e5 than at 1e4.
     ratios = []
     for n in (10_000, INPUT_GROWTH_STEPS):
         a = input_growth.regret["inputs"][:, n - 1 - 20]
@@ -474,8 +474,8 @@ def test_input_predictor_regret_is_a_small_fraction_of_the_output_only_regret(in
 # Open loop on the paper system (white inputs, 6 seeds): the relative
 # Frobenius error e_N = |G~_in - G_p^in| / |G_p^in| at N = 1e3, 1e4, 1e5
 # (p the predictor's current horizon: 13, 18, 23).  Measured when written:
-# mean e = 0.220, 0.098, 0.035; mean ln(e_1e4 / e_1e3) = -0.81 (se 0.07),
-# ln(e_1e5 / e_1e4) = -1.02 (se 0.09).  A ridge estimate converges like
+# mean e = 0.202, 0.085, 0.030; mean ln(e_1e4 / e_1e3) = -0.87 (se 0.14),
+# ln(e_1e5 / e_1e4) = -1.01 (se 0.12), ln(e_1e5 / e_1e3) = -1.88 (se 0.07).  A ridge estimate converges like
 # 1/sqrt(N): ln(1/sqrt(10)) = -1.15 per decade.  Checks, with 5-se margins
 # over the seeds: the error decreases over each decade, and over the two
 # decades by at least sqrt(10) (half the 1/sqrt(N) rate).

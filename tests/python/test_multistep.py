@@ -394,9 +394,11 @@ def test_predict_sequence_rejects_bad_shapes(bad):
 # with a delta-method standard error over the runs (support.loglog_slope;
 # the threshold 0.6 and the 5-se margin are justified in support.py).
 # Measured when the test was written (seed 1, 8 runs, f = 2, T_init = 20):
-#   paper system:  beta = 2: R_1e3 = 32189, R_1e5 = 58811, slope 0.131 (se 0.022)
-#                  p = 4:    R_1e3 = 56715, R_1e5 = 4.13e6, slope 0.931 (se 0.007)
-#   stable system: beta = 2: R_1e3 = 1020,  R_1e5 = 2646,  slope 0.207 (se 0.009)
+#   paper system:  beta = 2: R_1e3 = 32189, R_1e5 = 58811, slope 0.131 (se 0.007);
+#                            per step j = 0, 1, 2: 0.140, 0.133, 0.130
+#                  p = 4:    R_1e3 = 56715, R_1e5 = 4.13e6, slope 0.931 (se 0.008)
+#   stable system: beta = 2: R_1e3 = 1020,  R_1e5 = 2646,  slope 0.207 (se 0.007);
+#                            per step: 0.212, 0.204, 0.207
 #                  p = 1:    R_1e3 = 216,   R_1e5 = 10462, slope 0.843 (se 0.018)
 # The p = 1 baseline on the stable system: its bias C (A - K C) x^_{k-1} is
 # stationary and not small (rho(A - K C) = 0.41), so the regret is linear.
