@@ -367,6 +367,24 @@ def test_monte_carlo_closed_loop_runs_are_reproducible_from_python():
             np.testing.assert_allclose(res.square_loss[name][r], loss, rtol=1e-12)
 
 
+@pytest.mark.parametrize("inputs", ["open_loop", "closed_loop"])
+def test_monte_carlo_with_inputs_is_bit_identical_across_threads_and_chunks(inputs):
+    # The open-loop inputs come from each run's own seeded stream, so the
+    # results cannot depend on the thread that ran it or on chunking.
+    predictors = {"in": {"kind": "input", "t_init": 20}, "out": {"t_init": 20}}
+    kwargs = dict(n_steps=150, runs=9, predictors=predictors, seed=3, inputs=inputs, excitation=0.6,
+                  feedback=paper_lqr() if inputs == "closed_loop" else None)
+    s = support.paper_with_input()
+    one = onlinekf.monte_carlo(s, threads=1, **kwargs)
+    chunked = onlinekf.monte_carlo(s, threads=2, progress=lambda d, n: None, **kwargs)
+    for name in predictors:
+        assert np.array_equal(chunked.regret[name], one.regret[name])
+        assert np.array_equal(chunked.square_loss[name], one.square_loss[name])
+    # Different excitation, different runs.
+    other = onlinekf.monte_carlo(s, threads=2, **{**kwargs, "excitation": 0.3})
+    assert not np.array_equal(other.regret["in"], one.regret["in"])
+
+
 @pytest.mark.parametrize(
     ("kwargs", "pattern"),
     [

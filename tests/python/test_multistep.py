@@ -314,6 +314,20 @@ def test_monte_carlo_multi_step_runs_are_reproducible_from_python(system):
         res.mean("f=3", quantity="square_loss", step=0)
 
 
+def test_monte_carlo_multi_step_is_bit_identical_across_threads_and_chunks():
+    # Chunks (progress) concatenate the per-step arrays along the run axis.
+    predictors = {"f=2": {"horizon": 2, "t_init": 20}, "one": {"t_init": 20}}
+    kwargs = dict(n_steps=150, runs=9, predictors=predictors, seed=3)
+    one = onlinekf.monte_carlo(onlinekf.paper_system(), threads=1, **kwargs)
+    calls = []
+    chunked = onlinekf.monte_carlo(onlinekf.paper_system(), threads=2, progress=lambda d, n: calls.append(d), **kwargs)
+    assert len(calls) > 2  # really chunked
+    assert np.array_equal(chunked.regret_by_step["f=2"], one.regret_by_step["f=2"])
+    for name in predictors:
+        assert np.array_equal(chunked.regret[name], one.regret[name])
+        assert np.array_equal(chunked.square_loss[name], one.square_loss[name])
+
+
 @pytest.mark.parametrize(
     ("predictors", "kwargs", "pattern"),
     [
