@@ -192,6 +192,7 @@ ValueError
         return os.str();
       });
   def_schedule_properties(multi);
+  def_persistence(multi, "MultiStepPredictor");
 
   py::class_<BoundInputPredictor> input(
       m, "InputPredictor",
@@ -283,6 +284,7 @@ ValueError
         return os.str();
       });
   def_schedule_properties(input);
+  def_persistence(input, "InputPredictor");
 }
 
 }  // namespace onlinekf_py

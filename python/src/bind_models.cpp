@@ -333,6 +333,7 @@ Steady-state Kalman filter in predictor form (eq. 3): the oracle that knows the 
 With inputs it is the oracle of Section VI's prediction with inputs; C A^j x^_k is the
 oracle of the f-step-ahead predictor.
 )doc");
+  def_persistence(filter, "SteadyStateKalmanFilter");
   filter.def(py::init<const System&>(), py::arg("system"))
       .def_property_readonly("P", [](const BoundFilter& f) { return Eigen::MatrixXd(f.error_covariance()); },
                              "Steady-state error covariance P (eq. 6).")

@@ -56,6 +56,12 @@ py::array_t<std::int64_t> as_index_array(const std::vector<std::int64_t>& rows) 
   return out;
 }
 
+std::string fspath(py::handle path) {
+  const py::object p = py::module_::import("os").attr("fspath")(path);
+  if (!py::isinstance<py::str>(p)) throw py::type_error("path must be a str or an os.PathLike of str");
+  return p.cast<std::string>();
+}
+
 const char* docstring(std::initializer_list<const char*> parts) {
   static std::list<std::string> store;  // stable addresses; lives as long as the module
   std::string text;
@@ -286,6 +292,7 @@ ValueError
         return os.str();
       });
   def_schedule_properties(cls);
+  def_persistence(cls, "OnlinePredictor");
 
   m.def("_monte_carlo", &monte_carlo_raw, py::arg("system"), py::arg("n_steps"), py::arg("runs"),
         py::arg("predictors"), py::arg("seed") = 0, py::arg("threads") = 0, py::arg("first_run") = 0,

@@ -27,11 +27,13 @@ namespace onlinekf_py {
 
 /// A C++ predictor (or filter) as Python sees it: the object itself plus the
 /// row indices that its last predict_sequence call left out (`gaps`).
-template <class Base>
-struct WithGaps : Base {
-  using Base::Base;
+template <class Base_>
+struct WithGaps : Base_ {
+  /// The C++ class.
+  using Base = Base_;
+  using Base_::Base_;
   /// Takes over a constructed object (for the py::init factories).
-  explicit WithGaps(Base&& base) : Base(std::move(base)) {}
+  explicit WithGaps(Base_&& base) : Base_(std::move(base)) {}
   /// Rows of the last predict_sequence input that were skipped (missing="skip").
   std::vector<std::int64_t> gaps;
 };
@@ -128,6 +130,49 @@ void def_schedule_properties(Class& cls) {
       .def_property_readonly("recoveries", [](const T& p) { return p.recoveries(); },
                              "Sherman-Morrison breakdowns that were repaired by a re-fit.");
   def_gaps(cls);
+}
+
+/// A str or os.PathLike as a file system path (TypeError otherwise).
+std::string fspath(py::handle path);
+
+/// Defines the state persistence of a bound class (serialization.hpp):
+/// to_bytes()/from_bytes(), save(path)/load(path) and pickling.  The image
+/// holds the exact state, so a restored object continues bit for bit; the
+/// `gaps` of the last predict_sequence call are not part of it.  A corrupted,
+/// truncated or foreign image raises ValueError; a file that cannot be read
+/// or written raises OSError.
+template <class Class>
+void def_persistence(Class& cls, const char* name) {
+  using T = typename Class::type;
+  using Base = typename T::Base;
+  auto from = [](const py::bytes& data) { return T(Base::deserialize(std::string(data))); };
+  auto io = [](auto&& f) {
+    try {
+      return f();
+    } catch (const onlinekf::StateFormatError&) {
+      throw;
+    } catch (const std::runtime_error& e) {
+      PyErr_SetString(PyExc_OSError, e.what());
+      throw py::error_already_set();
+    }
+  };
+  cls.def(
+         "to_bytes", [](const T& p) { return py::bytes(p.serialize()); },
+         docstring({"The exact state as a versioned binary image (bytes); ", name,
+                    ".from_bytes() of it continues bit for bit."}))
+      .def_static("from_bytes", from, py::arg("data"),
+                  docstring({"The ", name, " saved by to_bytes(); ValueError for a corrupted, truncated or foreign image."}))
+      .def(
+          "save", [io](const T& p, py::handle path) { io([&] { p.save(fspath(path)); return 0; }); },
+          py::arg("path"), "Write to_bytes() to the file `path` (atomically: a temporary file, then a rename).")
+      .def_static(
+          "load", [io](py::handle path) { return io([&] { return T(Base::load(fspath(path))); }); }, py::arg("path"),
+          docstring({"The ", name, " saved to `path` by save(); ValueError for a bad file, OSError if unreadable."}))
+      .def(py::pickle([](const T& p) { return py::make_tuple(py::bytes(p.serialize())); },
+                      [](const py::tuple& t) {
+                        if (t.size() != 1) throw std::invalid_argument("pickled state must be a 1-tuple of bytes");
+                        return T(Base::deserialize(std::string(t[0].cast<py::bytes>())));
+                      }));
 }
 
 }  // namespace onlinekf_py

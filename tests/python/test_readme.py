@@ -53,7 +53,7 @@ def test_readme_python_quick_start(tmp_path, subprocess_env):
 
 def test_readme_section_vi_example(tmp_path, subprocess_env):
     blocks = _python_blocks()
-    assert len(blocks) == 2
+    assert len(blocks) == 3
     out = _run_block(tmp_path, subprocess_env, blocks[1])
     # One regret line per step j = 0 ... 3; later steps cost more (the text says so).
     steps = [float(v) for v in re.findall(r"^step j = \d: regret (-?[0-9.]+)$", out, re.M)]
@@ -71,3 +71,8 @@ def test_readme_section_vi_example(tmp_path, subprocess_env):
     rows = re.findall(r"^\s*(\d+)\s+(-?[0-9.]+) ± \S+\s+(-?[0-9.]+) ± \S+\s*$", out, re.M)
     assert [int(r[0]) for r in rows] == [50, 100, 200, 500, 1000], out
     assert all(float(a) < 0.2 * float(b) for t, a, b in rows if int(t) >= 200)
+
+
+def test_readme_persistence_example(tmp_path, subprocess_env):
+    out = _run_block(tmp_path, subprocess_env, _python_blocks()[2])
+    assert "bit-identical after restore: True" in out, out
