@@ -260,9 +260,14 @@ class EpochRegression {
                                        " must be smaller than t_init = " + std::to_string(t_init_));
     } else {
       t_init_ = default_t_init(options, f);
-      if (t_init_ > max_t_init)
+      if (t_init_ > max_t_init) {
+        // Name what makes it large: f itself, or beta's horizon p_1.
+        if (default_t_init(options, 0) <= max_t_init)
+          detail::throw_invalid_argument(w + ": the horizon f = " + std::to_string(f) +
+                                         " is too large: its default t_init exceeds " + std::to_string(max_t_init));
         detail::throw_invalid_argument(w + ": beta = " + std::to_string(options.beta) +
                                        " is too large: its default t_init exceeds " + std::to_string(max_t_init));
+      }
     }
     // p_i + f < T_i for every epoch: past horizons grow like ln T_i while
     // T_i doubles, so checking every epoch until T_i overflows is cheap.

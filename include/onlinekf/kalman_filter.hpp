@@ -114,8 +114,10 @@ class SteadyStateKalmanFilter {
   }
 
   /// Allocation-free f-step oracle: column j of `out` (m x (f + 1), any
-  /// f >= 0) becomes C A^j x^_k.
-  void predict_ahead(Eigen::Ref<Eigen::Matrix<Scalar, M, Eigen::Dynamic>> out) const {
+  /// f >= 0) becomes C A^j x^_k.  Not const: it propagates A^j x^_k in the
+  /// filter's own scratch vectors (so two threads must not call it on one
+  /// filter at once; the allocating overload is const).
+  void predict_ahead(Eigen::Ref<Eigen::Matrix<Scalar, M, Eigen::Dynamic>> out) {
     if (out.rows() != system_.m() || out.cols() < 1)
       detail::throw_invalid_argument("SteadyStateKalmanFilter::predict_ahead: out must have " +
                                      std::to_string(system_.m()) + " rows and at least one column, got " +
@@ -240,7 +242,7 @@ class SteadyStateKalmanFilter {
   Scalar rho_closed_{};
   StateVector xhat_;
   StateVector tmp_;
-  mutable StateVector ahead_, tmp_ahead_;  // scratch of predict_ahead(out)
+  StateVector ahead_, tmp_ahead_;  // scratch of predict_ahead(out)
   OutputVector yhat_;  // scratch: the innovation e_k
   std::size_t k_ = 0;
 };

@@ -19,6 +19,7 @@
 #include <atomic>
 #include <cstdint>
 #include <exception>
+#include <initializer_list>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -317,6 +318,16 @@ std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& s
   specs.reserve(predictors.size());
   for (const auto& o : predictors) specs.push_back(PredictorSpec{PredictorKind::OneStep, o, 0});
   return monte_carlo(system, specs, options);
+}
+
+/// monte_carlo() with a braced list of one-step predictor options (so that
+/// `monte_carlo(system, {options...}, mc)`, including an empty list, keeps
+/// meaning one-step predictors).
+template <typename Scalar, int N, int M, int U>
+std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& system,
+                                          std::initializer_list<OnlinePredictorOptions> predictors,
+                                          const MonteCarloOptions& options) {
+  return monte_carlo(system, std::vector<OnlinePredictorOptions>(predictors), options);
 }
 
 }  // namespace onlinekf

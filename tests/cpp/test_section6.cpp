@@ -167,6 +167,10 @@ TEST_CASE("MultiStepPredictor validates its options and observations", "[section
   // The default T_init grows with f.
   onlinekf::MultiStepPredictor<double> far(1, 50);
   REQUIRE(far.t_init() > far.horizon_for(far.t_init()) + 50);
+  // A horizon no storable T_init can hold: the message names f, not beta.
+  const std::string huge = onlinekf_test::invalid_argument_message(
+      [&] { onlinekf::MultiStepPredictor<double>(1, (std::size_t(1) << 40) - 10); });
+  CHECK_THAT(huge, Catch::Contains("horizon f = ") && !Catch::Contains("beta"));
   onlinekf::MultiStepPredictor<double> pred(2, 2);
   const std::string bad = onlinekf_test::invalid_argument_message([&] { pred.update(Eigen::VectorXd::Zero(3)); });
   CHECK_THAT(bad, Catch::Contains("y must have 2 entries"));
