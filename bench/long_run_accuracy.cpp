@@ -483,7 +483,7 @@ int main(int argc, char** argv) {
   std::printf("Long-run accuracy of OnlinePredictor, paper Section V system (rho(A) = 1, Jordan block 2)\n");
   std::printf("seed %zu, y_0 ... y_%zu, T_init = %zu, beta = %g, lambda = %g, R_bar = %.6g, auto threshold = %s\n",
               settings.seed, settings.n_steps, settings.t_init, settings.beta, settings.lambda, Rbar(0, 0),
-              settings.auto_threshold > 0 ? sci(settings.auto_threshold).c_str() : "default (1/sqrt(eps))");
+              settings.auto_threshold > 0 ? sci(settings.auto_threshold).c_str() : "default (0.01/eps)");
   std::printf("err = |y~_k - y~_k(exact, long double QR)| / sqrt(R_bar); method letter = active update form\n");
   std::printf("(s: SM, r: SR), +n = recoveries so far; tag start: k = T_i, end: k = 2 T_i - 1\n");
   for (const char* scalar : {"double", "float"}) {
