@@ -36,6 +36,8 @@ option(ONLINEKF_BUILD_PYTHON "Build the Python extension in python/ (turned on b
 option(ONLINEKF_INSTALL "Generate install rules and the onlinekf CMake package" ${ONLINEKF_IS_TOP_LEVEL})
 set(ONLINEKF_SANITIZE "" CACHE STRING
     "Comma separated sanitizers for tests/bench, e.g. address,undefined (empty = none)")
+set(ONLINEKF_TEST_FILTER "" CACHE STRING
+    "Regular expression: build only the tests/cpp/test_*.cpp files whose path matches (empty = all)")
 set(ONLINEKF_TEST_SPEC "" CACHE STRING
     "Catch2 test spec that selects the test cases registered with ctest, e.g. '~[slow]' (empty = all)")
 

@@ -10,6 +10,13 @@ include(Catch)
 file(GLOB ONLINEKF_TEST_SOURCES CONFIGURE_DEPENDS
      "${CMAKE_CURRENT_SOURCE_DIR}/cpp/test_*.cpp")
 list(SORT ONLINEKF_TEST_SOURCES)
+# ONLINEKF_TEST_FILTER (a regular expression on the file names) builds only
+# the matching test files, e.g. the focused set of the sanitizer run in
+# tests/run_all.sh.  Empty (the default): every file.
+if(ONLINEKF_TEST_FILTER)
+  list(FILTER ONLINEKF_TEST_SOURCES INCLUDE REGEX "${ONLINEKF_TEST_FILTER}")
+  message(STATUS "onlinekf: test files matching '${ONLINEKF_TEST_FILTER}': ${ONLINEKF_TEST_SOURCES}")
+endif()
 
 if(ONLINEKF_TEST_SOURCES)
   add_executable(onlinekf_tests ${ONLINEKF_TEST_SOURCES})
@@ -18,7 +25,13 @@ if(ONLINEKF_TEST_SOURCES)
   # batches (one per CI core) does it twice instead of once per test file.
   # Test files therefore keep their helpers in tests/cpp/support.hpp or give
   # them file-specific names.
-  set_target_properties(onlinekf_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 6)
+  # Batches of 6 test files (ONLINEKF_TEST_UNITY_BATCH_SIZE overrides it,
+  # e.g. smaller batches for the focused sanitizer build).
+  set(_onlinekf_batch 6)
+  if(ONLINEKF_TEST_UNITY_BATCH_SIZE)
+    set(_onlinekf_batch ${ONLINEKF_TEST_UNITY_BATCH_SIZE})
+  endif()
+  set_target_properties(onlinekf_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${_onlinekf_batch})
   target_link_libraries(onlinekf_tests PRIVATE
     Catch2::Catch2WithMain onlinekf::onlinekf onlinekf_warnings)
   # A Catch2 2.x test whose name cannot be passed back as a filter (e.g. it

@@ -4,17 +4,22 @@
 # Installs missing build tools (Debian/apt), configures a Release build in
 # ${ONLINEKF_BUILD_DIR:-build/ci}, builds it and runs every ctest (Catch2 unit
 # tests, no-malloc tests, README example, install/add_subdirectory consumers),
-# then the unit tests again under AddressSanitizer + UBSan (see below).
+# then the unit tests again under AddressSanitizer + UBSan, then pip install
+# into a fresh venv + pytest, then a short bounded fuzzing run (see below).
 #
 # Environment knobs:
 #   ONLINEKF_BUILD_DIR       build directory of the main run   (default build/ci)
-#   ONLINEKF_SANITIZERS=1    also run the C++ unit tests under AddressSanitizer
-#                            + UBSan, built in ${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}
-#                            (off by default for now: its build alone takes
-#                            ~10+ minutes on 2 cores, which would push the whole
-#                            run past CI's 20-minute budget)
+#   ONLINEKF_SANITIZERS=0    skip the run of the C++ unit tests under
+#                            AddressSanitizer + UBSan (on by default), built in
+#                            ${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}
+#   ONLINEKF_SANITIZE_TESTS  regular expression of the test files of that run
+#                            (default: the files that exercise raw-pointer
+#                            kernels, untrusted input and the state files; ''
+#                            for all of them -- about 3x the build time)
 #   ONLINEKF_SANITIZE_TEST_SPEC  Catch2 test spec of that run
 #                            (default '~[slow]': all but the slow ones)
+#   ONLINEKF_FUZZ=0          skip the bounded fuzzing run (tests/fuzz/run_fuzz.sh,
+#                            ONLINEKF_FUZZ_SECONDS per fuzzer, default 20 here)
 set -euo pipefail
 
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -112,8 +117,8 @@ fi
 SUMMARY="C++ tests passed ($BUILD_DIR)"
 
 # ---------------------------------------------------------------------------
-# Sanitizer run (ONLINEKF_SANITIZERS=1; off by default, see above): the Catch2
-# unit tests and the no-malloc tests built with -fsanitize=address,undefined
+# Sanitizer run (on by default; ONLINEKF_SANITIZERS=0 skips it): Catch2 unit
+# tests and the no-malloc tests built with -fsanitize=address,undefined
 # -fno-sanitize-recover=all, so that any report fails the test.
 #
 # Kept cheap for a 2-core CI machine (see the timing in the log):
@@ -122,12 +127,21 @@ SUMMARY="C++ tests passed ($BUILD_DIR)"
 #     checks) are on, and -D_GLIBCXX_ASSERTIONS checks std::vector indexing;
 #   * only the two unit test executables are built: no README example, no
 #     consumer projects, no examples, no install rules;
-#   * test cases tagged [slow] (large statistical runs) are left out; every
-#     test file still has fast test cases in the run.
+#   * test cases tagged [slow] (large statistical runs) are left out;
+#   * by default only the test files of the code that handles raw pointers,
+#     untrusted input and state files: the rank-one kernels
+#     (test_rls_kernels), the predictors' core and all three predictors
+#     (test_online_predictor, test_section6), the state files
+#     (test_serialization, test_persistence), plus the no-malloc tests.  The
+#     whole set triples the build (~20 CPU-minutes at -O1 with ASan), which
+#     does not fit CI's 20-minute budget next to the Release run; the
+#     randomized property tests and the explicit instantiations run in the
+#     Release build only.  ONLINEKF_SANITIZE_TESTS='' runs everything.
 # ---------------------------------------------------------------------------
-if [[ "${ONLINEKF_SANITIZERS:-0}" != 0 ]]; then
+if [[ "${ONLINEKF_SANITIZERS:-1}" != 0 ]]; then
   SAN_DIR="${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}"
   SAN_SPEC="${ONLINEKF_SANITIZE_TEST_SPEC-~[slow]}"
+  SAN_TESTS="${ONLINEKF_SANITIZE_TESTS-test_(rls_kernels|online_predictor|section6|serialization|persistence)\.cpp\$}"
   san_start=$SECONDS
   STEP="configure ($SAN_DIR)"
   log "configuring sanitizer build $SAN_DIR (test spec '${SAN_SPEC}')"
@@ -139,6 +153,8 @@ if [[ "${ONLINEKF_SANITIZERS:-0}" != 0 ]]; then
     -DONLINEKF_BUILD_EXAMPLES=OFF \
     -DONLINEKF_INSTALL=OFF \
     -DONLINEKF_SANITIZE=address,undefined \
+    -DONLINEKF_TEST_UNITY_BATCH_SIZE=3 \
+    "-DONLINEKF_TEST_FILTER=${SAN_TESTS}" \
     "-DONLINEKF_TEST_SPEC=${SAN_SPEC}"
   STEP="build ($SAN_DIR)"
   log "building the sanitizer unit tests with $JOBS jobs"
@@ -180,6 +196,19 @@ STEP="pytest"
 log "running pytest"
 (cd "$ROOT" && MPLBACKEND=Agg "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/python)
 SUMMARY="$SUMMARY; Python tests passed"
+
+# ---------------------------------------------------------------------------
+# Fuzzing (ONLINEKF_FUZZ=0 skips it): libFuzzer on the state-file reader and
+# every class's restore, atheris on the CLI's CSV reader, each for
+# ONLINEKF_FUZZ_SECONDS (20 s here) from the committed seeds; any crash,
+# sanitizer report or unexpected exception fails the run.
+# ---------------------------------------------------------------------------
+if [[ "${ONLINEKF_FUZZ:-1}" != 0 ]]; then
+  STEP="fuzz"
+  fuzz_start=$SECONDS
+  ONLINEKF_FUZZ_SECONDS="${ONLINEKF_FUZZ_SECONDS:-20}" bash "$ROOT/tests/fuzz/run_fuzz.sh" "$VENV/bin/python"
+  SUMMARY="$SUMMARY; fuzzers found nothing ($((SECONDS - fuzz_start))s)"
+fi
 
 STEP="done"
 log "SUMMARY: OK - $SUMMARY in ${SECONDS}s"
