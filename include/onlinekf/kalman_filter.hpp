@@ -139,7 +139,7 @@ class SteadyStateKalmanFilter {
   void update(const Eigen::MatrixBase<DY>& y) {
     check_y(y);
     // With inputs and none given, u_k = 0.
-    yhat_.noalias() = y - system_.C() * xhat_;
+    innovation(y);
     advance(yhat_);
   }
 
@@ -153,7 +153,7 @@ class SteadyStateKalmanFilter {
                                      " entries, got " + std::to_string(u.size()));
     if (!u.allFinite())
       detail::throw_invalid_argument("SteadyStateKalmanFilter::update: u has a NaN or infinite entry");
-    yhat_.noalias() = y - system_.C() * xhat_;
+    innovation(y);
     advance(yhat_);
     xhat_.noalias() += system_.B() * u;
   }
@@ -227,6 +227,17 @@ class SteadyStateKalmanFilter {
                                      std::to_string(system_.m()) + " entries, got " + std::to_string(out.size()));
   }
   // x^ <- A x^ + K e, without a temporary.
+  // e_k = y_k - C x^_k (eq. 3) into yhat_: y is copied entry by entry, then
+  // C x^_k is subtracted, the order in which Eigen evaluates `y - C * x`.
+  // (m is small; Eigen's vectorised copy of a caller's short float vector
+  // makes GCC 12 report a -Warray-bounds false positive at -O3 in the
+  // caller's translation unit.)
+  template <typename DY>
+  void innovation(const Eigen::MatrixBase<DY>& y) {
+    for (Eigen::Index i = 0; i < yhat_.size(); ++i) yhat_(i) = y(i);
+    yhat_.noalias() -= system_.C() * xhat_;
+  }
+
   void advance(const OutputVector& e) {
     tmp_.noalias() = system_.A() * xhat_;
     tmp_.noalias() += K_ * e;
