@@ -21,17 +21,51 @@ endif()
 if(ONLINEKF_TEST_SOURCES)
   add_executable(onlinekf_tests ${ONLINEKF_TEST_SOURCES})
   # Most of the compile time is instantiating Eigen's decompositions (DARE,
-  # eigen-solvers, SVDs) once per translation unit; a unity build in two
-  # batches (one per CI core) does it twice instead of once per test file.
-  # Test files therefore keep their helpers in tests/cpp/support.hpp or give
-  # them file-specific names.
-  # Batches of 6 test files (ONLINEKF_TEST_UNITY_BATCH_SIZE overrides it,
-  # e.g. smaller batches for the focused sanitizer build).
-  set(_onlinekf_batch 6)
-  if(ONLINEKF_TEST_UNITY_BATCH_SIZE)
-    set(_onlinekf_batch ${ONLINEKF_TEST_UNITY_BATCH_SIZE})
+  # eigen-solvers, SVDs, QR in float, double and long double) and the
+  # predictors once per translation unit, so the test files are compiled as
+  # a unity build: each group of files is one translation unit.  Test files
+  # therefore keep their helpers in tests/cpp/support.hpp or give them
+  # file-specific names.
+  #
+  # Two groups by default, one per core of a 2-core CI machine, balanced by
+  # measured compile time (g++ 12 -O3, CPU seconds of each file on its own):
+  #   models     instantiation 152, kalman_filter 110, riccati 81,
+  #              simulator 51, markov_parameters 51, linear_system 43,
+  #              regret_tracker 2
+  #   predictors properties 142, persistence 89, online_predictor 82,
+  #              section6 73, monte_carlo 56, paper_regret 49,
+  #              rls_kernels 28, serialization 7
+  # A new test file goes to "predictors" unless it is listed in
+  # ONLINEKF_TEST_MODEL_FILES.  ONLINEKF_TEST_UNITY_BATCH_SIZE (a number;
+  # 0: everything in one translation unit) replaces the two groups by
+  # batches of that many files in name order, e.g. one translation unit for
+  # the focused sanitizer build of tests/run_all.sh.
+  set(ONLINEKF_TEST_MODEL_FILES
+      test_instantiation test_kalman_filter test_riccati test_simulator
+      test_markov_parameters test_linear_system test_regret_tracker)
+  if(DEFINED ONLINEKF_TEST_UNITY_BATCH_SIZE AND NOT ONLINEKF_TEST_UNITY_BATCH_SIZE STREQUAL "")
+    set(_onlinekf_batch "${ONLINEKF_TEST_UNITY_BATCH_SIZE}")
+  elseif(CMAKE_VERSION VERSION_LESS 3.18)
+    set(_onlinekf_batch 8)  # UNITY_BUILD_MODE GROUP needs CMake 3.18: two batches in name order
   endif()
-  set_target_properties(onlinekf_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${_onlinekf_batch})
+  if(DEFINED _onlinekf_batch)
+    if(NOT _onlinekf_batch MATCHES "^[0-9]+$")
+      message(FATAL_ERROR "ONLINEKF_TEST_UNITY_BATCH_SIZE must be a non-negative integer, "
+                          "got '${_onlinekf_batch}'")
+    endif()
+    set_target_properties(onlinekf_tests PROPERTIES
+      UNITY_BUILD ON UNITY_BUILD_MODE BATCH UNITY_BUILD_BATCH_SIZE ${_onlinekf_batch})
+  else()
+    foreach(_onlinekf_src IN LISTS ONLINEKF_TEST_SOURCES)
+      get_filename_component(_onlinekf_name "${_onlinekf_src}" NAME_WE)
+      if(_onlinekf_name IN_LIST ONLINEKF_TEST_MODEL_FILES)
+        set_source_files_properties("${_onlinekf_src}" PROPERTIES UNITY_GROUP models)
+      else()
+        set_source_files_properties("${_onlinekf_src}" PROPERTIES UNITY_GROUP predictors)
+      endif()
+    endforeach()
+    set_target_properties(onlinekf_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
+  endif()
   target_link_libraries(onlinekf_tests PRIVATE
     Catch2::Catch2WithMain onlinekf::onlinekf onlinekf_warnings)
   # A Catch2 2.x test whose name cannot be passed back as a filter (e.g. it
