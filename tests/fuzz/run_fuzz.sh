@@ -27,6 +27,17 @@
 #   ONLINEKF_FUZZ_PYTHON    interpreter for fuzz_csv.py (the argument wins)
 #   ONLINEKF_FUZZ_CXX       clang++ to use                     (default clang++)
 #   ONLINEKF_FUZZ_FLAGS     extra libFuzzer flags for both, e.g. "-seed=1"
+#   ONLINEKF_FUZZ_STEP      what to do (default "all"):
+#                             deps   print the Debian packages the state
+#                                    fuzzer's build still needs (nothing if
+#                                    none) and exit: tests/run_all.sh installs
+#                                    them with its own in one apt-get call;
+#                             build  only build fuzz_state_reader (run by
+#                                    tests/run_all.sh beside its other builds);
+#                             run    only run, with the fuzz_state_reader
+#                                    already built in ONLINEKF_FUZZ_DIR;
+#                             all    build, then run.
+# The two fuzzers run at the same time (each is single-threaded).
 set -euo pipefail
 
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
@@ -46,13 +57,20 @@ if [[ -n "$ONLY" && "$ONLY" != state && "$ONLY" != csv ]]; then
   log "ONLINEKF_FUZZ_ONLY must be 'state' or 'csv', got '$ONLY'"
   exit 2
 fi
+STEP="${ONLINEKF_FUZZ_STEP:-all}"
+case "$STEP" in
+  deps|build|run|all) ;;
+  *) log "ONLINEKF_FUZZ_STEP must be deps, build, run or all, got '$STEP'"; exit 2 ;;
+esac
 CXX_FUZZ="${ONLINEKF_FUZZ_CXX:-clang++}"
 PY="${1:-${ONLINEKF_FUZZ_PYTHON:-}}"
 # shellcheck disable=SC2206
 EXTRA_FLAGS=(${ONLINEKF_FUZZ_FLAGS:-})
 mkdir -p "$WORK/artifacts"
 WORK="$(cd "$WORK" && pwd)"
-rm -f "$WORK"/artifacts/state-* "$WORK"/artifacts/csv-*  # findings of an earlier run
+if [[ "$STEP" == run || "$STEP" == all ]]; then
+  rm -f "$WORK"/artifacts/state-* "$WORK"/artifacts/csv-*  # findings of an earlier run
+fi
 
 # Common libFuzzer flags: bounded time, inputs up to 4 KiB, a 10 s hang is a
 # finding, and (state reader) any single allocation above 64 MiB is one too:
@@ -103,22 +121,35 @@ can_build_fuzzer() {
   "$CXX_FUZZ" -fsanitize=fuzzer,address,undefined "$probe.cpp" -o "$probe" >/dev/null 2>&1
 }
 
-if [[ "$ONLY" != csv ]] && ! can_build_fuzzer; then
+# The Debian packages still missing for the state fuzzer's build: clang and
+# (Debian 12 / Ubuntu ship libFuzzer and the sanitizer runtimes apart) the
+# runtime package, libclang-rt-N-dev for clang N, or libclang-rt-dev, which
+# depends on the one of the default clang, when clang is not there yet.
+missing_packages() {
+  can_build_fuzzer && return 0
   if ! have "$CXX_FUZZ" --version; then
-    if [[ "$CXX_FUZZ" != clang++ ]]; then
-      log "$CXX_FUZZ (ONLINEKF_FUZZ_CXX) not found"
-      exit 1
-    fi
-    apt_install clang || exit 1
+    [[ "$CXX_FUZZ" == clang++ ]] && echo "clang libclang-rt-dev"
+    return 0
   fi
-  if ! can_build_fuzzer; then
-    # Debian 12 / Ubuntu ship libFuzzer and the sanitizer runtimes in
-    # libclang-rt-N-dev, N the clang major version.
-    major="$("$CXX_FUZZ" --version | sed -n 's/.*clang version \([0-9][0-9]*\).*/\1/p' | head -n1)"
-    if [[ -n "$major" ]] && have apt-get --version; then
-      apt_install "libclang-rt-$major-dev" || exit 1
-    fi
+  local major
+  major="$("$CXX_FUZZ" --version | sed -n 's/.*clang version \([0-9][0-9]*\).*/\1/p' | head -n1)"
+  [[ -n "$major" ]] && echo "libclang-rt-$major-dev"
+  return 0
+}
+
+if [[ "$STEP" == deps ]]; then
+  [[ "$ONLY" == csv ]] || missing_packages
+  exit 0
+fi
+
+if [[ "$STEP" != run && "$ONLY" != csv ]] && ! can_build_fuzzer; then
+  if ! have "$CXX_FUZZ" --version && [[ "$CXX_FUZZ" != clang++ ]]; then
+    log "$CXX_FUZZ (ONLINEKF_FUZZ_CXX) not found"
+    exit 1
   fi
+  pkgs="$(missing_packages)"
+  # shellcheck disable=SC2086
+  [[ -z "$pkgs" ]] || apt_install $pkgs || exit 1
   if ! can_build_fuzzer; then
     log "$CXX_FUZZ cannot build -fsanitize=fuzzer,address,undefined programs (libFuzzer runtime missing?)"
     exit 1
@@ -126,76 +157,94 @@ if [[ "$ONLY" != csv ]] && ! can_build_fuzzer; then
 fi
 
 # ---------------------------------------------------------------------------
-# fuzz_state_reader (C++, libFuzzer + ASan + UBSan)
+# Build fuzz_state_reader (C++, libFuzzer + ASan + UBSan)
 # ---------------------------------------------------------------------------
-if [[ "$ONLY" != csv ]]; then
+if [[ "$STEP" != run && "$ONLY" != csv ]]; then
   log "$("$CXX_FUZZ" --version | head -n1)"
   build_start=$SECONDS
   log "building fuzz_state_reader"
   "$CXX_FUZZ" -std=c++17 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
     -Wall -Wextra -Wpedantic -Werror \
     -I"$ROOT/include" -isystem /usr/include/eigen3 \
-    "$ROOT/tests/fuzz/fuzz_state_reader.cpp" -o "$WORK/fuzz_state_reader"
-  log "build took $((SECONDS - build_start))s"
+    "$ROOT/tests/fuzz/fuzz_state_reader.cpp" -o "$WORK/fuzz_state_reader.tmp"
+  mv -f "$WORK/fuzz_state_reader.tmp" "$WORK/fuzz_state_reader"
+  log "build of fuzz_state_reader took $((SECONDS - build_start))s"
+fi
+[[ "$STEP" == build ]] && exit 0
 
+# ---------------------------------------------------------------------------
+# Run: fuzz_state_reader (libFuzzer) and fuzz_csv.py (atheris) at the same
+# time, each for SECONDS_EACH, logs in $WORK/state.log and $WORK/csv.log.
+# ---------------------------------------------------------------------------
+state_pid=""
+csv_pid=""
+if [[ "$ONLY" != csv ]]; then
+  if [[ ! -x "$WORK/fuzz_state_reader" ]]; then
+    log "$WORK/fuzz_state_reader is not built (ONLINEKF_FUZZ_STEP=build first)"
+    exit 1
+  fi
   mkdir -p "$WORK/corpus_state"
   log "fuzzing the state reader for ${SECONDS_EACH}s"
-  rc=0
   ASAN_OPTIONS="detect_leaks=1:strict_string_checks=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}" \
   UBSAN_OPTIONS="print_stacktrace=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}" \
     "$WORK/fuzz_state_reader" "${COMMON_FLAGS[@]}" -malloc_limit_mb=64 \
       -artifact_prefix="$WORK/artifacts/state-" \
-      "$WORK/corpus_state" "$ROOT/tests/fuzz/corpus_state" > "$WORK/state.log" 2>&1 || rc=$?
-  if [[ $rc -ne 0 ]]; then
-    log "fuzz_state_reader FOUND A PROBLEM (exit $rc); last lines of $WORK/state.log:"
-    tail -n 60 "$WORK/state.log"
-    SUMMARY+=("state reader: FINDING (exit $rc)")
-    FAILED=1
-  else
-    SUMMARY+=("state reader: $(stats_of "$WORK/state.log"), no finding")
-  fi
+      "$WORK/corpus_state" "$ROOT/tests/fuzz/corpus_state" > "$WORK/state.log" 2>&1 &
+  state_pid=$!
 fi
 
-# ---------------------------------------------------------------------------
-# fuzz_csv.py (Python, atheris)
-# ---------------------------------------------------------------------------
 if [[ "$ONLY" != state ]]; then
+  csv_ready=1
   if [[ -z "$PY" ]]; then
     if have python3 -c 'import onlinekf'; then
       PY=python3
     else
       log "no Python with onlinekf: pass one, e.g. bash tests/fuzz/run_fuzz.sh build/venv/bin/python"
-      exit 1
+      csv_ready=0
     fi
   fi
-  if ! have "$PY" -c 'import onlinekf.cli'; then
+  if [[ $csv_ready == 1 ]] && ! have "$PY" -c 'import onlinekf.cli'; then
     log "$PY cannot import onlinekf.cli (install the package into it first: $PY -m pip install .)"
-    exit 1
+    csv_ready=0
   fi
-  if ! have "$PY" -c 'import atheris'; then
+  if [[ $csv_ready == 1 ]] && ! have "$PY" -c 'import atheris'; then
     pip_start=$SECONDS
     log "installing atheris into $PY"
-    "$PY" -m pip install --quiet --disable-pip-version-check atheris || {
+    if "$PY" -m pip install --quiet --disable-pip-version-check atheris; then
+      log "pip install atheris took $((SECONDS - pip_start))s"
+    else
       log "pip install atheris failed (without a wheel for this Python it needs clang and libFuzzer)"
-      exit 1
-    }
-    log "pip install atheris took $((SECONDS - pip_start))s"
+      csv_ready=0
+    fi
   fi
-  mkdir -p "$WORK/corpus_csv"
-  log "fuzzing read_observations for ${SECONDS_EACH}s ($("$PY" --version 2>&1))"
-  rc=0
-  "$PY" "$ROOT/tests/fuzz/fuzz_csv.py" "${COMMON_FLAGS[@]}" -dict="$ROOT/tests/fuzz/csv.dict" \
-    -artifact_prefix="$WORK/artifacts/csv-" \
-    "$WORK/corpus_csv" "$ROOT/tests/fuzz/corpus_csv" > "$WORK/csv.log" 2>&1 || rc=$?
-  if [[ $rc -ne 0 ]]; then
-    log "fuzz_csv.py FOUND A PROBLEM (exit $rc); last lines of $WORK/csv.log:"
-    tail -n 60 "$WORK/csv.log"
-    SUMMARY+=("CSV reader: FINDING (exit $rc)")
-    FAILED=1
+  if [[ $csv_ready == 1 ]]; then
+    mkdir -p "$WORK/corpus_csv"
+    log "fuzzing read_observations for ${SECONDS_EACH}s ($("$PY" --version 2>&1))"
+    "$PY" "$ROOT/tests/fuzz/fuzz_csv.py" "${COMMON_FLAGS[@]}" -dict="$ROOT/tests/fuzz/csv.dict" \
+      -artifact_prefix="$WORK/artifacts/csv-" \
+      "$WORK/corpus_csv" "$ROOT/tests/fuzz/corpus_csv" > "$WORK/csv.log" 2>&1 &
+    csv_pid=$!
   else
-    SUMMARY+=("CSV reader: $(stats_of "$WORK/csv.log"), no finding")
+    SUMMARY+=("CSV reader: NOT RUN (see above)")
+    FAILED=1
   fi
 fi
+
+# Waits for one fuzzer; on a finding prints the end of its log.
+collect() {
+  local what="$1" pid="$2" logfile="$3" rc=0
+  wait "$pid" || rc=$?
+  if [[ $rc -ne 0 ]]; then
+    log "$what FOUND A PROBLEM (exit $rc); last lines of $logfile:"
+    tail -n 60 "$logfile"
+    SUMMARY+=("$what: FINDING (exit $rc)")
+    FAILED=1
+  else
+    SUMMARY+=("$what: $(stats_of "$logfile"), no finding")
+  fi
+}
+[[ -z "$state_pid" ]] || collect "state reader" "$state_pid" "$WORK/state.log"
+[[ -z "$csv_pid" ]] || collect "CSV reader" "$csv_pid" "$WORK/csv.log"
 
 for line in "${SUMMARY[@]}"; do log "$line"; done
 if [[ $FAILED -ne 0 ]]; then
