@@ -1,11 +1,16 @@
 #!/usr/bin/env bash
 # The test command of onlinekf:   bash tests/run_all.sh
 #
-# Installs missing build tools (Debian/apt), configures a Release build in
-# ${ONLINEKF_BUILD_DIR:-build/ci}, builds it and runs every ctest (Catch2 unit
-# tests, no-malloc tests, README example, install/add_subdirectory consumers),
-# then the unit tests again under AddressSanitizer + UBSan, then pip install
-# into a fresh venv + pytest, then a short bounded fuzzing run (see below).
+# Installs missing build tools (Debian/apt), then builds, side by side on the
+# machine's cores (see "Builds" below):
+#   * a Release build in ${ONLINEKF_BUILD_DIR:-build/ci}: Catch2 unit tests,
+#     no-malloc tests, README example, paper_regret_table;
+#   * the unit tests of the kernels, predictors and state files under
+#     AddressSanitizer + UBSan;
+#   * the libFuzzer harness of the state-file reader;
+#   * the Python package, pip-installed into a fresh venv;
+# then runs every Release ctest (with the install/add_subdirectory
+# consumers), the sanitizer tests, pytest, and a short bounded fuzzing run.
 #
 # Environment knobs:
 #   ONLINEKF_BUILD_DIR       build directory of the main run   (default build/ci)
@@ -57,6 +62,11 @@ fi
 have make --version || have ninja --version || missing+=(make)
 [[ -f /usr/include/eigen3/Eigen/Core ]] || missing+=(libeigen3-dev)
 [[ -f /usr/include/catch2/catch.hpp ]] || missing+=(catch2)
+# clang and libFuzzer for the fuzzing run, in the same apt-get call.
+if [[ "${ONLINEKF_FUZZ:-1}" != 0 ]]; then
+  # shellcheck disable=SC2207
+  missing+=($(ONLINEKF_FUZZ_STEP=deps bash "$ROOT/tests/fuzz/run_fuzz.sh"))
+fi
 
 if [[ ${#missing[@]} -gt 0 ]]; then
   log "installing missing packages: ${missing[*]}"
@@ -91,9 +101,18 @@ generator_args_for() {
 log "cmake: $(cmake --version | head -n1)"
 
 # ---------------------------------------------------------------------------
-# C++ build + tests (Release)
+# Configure
 # ---------------------------------------------------------------------------
 BUILD_DIR="${ONLINEKF_BUILD_DIR:-build/ci}"
+SANITIZE="${ONLINEKF_SANITIZERS:-1}"
+FUZZ="${ONLINEKF_FUZZ:-1}"
+SAN_DIR="${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}"
+SAN_SPEC="${ONLINEKF_SANITIZE_TEST_SPEC-~[slow]}"
+SAN_TESTS="${ONLINEKF_SANITIZE_TESTS-test_(rls_kernels|online_predictor|section6|serialization|persistence)\.cpp\$}"
+PYTHON="${PYTHON:-python3}"
+VENV="${ONLINEKF_VENV:-build/venv}"
+FUZZ_DIR="${ONLINEKF_FUZZ_DIR:-build/fuzz}"
+have "$PYTHON" --version || { log "python3 is missing"; exit 1; }
 
 STEP="configure ($BUILD_DIR)"
 log "configuring $BUILD_DIR"
@@ -102,31 +121,19 @@ cmake -S "$ROOT" -B "$BUILD_DIR" $(generator_args_for "$BUILD_DIR") \
   -DCMAKE_BUILD_TYPE=Release \
   -DONLINEKF_BUILD_TESTS=ON
 
-STEP="build ($BUILD_DIR)"
-log "building $BUILD_DIR with $JOBS jobs"
-cmake --build "$BUILD_DIR" --parallel "$JOBS"
-
-STEP="ctest ($BUILD_DIR)"
-log "running ctest in $BUILD_DIR"
-ctest_status=0
-(cd "$BUILD_DIR" && ctest --output-on-failure -j2) || ctest_status=$?
-if [[ $ctest_status -ne 0 ]]; then
-  log "ctest failed in $BUILD_DIR (exit $ctest_status)"
-  exit "$ctest_status"
-fi
-SUMMARY="C++ tests passed ($BUILD_DIR)"
-
-# ---------------------------------------------------------------------------
-# Sanitizer run (on by default; ONLINEKF_SANITIZERS=0 skips it): Catch2 unit
-# tests and the no-malloc tests built with -fsanitize=address,undefined
+# Sanitizer build (on by default; ONLINEKF_SANITIZERS=0 skips it): the Catch2
+# unit tests and the no-malloc tests built with -fsanitize=address,undefined
 # -fno-sanitize-recover=all, so that any report fails the test.
 #
-# Kept cheap for a 2-core CI machine (see the timing in the log):
-#   * -O1 -g1 rather than -O0: Eigen at -O0 runs many times slower and does
-#     not compile faster.  No NDEBUG, so Eigen's own asserts (index and size
-#     checks) are on, and -D_GLIBCXX_ASSERTIONS checks std::vector indexing;
+# Kept cheap for a 2-core CI machine:
+#   * -O1 -g1 rather than -O0: Eigen at -O0 runs many times slower and
+#     compiles only ~30 % faster.  No NDEBUG, so Eigen's own asserts (index
+#     and size checks) are on, and -D_GLIBCXX_ASSERTIONS checks std::vector
+#     indexing;
 #   * only the two unit test executables are built: no README example, no
 #     consumer projects, no examples, no install rules;
+#   * the test files form one translation unit (ONLINEKF_TEST_UNITY_BATCH_SIZE
+#     = 0), which instantiates the library once instead of once per group;
 #   * test cases tagged [slow] (large statistical runs) are left out;
 #   * by default only the test files of the code that handles raw pointers,
 #     untrusted input and state files: the rank-one kernels
@@ -134,15 +141,10 @@ SUMMARY="C++ tests passed ($BUILD_DIR)"
 #     (test_online_predictor, test_section6), the state files
 #     (test_serialization, test_persistence), plus the no-malloc tests.  The
 #     whole set triples the build (~20 CPU-minutes at -O1 with ASan), which
-#     does not fit CI's 20-minute budget next to the Release run; the
+#     does not fit CI's 20-minute budget next to the Release build; the
 #     randomized property tests and the explicit instantiations run in the
 #     Release build only.  ONLINEKF_SANITIZE_TESTS='' runs everything.
-# ---------------------------------------------------------------------------
-if [[ "${ONLINEKF_SANITIZERS:-1}" != 0 ]]; then
-  SAN_DIR="${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}"
-  SAN_SPEC="${ONLINEKF_SANITIZE_TEST_SPEC-~[slow]}"
-  SAN_TESTS="${ONLINEKF_SANITIZE_TESTS-test_(rls_kernels|online_predictor|section6|serialization|persistence)\.cpp\$}"
-  san_start=$SECONDS
+if [[ "$SANITIZE" != 0 ]]; then
   STEP="configure ($SAN_DIR)"
   log "configuring sanitizer build $SAN_DIR (test spec '${SAN_SPEC}')"
   # shellcheck disable=SC2046
@@ -153,12 +155,87 @@ if [[ "${ONLINEKF_SANITIZERS:-1}" != 0 ]]; then
     -DONLINEKF_BUILD_EXAMPLES=OFF \
     -DONLINEKF_INSTALL=OFF \
     -DONLINEKF_SANITIZE=address,undefined \
-    -DONLINEKF_TEST_UNITY_BATCH_SIZE=3 \
+    -DONLINEKF_TEST_UNITY_BATCH_SIZE=0 \
     "-DONLINEKF_TEST_FILTER=${SAN_TESTS}" \
     "-DONLINEKF_TEST_SPEC=${SAN_SPEC}"
-  STEP="build ($SAN_DIR)"
-  log "building the sanitizer unit tests with $JOBS jobs"
-  cmake --build "$SAN_DIR" --parallel "$JOBS" --target onlinekf_tests onlinekf_nomalloc_tests
+fi
+
+# ---------------------------------------------------------------------------
+# Builds.  The four builds are independent, and each of them is mostly one or
+# two large translation units (Eigen-heavy unity batches) that take minutes
+# apiece, so building them one after the other leaves a core idle for much
+# of the time.  With make, they run as the recipes of one generated makefile
+# (build/ci-jobs.mk) under a single GNU make jobserver of $JOBS slots: at
+# most $JOBS compilers at once (memory: a unity batch takes up to ~5 GB),
+# and a slot freed by one build is taken by another.  Each line of output is
+# prefixed with the build it belongs to.  Without make (Ninja only, or
+# CMAKE_GENERATOR set), they run one after the other.
+#
+#   release   cmake build of $BUILD_DIR (all targets)
+#   sanitize  onlinekf_tests + onlinekf_nomalloc_tests of $SAN_DIR
+#   fuzz      fuzz_state_reader (tests/fuzz/run_fuzz.sh, ONLINEKF_FUZZ_STEP=build)
+#   python    fresh venv $VENV + pip install .[test] (Eigen from cmeel-eigen
+#             if no system Eigen), its compiler one slot
+# ---------------------------------------------------------------------------
+STEP="builds"
+build_start=$SECONDS
+JOB_NAMES=(release)
+[[ "$SANITIZE" == 0 ]] || JOB_NAMES+=(sanitize)
+[[ "$FUZZ" == 0 ]] || JOB_NAMES+=(fuzz)
+JOB_NAMES+=(python)
+# What tests/ci_build_job.sh reads.
+export ONLINEKF_BUILD_DIR="$BUILD_DIR" ONLINEKF_SANITIZE_BUILD_DIR="$SAN_DIR" ONLINEKF_VENV="$VENV" \
+       ONLINEKF_FUZZ_DIR="$FUZZ_DIR" PYTHON ONLINEKF_JOBS="$JOBS"
+
+is_make_dir() { grep -q '^CMAKE_GENERATOR:INTERNAL=Unix Makefiles$' "$1/CMakeCache.txt" 2>/dev/null; }
+share_jobserver=1
+have make --version || share_jobserver=0
+is_make_dir "$BUILD_DIR" || share_jobserver=0
+if [[ "$SANITIZE" != 0 ]] && ! is_make_dir "$SAN_DIR"; then share_jobserver=0; fi
+
+if [[ $share_jobserver == 1 ]]; then
+  mk="build/ci-jobs.mk"
+  mkdir -p build
+  {
+    echo "# Generated by tests/run_all.sh: its builds under one jobserver."
+    echo "SHELL := /bin/bash"
+    echo ".SHELLFLAGS := -o pipefail -c"
+    echo ".PHONY: all ${JOB_NAMES[*]}"
+    echo "all: ${JOB_NAMES[*]}"
+    for name in "${JOB_NAMES[@]}"; do
+      # "+": the recipe shares the jobserver with the make it runs.
+      printf '%s:\n\t+@bash %q %s 2>&1 | sed -u "s/^/[%s] /"\n' \
+        "$name" "$ROOT/tests/ci_build_job.sh" "$name" "$name"
+    done
+  } > "$mk"
+  log "building ${JOB_NAMES[*]} side by side ($JOBS jobserver slots, $mk)"
+  make --no-print-directory -j"$JOBS" -f "$mk" all
+else
+  for name in "${JOB_NAMES[@]}"; do
+    STEP="build: $name"
+    log "building $name"
+    ONLINEKF_PYTHON_BUILD_JOBS="$JOBS" bash "$ROOT/tests/ci_build_job.sh" "$name"
+  done
+fi
+log "builds took $((SECONDS - build_start))s"
+
+# ---------------------------------------------------------------------------
+# Release ctest: unit tests, no-malloc tests, README example, consumers.
+# ---------------------------------------------------------------------------
+STEP="ctest ($BUILD_DIR)"
+log "running ctest in $BUILD_DIR"
+ctest_status=0
+(cd "$BUILD_DIR" && ctest --output-on-failure -j"$JOBS") || ctest_status=$?
+if [[ $ctest_status -ne 0 ]]; then
+  log "ctest failed in $BUILD_DIR (exit $ctest_status)"
+  exit "$ctest_status"
+fi
+SUMMARY="C++ tests passed ($BUILD_DIR)"
+
+# ---------------------------------------------------------------------------
+# Sanitizer ctest
+# ---------------------------------------------------------------------------
+if [[ "$SANITIZE" != 0 ]]; then
   STEP="ctest ($SAN_DIR)"
   log "running the unit tests under AddressSanitizer + UBSan"
   san_status=0
@@ -168,30 +245,17 @@ if [[ "${ONLINEKF_SANITIZERS:-1}" != 0 ]]; then
   (cd "$SAN_DIR" \
     && ASAN_OPTIONS="halt_on_error=1:abort_on_error=1:detect_leaks=1:detect_stack_use_after_return=1:strict_string_checks=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}" \
        UBSAN_OPTIONS="halt_on_error=1:abort_on_error=1:print_stacktrace=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}" \
-       ctest --output-on-failure -j2 -L unit) || san_status=$?
+       ctest --output-on-failure -j"$JOBS" -L unit) || san_status=$?
   if [[ $san_status -ne 0 ]]; then
     log "sanitizer ctest failed in $SAN_DIR (exit $san_status)"
     exit "$san_status"
   fi
-  log "sanitizer run took $((SECONDS - san_start))s"
-  SUMMARY="$SUMMARY; sanitizer tests passed ($SAN_DIR, $((SECONDS - san_start))s)"
+  SUMMARY="$SUMMARY; sanitizer tests passed ($SAN_DIR)"
 fi
 
 # ---------------------------------------------------------------------------
-# Python: build and install the package into a fresh virtual environment
-# (`pip install .[test]`, Eigen from cmeel-eigen if no system Eigen), then
-# run pytest against the installed package.
+# pytest against the package installed in the fresh venv
 # ---------------------------------------------------------------------------
-STEP="python package"
-PYTHON="${PYTHON:-python3}"
-have "$PYTHON" --version || { log "python3 is missing"; exit 1; }
-VENV="${ONLINEKF_VENV:-build/venv}"
-log "creating a fresh virtual environment in $VENV"
-rm -rf "$VENV"
-"$PYTHON" -m venv "$VENV"
-log "pip install .[test]"
-CMAKE_BUILD_PARALLEL_LEVEL="$JOBS" "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check "$ROOT[test]"
-
 STEP="pytest"
 log "running pytest"
 (cd "$ROOT" && MPLBACKEND=Agg "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/python)
@@ -199,14 +263,15 @@ SUMMARY="$SUMMARY; Python tests passed"
 
 # ---------------------------------------------------------------------------
 # Fuzzing (ONLINEKF_FUZZ=0 skips it): libFuzzer on the state-file reader and
-# every class's restore, atheris on the CLI's CSV reader, each for
-# ONLINEKF_FUZZ_SECONDS (20 s here) from the committed seeds; any crash,
+# every class's restore, atheris on the CLI's CSV reader, side by side, each
+# for ONLINEKF_FUZZ_SECONDS (20 s here) from the committed seeds; any crash,
 # sanitizer report or unexpected exception fails the run.
 # ---------------------------------------------------------------------------
-if [[ "${ONLINEKF_FUZZ:-1}" != 0 ]]; then
+if [[ "$FUZZ" != 0 ]]; then
   STEP="fuzz"
   fuzz_start=$SECONDS
-  ONLINEKF_FUZZ_SECONDS="${ONLINEKF_FUZZ_SECONDS:-20}" bash "$ROOT/tests/fuzz/run_fuzz.sh" "$VENV/bin/python"
+  ONLINEKF_FUZZ_STEP=run ONLINEKF_FUZZ_SECONDS="${ONLINEKF_FUZZ_SECONDS:-20}" \
+    bash "$ROOT/tests/fuzz/run_fuzz.sh" "$VENV/bin/python"
   SUMMARY="$SUMMARY; fuzzers found nothing ($((SECONDS - fuzz_start))s)"
 fi
 

@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# One of the builds of tests/run_all.sh:   bash tests/ci_build_job.sh NAME
+#
+#   release   the Release build in ${ONLINEKF_BUILD_DIR:-build/ci} (all targets)
+#   sanitize  onlinekf_tests + onlinekf_nomalloc_tests of the ASan + UBSan
+#             build in ${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}
+#   fuzz      fuzz_state_reader in ${ONLINEKF_FUZZ_DIR:-build/fuzz}
+#   python    a fresh venv ${ONLINEKF_VENV:-build/venv} and pip install .[test]
+#
+# The build directories must be configured already (tests/run_all.sh does
+# it).  Run from a recipe of the makefile that tests/run_all.sh generates
+# (MAKEFLAGS carries a jobserver), a make build runs make directly, without
+# -j, so that it takes its compiler slots from that jobserver; otherwise it
+# runs `cmake --build --parallel ${ONLINEKF_JOBS:-2}`.  The pip build has no
+# jobserver: it compiles ${ONLINEKF_PYTHON_BUILD_JOBS:-1} file(s) at a time.
+set -euo pipefail
+
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+ROOT="$(pwd)"
+NAME="${1:-}"
+JOBS="${ONLINEKF_JOBS:-2}"
+start=$SECONDS
+log() { printf '[run_all] %s\n' "$*"; }
+
+# Builds targets "$@" of build directory $dir: with the caller's jobserver if
+# there is one and the directory is a Makefile build, else cmake --build.
+build_dir() {
+  local dir="$1"
+  shift
+  if [[ "${MAKEFLAGS:-}" == *jobserver* ]] \
+     && grep -q '^CMAKE_GENERATOR:INTERNAL=Unix Makefiles$' "$dir/CMakeCache.txt" 2>/dev/null; then
+    "${MAKE:-make}" --no-print-directory -C "$dir" "$@"
+  else
+    cmake --build "$dir" --parallel "$JOBS" --target "$@"
+  fi
+}
+
+case "$NAME" in
+  release)
+    build_dir "${ONLINEKF_BUILD_DIR:-build/ci}" all
+    ;;
+  sanitize)
+    build_dir "${ONLINEKF_SANITIZE_BUILD_DIR:-build/ci-sanitize}" onlinekf_tests onlinekf_nomalloc_tests
+    ;;
+  fuzz)
+    ONLINEKF_FUZZ_STEP=build bash "$ROOT/tests/fuzz/run_fuzz.sh"
+    ;;
+  python)
+    venv="${ONLINEKF_VENV:-build/venv}"
+    python="${PYTHON:-python3}"
+    log "creating a fresh virtual environment in $venv"
+    rm -rf "$venv"
+    "$python" -m venv "$venv"
+    log "pip install .[test]"
+    CMAKE_BUILD_PARALLEL_LEVEL="${ONLINEKF_PYTHON_BUILD_JOBS:-1}" "$venv/bin/python" -m pip install \
+      --quiet --disable-pip-version-check "$ROOT[test]"
+    ;;
+  *)
+    log "ci_build_job.sh: unknown build '$NAME' (release, sanitize, fuzz or python)"
+    exit 2
+    ;;
+esac
+log "build '$NAME' took $((SECONDS - start))s"
