@@ -11,8 +11,10 @@
 # it).  Run from a recipe of the makefile that tests/run_all.sh generates
 # (MAKEFLAGS carries a jobserver), a make build runs make directly, without
 # -j, so that it takes its compiler slots from that jobserver; otherwise it
-# runs `cmake --build --parallel ${ONLINEKF_JOBS:-2}`.  The pip build has no
-# jobserver: it compiles ${ONLINEKF_PYTHON_BUILD_JOBS:-1} file(s) at a time.
+# runs `cmake --build --parallel ${ONLINEKF_JOBS:-2}`.  The pip build knows no
+# jobserver: it compiles ${ONLINEKF_PYTHON_BUILD_JOBS:-$ONLINEKF_JOBS} files at
+# a time, one more than its slot while the other builds still run (it is
+# usually the last build to finish, and then it has the machine to itself).
 set -euo pipefail
 
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -52,7 +54,7 @@ case "$NAME" in
     rm -rf "$venv"
     "$python" -m venv "$venv"
     log "pip install .[test]"
-    CMAKE_BUILD_PARALLEL_LEVEL="${ONLINEKF_PYTHON_BUILD_JOBS:-1}" "$venv/bin/python" -m pip install \
+    CMAKE_BUILD_PARALLEL_LEVEL="${ONLINEKF_PYTHON_BUILD_JOBS:-$JOBS}" "$venv/bin/python" -m pip install \
       --quiet --disable-pip-version-check "$ROOT[test]"
     ;;
   *)

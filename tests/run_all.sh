@@ -71,7 +71,7 @@ fi
 if [[ ${#missing[@]} -gt 0 ]]; then
   log "installing missing packages: ${missing[*]}"
   if ! have apt-get --version; then
-    log "apt-get is not available; please install: ${missing[*]}"
+    log "apt-get is not available; please install: ${missing[*]} (clang and libclang-rt are only for the fuzzing run, which ONLINEKF_FUZZ=0 skips)"
     exit 1
   fi
   SUDO=()
@@ -175,7 +175,8 @@ fi
 #   sanitize  onlinekf_tests + onlinekf_nomalloc_tests of $SAN_DIR
 #   fuzz      fuzz_state_reader (tests/fuzz/run_fuzz.sh, ONLINEKF_FUZZ_STEP=build)
 #   python    fresh venv $VENV + pip install .[test] (Eigen from cmeel-eigen
-#             if no system Eigen), its compiler one slot
+#             if no system Eigen); its build knows no jobserver and runs
+#             $JOBS compilers
 # ---------------------------------------------------------------------------
 STEP="builds"
 build_start=$SECONDS
@@ -214,7 +215,7 @@ else
   for name in "${JOB_NAMES[@]}"; do
     STEP="build: $name"
     log "building $name"
-    ONLINEKF_PYTHON_BUILD_JOBS="$JOBS" bash "$ROOT/tests/ci_build_job.sh" "$name"
+    bash "$ROOT/tests/ci_build_job.sh" "$name"
   done
 fi
 log "builds took $((SECONDS - build_start))s"
