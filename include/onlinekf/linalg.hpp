@@ -176,7 +176,6 @@ bool find_uncontrollable_unstable_mode(const Eigen::MatrixBase<DA>& A, const Eig
   // Working precision: double for float input (see above), else Real.
   using Work = std::conditional_t<std::is_same<Real, float>::value, double, Real>;
   using Mat = Eigen::Matrix<Work, Eigen::Dynamic, Eigen::Dynamic>;
-  using CMat = Eigen::Matrix<std::complex<Work>, Eigen::Dynamic, Eigen::Dynamic>;
   const Eigen::Index n = A.rows();
   if (n == 0) return false;
   const Mat Aw = to_dynamic(A).template cast<Work>();
@@ -189,12 +188,24 @@ bool find_uncontrollable_unstable_mode(const Eigen::MatrixBase<DA>& A, const Eig
   for (Eigen::Index i = 0; i < n; ++i) {
     const std::complex<Work> lambda = es.eigenvalues()(i);
     if (std::abs(lambda) < Work(1) - root_eps) continue;
-    CMat M(n, n + Bw.cols());
-    M.leftCols(n) = -Aw.template cast<std::complex<Work>>();
-    M.leftCols(n).diagonal().array() += lambda;
-    M.rightCols(Bw.cols()) = Bw.template cast<std::complex<Work>>();
-    Eigen::JacobiSVD<CMat> svd(M);
-    if (svd.singularValues()(n - 1) <= root_eps * scale * Work(n)) {
+    // [lambda I - A, B] = Mr + i Mi through its real embedding
+    // [[Mr, -Mi], [Mi, Mr]] (2n x 2(n + q)), whose singular values are those
+    // of the complex matrix, each twice: sigma_n of [lambda I - A, B] is the
+    // 2n-th singular value of the embedding.  (A real SVD, which the rank
+    // test instantiates anyway: a complex JacobiSVD costs every translation
+    // unit that builds a Kalman filter ~20 s of compile time.)
+    const Eigen::Index w = n + Bw.cols();
+    Mat Mr(n, w);
+    Mr.leftCols(n) = -Aw;
+    Mr.leftCols(n).diagonal().array() += lambda.real();
+    Mr.rightCols(Bw.cols()) = Bw;
+    Mat E = Mat::Zero(2 * n, 2 * w);
+    E.topLeftCorner(n, w) = Mr;
+    E.bottomRightCorner(n, w) = Mr;
+    E.block(0, w, n, n).diagonal().setConstant(-lambda.imag());  // -Mi: Mi = Im(lambda) I_n, 0
+    E.block(n, 0, n, n).diagonal().setConstant(lambda.imag());   //  Mi
+    Eigen::JacobiSVD<Mat> svd(E);
+    if (svd.singularValues()(2 * n - 1) <= root_eps * scale * Work(n)) {
       if (mode) *mode = std::complex<Real>(static_cast<Real>(lambda.real()), static_cast<Real>(lambda.imag()));
       return true;
     }

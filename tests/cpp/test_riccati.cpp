@@ -454,3 +454,45 @@ TEST_CASE("riccati: each failed precondition has its own DareFailure", "[riccati
     }
   }
 }
+
+// The PBH test on a complex pair of unstable modes: A = T diag(r R(theta), 0.5)
+// T^{-1}, R(theta) a rotation, so lambda = r e^{+-i theta}.  By PBH, (A, B) is
+// stabilizable iff B reaches the rotation block: B = T e3 (the stable mode
+// only) is not, B = T e1 is (a rotation is controllable from any nonzero
+// vector when sin theta != 0).  Dually, (A, Q = C^T C) with C = e3^T T^{-1}
+// observes only the stable mode.
+TEST_CASE("riccati: stabilizability and detectability of a complex pair of unstable modes", "[riccati][errors]") {
+  const double theta = 0.7;
+  MatrixXd T(3, 3);
+  T << 1, 0.3, -0.2, 0.1, 1, 0.4, -0.3, 0.2, 1;
+  const MatrixXd Tinv = T.inverse();
+  const auto system_with_radius = [&](double r) {
+    MatrixXd A0 = MatrixXd::Zero(3, 3);
+    A0.topLeftCorner(2, 2) << r * std::cos(theta), -r * std::sin(theta), r * std::sin(theta), r * std::cos(theta);
+    A0(2, 2) = 0.5;
+    return MatrixXd(T * A0 * Tinv);
+  };
+  const MatrixXd Q = MatrixXd::Identity(3, 3), R = MatrixXd::Identity(1, 1);
+  const MatrixXd B_stable_only = T.col(2), B_rotation = T.col(0);
+  for (const double r : {1.2, 1.0}) {
+    INFO("r = " << r);
+    const MatrixXd A = system_with_radius(r);
+    const DareError e = expect_dare_error([&] { solve_dare(A, B_stable_only, Q, R); });
+    CHECK(e.reason() == DareFailure::NotStabilizable);
+    CHECK_THAT(std::string(e.what()), Catch::Matchers::Contains("is uncontrollable"));
+
+    const MatrixXd X = solve_dare(A, B_rotation, Q, R);
+    CHECK(relative_residual(A, B_rotation, Q, R, X) <= 1e-12);
+    const MatrixXd Kc = (R + B_rotation.transpose() * X * B_rotation)
+                            .llt()
+                            .solve(B_rotation.transpose() * X * A);
+    const Eigen::EigenSolver<MatrixXd> closed(A - B_rotation * Kc, false);
+    CHECK(closed.eigenvalues().cwiseAbs().maxCoeff() < 1.0);
+
+    const MatrixXd C = Tinv.row(2);
+    const DareError d = expect_dare_error(
+        [&] { solve_dare(A, MatrixXd::Identity(3, 3), MatrixXd(C.transpose() * C), MatrixXd::Identity(3, 3)); });
+    CHECK(d.reason() == DareFailure::NotDetectable);
+    CHECK_THAT(std::string(d.what()), Catch::Matchers::Contains("is unobservable"));
+  }
+}
