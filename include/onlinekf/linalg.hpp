@@ -155,20 +155,20 @@ Eigen::Index numerical_rank(const Eigen::MatrixBase<Derived>& M, typename Derive
 /// (a Jordan block) are only accurate to about sqrt(eps), so a tighter
 /// tolerance would call uncontrollable modes controllable.
 ///
-/// Numerical choice: float input is tested in double.  The tolerances stay
-/// those of float (the data and the DARE that follows are float), but the
-/// eigenvalues and singular values are computed in double.  The reason is
-/// Eigen 3.4.0 itself: its SSE pset1<Packet2cf> (Eigen/src/Core/arch/SSE/
-/// Complex.h, used by the Householder steps of JacobiSVD<complex<float>>)
-/// reads a std::complex<float> -- 4-byte aligned -- through a `const double*`
-/// (_mm_load_sd).  x86 tolerates the misaligned movsd, but it is undefined
-/// behaviour that UBSan (-fsanitize=alignment) reports in every float
-/// DARE.  Upstream Eigen has since rewritten pset1<Packet2cf> as
-/// _mm_set_ps(im, re, im, re) (no type-punned load); the 3.4.0 release that
-/// distributions ship still has it.  Avoiding complex<float> here removes
-/// the UB for users of the library too, rather than hiding it in our CI with
-/// a suppression, and double eigenvalues of a defective float A are also
-/// more accurate.  Nothing here is on a hot path.
+/// Numerical choices:
+///  * the rank of the complex matrix [lambda I - A, B] is read off the real
+///    SVD of its real embedding [[Re, -Im], [Im, Re]], which has the same
+///    singular values, each twice; no complex decomposition is instantiated
+///    (a complex JacobiSVD was the most expensive template of the library
+///    to compile);
+///  * float input is tested in double.  The tolerances stay those of float
+///    (the data and the DARE that follows are float), but the eigenvalues and
+///    singular values are computed in double: the eigenvalues of a defective
+///    float A are more accurate, and no complex<float> arithmetic runs
+///    (Eigen 3.4.0's SSE pset1<Packet2cf> reads a 4-byte aligned
+///    std::complex<float> through a `const double*`, undefined behaviour
+///    that UBSan reports; upstream Eigen has since fixed it).
+/// Nothing here is on a hot path.
 template <typename DA, typename DB>
 bool find_uncontrollable_unstable_mode(const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B,
                                        std::complex<typename DA::RealScalar>* mode) {
