@@ -226,7 +226,6 @@ class SteadyStateKalmanFilter {
       detail::throw_invalid_argument("SteadyStateKalmanFilter::predict: out must have " +
                                      std::to_string(system_.m()) + " entries, got " + std::to_string(out.size()));
   }
-  // x^ <- A x^ + K e, without a temporary.
   // e_k = y_k - C x^_k (eq. 3) into yhat_: y is copied entry by entry, then
   // C x^_k is subtracted, the order in which Eigen evaluates `y - C * x`.
   // (m is small; Eigen's vectorised copy of a caller's short float vector
@@ -238,6 +237,7 @@ class SteadyStateKalmanFilter {
     yhat_.noalias() -= system_.C() * xhat_;
   }
 
+  // x^ <- A x^ + K e, without a temporary.
   void advance(const OutputVector& e) {
     tmp_.noalias() = system_.A() * xhat_;
     tmp_.noalias() += K_ * e;

@@ -185,24 +185,22 @@ bool find_uncontrollable_unstable_mode(const Eigen::MatrixBase<DA>& A, const Eig
   const Work root_eps = std::sqrt(Work(eps<Real>()));
   Work scale = std::max(Work(1), max_abs(Aw));
   if (Bw.size() > 0) scale = std::max(scale, max_abs(Bw));
+  // [lambda I - A, B] = Mr + i Mi, Mr = [Re(lambda) I - A, B] and
+  // Mi = [Im(lambda) I, 0], through its real embedding [[Mr, -Mi], [Mi, Mr]]
+  // (2n x 2(n + q)): sigma_n of the complex matrix is the 2n-th singular
+  // value of the embedding.  E0 is the embedding for lambda = 0.
+  const Eigen::Index w = n + Bw.cols();
+  Mat E0 = Mat::Zero(2 * n, 2 * w);
+  E0.topLeftCorner(n, n) = -Aw;
+  E0.block(0, n, n, Bw.cols()) = Bw;
+  E0.bottomRightCorner(n, w) = E0.topLeftCorner(n, w);
   for (Eigen::Index i = 0; i < n; ++i) {
     const std::complex<Work> lambda = es.eigenvalues()(i);
     if (std::abs(lambda) < Work(1) - root_eps) continue;
-    // [lambda I - A, B] = Mr + i Mi through its real embedding
-    // [[Mr, -Mi], [Mi, Mr]] (2n x 2(n + q)), whose singular values are those
-    // of the complex matrix, each twice: sigma_n of [lambda I - A, B] is the
-    // 2n-th singular value of the embedding.  (A real SVD, which the rank
-    // test instantiates anyway: a complex JacobiSVD costs every translation
-    // unit that builds a Kalman filter ~20 s of compile time.)
-    const Eigen::Index w = n + Bw.cols();
-    Mat Mr(n, w);
-    Mr.leftCols(n) = -Aw;
-    Mr.leftCols(n).diagonal().array() += lambda.real();
-    Mr.rightCols(Bw.cols()) = Bw;
-    Mat E = Mat::Zero(2 * n, 2 * w);
-    E.topLeftCorner(n, w) = Mr;
-    E.bottomRightCorner(n, w) = Mr;
-    E.block(0, w, n, n).diagonal().setConstant(-lambda.imag());  // -Mi: Mi = Im(lambda) I_n, 0
+    Mat E = E0;
+    E.topLeftCorner(n, n).diagonal().array() += lambda.real();
+    E.block(n, w, n, n).diagonal().array() += lambda.real();
+    E.block(0, w, n, n).diagonal().setConstant(-lambda.imag());  // -Mi
     E.block(n, 0, n, n).diagonal().setConstant(lambda.imag());   //  Mi
     Eigen::JacobiSVD<Mat> svd(E);
     if (svd.singularValues()(2 * n - 1) <= root_eps * scale * Work(n)) {
