@@ -8,10 +8,11 @@
 #   python    a fresh venv ${ONLINEKF_VENV:-build/venv} and pip install .[test]
 #
 # The build directories must be configured already (tests/run_all.sh does
-# it).  Run from a recipe of the makefile that tests/run_all.sh generates
-# (MAKEFLAGS carries a jobserver), a make build runs make directly, without
-# -j, so that it takes its compiler slots from that jobserver; otherwise it
-# runs `cmake --build --parallel ${ONLINEKF_JOBS:-2}`.  The pip build knows no
+# it).  With ONLINEKF_BUILD_WITH_MAKE=1 -- set by the recipes of the makefile
+# that tests/run_all.sh generates only when every build directory is a
+# Makefile build -- a build runs make directly, without -j, so that it takes
+# its compiler slots from that makefile's jobserver; otherwise it runs
+# `cmake --build --parallel ${ONLINEKF_JOBS:-2}`.  The pip build knows no
 # jobserver: it compiles ${ONLINEKF_PYTHON_BUILD_JOBS:-$ONLINEKF_JOBS} files at
 # a time, one more than its slot while the other builds still run (it is
 # usually the last build to finish, and then it has the machine to itself).
@@ -24,13 +25,11 @@ JOBS="${ONLINEKF_JOBS:-2}"
 start=$SECONDS
 log() { printf '[run_all] %s\n' "$*"; }
 
-# Builds targets "$@" of build directory $dir: with the caller's jobserver if
-# there is one and the directory is a Makefile build, else cmake --build.
+# Builds targets "$@" of build directory $dir (see ONLINEKF_BUILD_WITH_MAKE).
 build_dir() {
   local dir="$1"
   shift
-  if [[ "${MAKEFLAGS:-}" == *jobserver* ]] \
-     && grep -q '^CMAKE_GENERATOR:INTERNAL=Unix Makefiles$' "$dir/CMakeCache.txt" 2>/dev/null; then
+  if [[ "${ONLINEKF_BUILD_WITH_MAKE:-0}" == 1 ]]; then
     "${MAKE:-make}" --no-print-directory -C "$dir" "$@"
   else
     cmake --build "$dir" --parallel "$JOBS" --target "$@"

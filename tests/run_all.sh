@@ -205,7 +205,7 @@ if [[ $share_jobserver == 1 ]]; then
     echo "all: ${JOB_NAMES[*]}"
     for name in "${JOB_NAMES[@]}"; do
       # "+": the recipe shares the jobserver with the make it runs.
-      printf '%s:\n\t+@bash %q %s 2>&1 | sed -u "s/^/[%s] /"\n' \
+      printf '%s:\n\t+@ONLINEKF_BUILD_WITH_MAKE=1 bash %q %s 2>&1 | sed -u "s/^/[%s] /"\n' \
         "$name" "$ROOT/tests/ci_build_job.sh" "$name" "$name"
     done
   } > "$mk"
