@@ -20,7 +20,7 @@
 #include <string>
 #include <string_view>
 
-#include "onlinekf/epoch_regression.hpp"
+#include "onlinekf/detail/epoch_regression.hpp"
 #include "onlinekf/error.hpp"
 #include "onlinekf/serialization.hpp"
 

@@ -15,7 +15,7 @@
 #include <string_view>
 
 #include "onlinekf/error.hpp"
-#include "onlinekf/linalg.hpp"
+#include "onlinekf/detail/linalg.hpp"
 #include "onlinekf/linear_system.hpp"
 #include "onlinekf/riccati.hpp"
 #include "onlinekf/serialization.hpp"

@@ -7,7 +7,7 @@
 #include <Eigen/Dense>
 
 #include "onlinekf/error.hpp"
-#include "onlinekf/linalg.hpp"
+#include "onlinekf/detail/linalg.hpp"
 
 namespace onlinekf {
 

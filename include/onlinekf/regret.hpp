@@ -15,6 +15,25 @@
 
 namespace onlinekf {
 
+/// The two terms of one scored step k.
+struct RegretStep {
+  /// ||y_k - y~_k||^2 - ||y_k - y^_k||^2, the step's term of eq. (4).
+  double regret = 0;
+  /// ||y^_k - y~_k||^2, the step's term of eq. (16).
+  double square_loss = 0;
+};
+
+/// One step of eq. (4) and eq. (16) for the observation y, the learner's
+/// prediction `online` (y~_k) and the oracle's `kalman` (y^_k): the one
+/// place where the regret is computed (RegretTracker, cumulative_regret()
+/// and monte_carlo() all call it).  No checks: the callers validate.
+template <typename D1, typename D2, typename D3>
+RegretStep regret_step(const Eigen::MatrixBase<D1>& y, const Eigen::MatrixBase<D2>& online,
+                       const Eigen::MatrixBase<D3>& kalman) {
+  return RegretStep{static_cast<double>((y - online).squaredNorm() - (y - kalman).squaredNorm()),
+                    static_cast<double>((kalman - online).squaredNorm())};
+}
+
 /// Settings of RegretTracker.
 struct RegretTrackerOptions {
   /// First scored time step (usually the predictor's T_init).
@@ -46,10 +65,9 @@ class RegretTracker {
     check("online", online);
     check("kalman", kalman);
     if (k_ >= options_.start) {
-      const Scalar e_online = (y - online).squaredNorm();
-      const Scalar e_kalman = (y - kalman).squaredNorm();
-      regret_ += e_online - e_kalman;
-      loss_ += (kalman - online).squaredNorm();
+      const RegretStep step = regret_step(y, online, kalman);
+      regret_ += static_cast<Scalar>(step.regret);
+      loss_ += static_cast<Scalar>(step.square_loss);
       if (options_.record) {
         regret_path_.push_back(regret_);
         loss_path_.push_back(loss_);
@@ -86,5 +104,40 @@ class RegretTracker {
   Scalar loss_{0};
   std::vector<Scalar> regret_path_, loss_path_;
 };
+
+/// Cumulative regret R_k (eq. 4) of the predictions `online` against
+/// `kalman` for the observations Y (one row per time step, N x m each),
+/// summed from k = start: entry k - start is R_k, k = start ... N - 1.
+/// Throws std::invalid_argument, naming the argument, for shapes that
+/// differ, start > N, a non-finite entry of Y or kalman, or a non-finite
+/// prediction at a row >= start (rows before start, the warm-up, may be NaN).
+template <typename DY, typename DO, typename DK>
+std::vector<double> cumulative_regret(const Eigen::MatrixBase<DY>& Y, const Eigen::MatrixBase<DO>& online,
+                                      const Eigen::MatrixBase<DK>& kalman, std::size_t start = 0) {
+  const Eigen::Index N = Y.rows(), m = Y.cols();
+  auto same_shape = [&](const char* name, Eigen::Index rows, Eigen::Index cols) {
+    if (rows != N || cols != m)
+      detail::throw_invalid_argument(std::string("regret: ") + name + " must be " + detail::shape_string(N, m) +
+                                     " like Y, got " + detail::shape_string(rows, cols));
+  };
+  same_shape("Y_online", online.rows(), online.cols());
+  same_shape("Y_kalman", kalman.rows(), kalman.cols());
+  if (start > static_cast<std::size_t>(N))
+    detail::throw_invalid_argument("regret: start must be in [0, N] = [0, " + std::to_string(N) + "], got " +
+                                   std::to_string(start));
+  if (!Y.allFinite()) detail::throw_invalid_argument("regret: Y has a NaN or infinite entry");
+  if (!kalman.allFinite()) detail::throw_invalid_argument("regret: Y_kalman has a NaN or infinite entry");
+  std::vector<double> out;
+  out.reserve(static_cast<std::size_t>(N) - start);
+  double acc = 0;
+  for (Eigen::Index k = static_cast<Eigen::Index>(start); k < N; ++k) {
+    if (!online.row(k).allFinite())
+      detail::throw_invalid_argument("regret: Y_online has a NaN or infinite entry at row " + std::to_string(k) +
+                                     " >= start");
+    acc += regret_step(Y.row(k), online.row(k), kalman.row(k)).regret;
+    out.push_back(acc);
+  }
+  return out;
+}
 
 }  // namespace onlinekf

@@ -23,7 +23,7 @@
 #include <sstream>
 
 #include "onlinekf/error.hpp"
-#include "onlinekf/linalg.hpp"
+#include "onlinekf/detail/linalg.hpp"
 
 namespace onlinekf {
 

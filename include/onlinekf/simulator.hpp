@@ -10,7 +10,7 @@
 
 #include "onlinekf/error.hpp"
 #include "onlinekf/kalman_filter.hpp"
-#include "onlinekf/linalg.hpp"
+#include "onlinekf/detail/linalg.hpp"
 #include "onlinekf/linear_system.hpp"
 #include "onlinekf/random.hpp"
 

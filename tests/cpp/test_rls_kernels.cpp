@@ -1,5 +1,5 @@
 // The rank-one update kernels behind OnlinePredictor
-// (include/onlinekf/recursive_least_squares.hpp), tested directly:
+// (include/onlinekf/detail/rank_one.hpp), tested directly:
 //   * the fixed-size kernels (d <= kMaxFixedDimension) and the dynamic ones
 //     (d > kMaxFixedDimension, the fused upper-triangle Sherman-Morrison pass)
 //     both track an exact ridge solve computed by a second algorithm (normal
@@ -9,7 +9,10 @@
 #include <catch2/catch.hpp>
 
 #include <onlinekf/random.hpp>
-#include <onlinekf/recursive_least_squares.hpp>
+#include <onlinekf/detail/rank_one.hpp>
+#include <onlinekf/detail/ridge_refit.hpp>
+
+#include <Eigen/Dense>
 
 #include <cmath>
 #include <cstdint>
