@@ -9,41 +9,59 @@
 // enter the prediction of y_k.
 //
 // The same epochs, horizon schedule, re-fits and update forms as Algorithm 1
-// (epoch_regression.hpp).  The history stores one record [y_t; u_t] per
-// step, so the regressor is held interleaved; coefficients() returns it in
-// the paper's order.
+// (predictor.hpp).  The history stores one record [y_t; u_t] per step, so
+// the regressor is held interleaved, [y_{t-p}; u_{t-p}; ...; y_{t-1};
+// u_{t-1}] -- a fixed permutation of Z^c_t, under which the ridge problem
+// is the same (lambda I is invariant); coefficients() returns it in the
+// paper's order.
+//
+// Equation map:
+//   eq. (7)   Z^c_t (interleaved): a window of the history --
+//             EpochRegression::regressor();
+//   eq. (10)  with Z^c_t in place of Z_t -- EpochRegression::refit() ->
+//             RidgeFactorizer::add_rows() (detail/ridge_refit.hpp);
+//   eq. (11)  y~_k = [G~_p G~_p^in] Z^c_k -- formed by the update with
+//             (y_{k-1}, u_{k-1}) (ShermanMorrisonState / SquareRootState::
+//             update, detail/rank_one.hpp); returned by predict().
 #pragma once
 
-#include <Eigen/Dense>
+#include <Eigen/Core>
 
-#include <optional>
 #include <string>
-#include <string_view>
 
-#include "onlinekf/detail/epoch_regression.hpp"
 #include "onlinekf/error.hpp"
-#include "onlinekf/serialization.hpp"
+#include "onlinekf/predictor.hpp"
 
 namespace onlinekf {
 
-/// Section VI's predictor with inputs: at time k, the prediction of y_k from
-/// y_0 ... y_{k-1} and u_0 ... u_{k-1}.
-///
-/// Usage per time step k: `predict()` (empty during warm-up), then
-/// `update(y_k, u_k)` with the input u_k applied at time k.
 template <typename Scalar_>
-class InputPredictor : public detail::EpochRegression<Scalar_> {
-  using Base = detail::EpochRegression<Scalar_>;
+class InputPredictor;
+
+/// InputPredictor predicts an m-vector from the past outputs and inputs.
+template <typename Scalar_>
+struct PredictorTraits<InputPredictor<Scalar_>> {
+  using Scalar = Scalar_;                          ///< float or double
+  static constexpr const char* kName = "InputPredictor";  ///< class name
+  static constexpr bool kInputs = true;            ///< update(y, u)
+  static constexpr bool kMatrixPrediction = false; ///< predict() -> m-vector
+};
+
+/// Section VI's predictor with inputs: at time k, the prediction of y_k from
+/// y_0 ... y_{k-1} and u_0 ... u_{k-1}.  Usage per time step k: `predict()`,
+/// then `update(y_k, u_k)` with the input u_k applied at time k.  The rest
+/// of the interface is Predictor's.
+template <typename Scalar_>
+class InputPredictor : public Predictor<InputPredictor<Scalar_>> {
+  using Base = Predictor<InputPredictor<Scalar_>>;
+  friend Base;
 
  public:
   using typename Base::Matrix;
-  using typename Base::Scalar;
-  using typename Base::Vector;
 
   /// Predictor of m >= 1 outputs driven by q >= 1 inputs.  Throws
   /// std::invalid_argument for m or q < 1 or invalid options.
   InputPredictor(Eigen::Index m, Eigen::Index q, const OnlinePredictorOptions& options = OnlinePredictorOptions{})
-      : Base("InputPredictor", layout_for(m, q), options) {}
+      : Base(layout_for(m, q), options) {}
 
   /// Number of inputs q.
   Eigen::Index q() const { return this->layout().inputs; }
@@ -52,9 +70,8 @@ class InputPredictor : public detail::EpochRegression<Scalar_> {
   /// Z^c: the p output lags, then the p input lags, each oldest first.
   /// Empty during warm-up.  Allocates.
   Matrix coefficients() const {
-    const Eigen::Index m = this->m();
     const Eigen::Index p = static_cast<Eigen::Index>(this->past_horizon());
-    Matrix G(m, p * (m + q()));
+    Matrix G(this->m(), p * (this->m() + q()));
     G << output_coefficients(), input_coefficients();
     return G;
   }
@@ -66,62 +83,11 @@ class InputPredictor : public detail::EpochRegression<Scalar_> {
   /// with G_p^in = [C (A - K C)^{p-1} B, ..., C B].  Allocates.
   Matrix input_coefficients() const { return block(this->m(), q()); }
 
-  /// Prediction y~_k from y_0 ... y_{k-1} and u_0 ... u_{k-1}, or empty
-  /// during the warm-up k < T_init.
-  std::optional<Vector> predict() const {
-    if (!this->ready()) return std::nullopt;
-    return std::optional<Vector>(std::in_place, this->prediction());
-  }
-
-  /// Allocation-free prediction into `out` (size m).  Returns false, leaving
-  /// `out` untouched, during the warm-up.
-  bool predict(Eigen::Ref<Vector> out) const {
-    if (out.size() != this->m())
-      detail::throw_invalid_argument("InputPredictor::predict: out must have " + std::to_string(this->m()) +
-                                     " entries, got " + std::to_string(out.size()));
-    if (!this->ready()) return false;
-    out = this->prediction();
-    return true;
-  }
-
-  /// Consumes y_k and the input u_k.  Throws std::invalid_argument if y does
-  /// not have m (or u q) finite entries or one exceeds max_observation(),
-  /// std::domain_error if the re-fit overflows; in every case nothing
-  /// changes.
-  template <typename DY, typename DU>
-  void update(const Eigen::MatrixBase<DY>& y, const Eigen::MatrixBase<DU>& u) {
-    Base::check_entries("InputPredictor::update", "y", y, this->m());
-    Base::check_entries("InputPredictor::update", "u", u, q());
-    this->reserve_record();
-    this->append(y);
-    this->append(u);
-    this->advance();
-  }
-
-  /// The exact state as a versioned binary image (serialization.hpp):
-  /// deserialize() of it continues bit for bit like this predictor.
-  std::string serialize() const {
-    StateWriter w("InputPredictor", Base::kStateVersion);
-    this->write_state(w);
-    return w.bytes();
-  }
-
-  /// The predictor saved by serialize().  Throws StateFormatError (a
-  /// std::invalid_argument) for a corrupted, truncated or foreign image.
-  static InputPredictor deserialize(std::string_view bytes) {
-    const StateReader r(bytes, "InputPredictor", Base::kStateVersion);
-    return Base::template restore<InputPredictor>(r, [](const typename Base::StoredSettings& s) {
-      return InputPredictor(s.layout.outputs, s.layout.inputs, s.options);
-    });
-  }
-
-  /// Writes serialize() to the file `path` (std::runtime_error if it cannot).
-  void save(const std::string& path) const { save_state_file(path, serialize()); }
-
-  /// The predictor saved to `path` by save(); StateFormatError for a bad file.
-  static InputPredictor load(const std::string& path) { return deserialize(load_state_file(path)); }
-
  private:
+  static InputPredictor from_settings(const detail::RegressionLayout& l, const OnlinePredictorOptions& o) {
+    return InputPredictor(l.outputs, l.inputs, o);
+  }
+
   static detail::RegressionLayout layout_for(Eigen::Index m, Eigen::Index q) {
     if (q < 1) detail::throw_invalid_argument("InputPredictor: q must be >= 1, got " + std::to_string(q));
     return detail::RegressionLayout{m, q, 0};

@@ -5,107 +5,67 @@
 // are complete at time k, t = p ... k - 1 - f (t + f <= k - 1).
 //
 // The same epochs, horizon schedule, re-fits and update forms as Algorithm 1
-// (epoch_regression.hpp): the target of sample t is simply the m (f + 1)
-// entries after its regressor in the history.  With f = 0 this is
-// OnlinePredictor, bit for bit.  The Kalman oracle of step j is C A^j x^_k
+// (predictor.hpp): the target of sample t is simply the m (f + 1) entries
+// after its regressor in the history.  With f = 0 this is OnlinePredictor,
+// bit for bit.  The Kalman oracle of step j is C A^j x^_k
 // (SteadyStateKalmanFilter::predict_ahead).
+//
+// Equation map:
+//   eq. (7)   Z_t: a window of the history -- EpochRegression::regressor();
+//   eq. (10)  with the stacked targets Y_t in place of y_t, over
+//             t = p_i ... T_i - 1 - f -- EpochRegression::refit() ->
+//             RidgeFactorizer::add_rows() (detail/ridge_refit.hpp);
+//   eq. (11)  Y~_k = G~ Z_k -- formed by the update that consumes the sample
+//             t = k - 1 - f, which regresses on Z_{k-1-f} but predicts from
+//             Z_k (ShermanMorrisonState / SquareRootState::update with a
+//             separate z_pred, detail/rank_one.hpp); returned by predict().
 #pragma once
 
-#include <Eigen/Dense>
+#include <Eigen/Core>
 
 #include <cstddef>
-#include <optional>
-#include <string>
-#include <string_view>
 
-#include "onlinekf/detail/epoch_regression.hpp"
-#include "onlinekf/error.hpp"
-#include "onlinekf/serialization.hpp"
+#include "onlinekf/predictor.hpp"
 
 namespace onlinekf {
 
-/// Section VI's f-step-ahead predictor: at time k, predictions of
-/// y_k, ..., y_{k+f} from y_0 ... y_{k-1}.
-///
-/// Usage per time step k: `predict()` (empty during warm-up), then
-/// `update(y_k)`.  The allocation-free pair is `predict(out)` + `update(y)`.
 template <typename Scalar_>
-class MultiStepPredictor : public detail::EpochRegression<Scalar_> {
-  using Base = detail::EpochRegression<Scalar_>;
+class MultiStepPredictor;
+
+/// MultiStepPredictor predicts an m x (f + 1) matrix from the outputs alone.
+template <typename Scalar_>
+struct PredictorTraits<MultiStepPredictor<Scalar_>> {
+  using Scalar = Scalar_;                             ///< float or double
+  static constexpr const char* kName = "MultiStepPredictor";  ///< class name
+  static constexpr bool kInputs = false;              ///< update(y)
+  static constexpr bool kMatrixPrediction = true;     ///< predict() -> m x (f + 1)
+};
+
+/// Section VI's f-step-ahead predictor: at time k, predictions of
+/// y_k, ..., y_{k+f} from y_0 ... y_{k-1}; predict() gives m x (f + 1),
+/// column j predicting y_{k+j}.  The interface is Predictor's;
+/// coefficients() is G~_{k,f,p} (m (f + 1) x m p_i, block row j predicting
+/// y_{k+j}, columns oldest lag first).
+template <typename Scalar_>
+class MultiStepPredictor : public Predictor<MultiStepPredictor<Scalar_>> {
+  using Base = Predictor<MultiStepPredictor<Scalar_>>;
+  friend Base;
 
  public:
-  using typename Base::Matrix;
-  using typename Base::Scalar;
-  using typename Base::Vector;
-
   /// Predictor of m >= 1 outputs, f = horizon >= 0 steps beyond the next.
   /// Throws std::invalid_argument for m = 0 or options that leave
   /// p_i + f >= T_i in some epoch (see OnlinePredictorOptions).
   MultiStepPredictor(Eigen::Index m, std::size_t horizon,
                      const OnlinePredictorOptions& options = OnlinePredictorOptions{})
-      : Base("MultiStepPredictor", detail::RegressionLayout{m, 0, horizon}, options) {}
+      : Base(detail::RegressionLayout{m, 0, horizon}, options) {}
 
   /// The future horizon f (predictions of y_k ... y_{k+f}).
   std::size_t horizon() const { return this->layout().lead; }
 
-  /// Current estimate G~_{k,f,p} (m (f + 1) x m p_i): block row j predicts
-  /// y_{k+j}, columns oldest lag first.  Empty during warm-up.  Allocates.
-  Matrix coefficients() const { return this->raw_coefficients(); }
-
-  /// Predictions of y_k ... y_{k+f} (m x (f + 1), column j predicts y_{k+j}),
-  /// or empty during the warm-up k < T_init.
-  std::optional<Matrix> predict() const {
-    if (!this->ready()) return std::nullopt;
-    return std::optional<Matrix>(std::in_place, Eigen::Map<const Matrix>(this->prediction().data(), this->m(),
-                                                                         static_cast<Eigen::Index>(horizon() + 1)));
+ private:
+  static MultiStepPredictor from_settings(const detail::RegressionLayout& l, const OnlinePredictorOptions& o) {
+    return MultiStepPredictor(l.outputs, l.lead, o);
   }
-
-  /// Allocation-free prediction into `out` (m x (f + 1)).  Returns false,
-  /// leaving `out` untouched, during the warm-up.
-  bool predict(Eigen::Ref<Matrix> out) const {
-    const Eigen::Index cols = static_cast<Eigen::Index>(horizon() + 1);
-    if (out.rows() != this->m() || out.cols() != cols)
-      detail::throw_invalid_argument("MultiStepPredictor::predict: out must be " +
-                                     detail::shape_string(this->m(), cols) + ", got " +
-                                     detail::shape_string(out.rows(), out.cols()));
-    if (!this->ready()) return false;
-    out = Eigen::Map<const Matrix>(this->prediction().data(), this->m(), cols);
-    return true;
-  }
-
-  /// Consumes y_k.  Throws std::invalid_argument if y does not have m finite
-  /// entries or one exceeds max_observation(), std::domain_error if the
-  /// re-fit overflows; in every case nothing changes.
-  template <typename DY>
-  void update(const Eigen::MatrixBase<DY>& y) {
-    Base::check_entries("MultiStepPredictor::update", "y", y, this->m());
-    this->reserve_record();
-    this->append(y);
-    this->advance();
-  }
-
-  /// The exact state as a versioned binary image (serialization.hpp):
-  /// deserialize() of it continues bit for bit like this predictor.
-  std::string serialize() const {
-    StateWriter w("MultiStepPredictor", Base::kStateVersion);
-    this->write_state(w);
-    return w.bytes();
-  }
-
-  /// The predictor saved by serialize().  Throws StateFormatError (a
-  /// std::invalid_argument) for a corrupted, truncated or foreign image.
-  static MultiStepPredictor deserialize(std::string_view bytes) {
-    const StateReader r(bytes, "MultiStepPredictor", Base::kStateVersion);
-    return Base::template restore<MultiStepPredictor>(r, [](const typename Base::StoredSettings& s) {
-      return MultiStepPredictor(s.layout.outputs, s.layout.lead, s.options);
-    });
-  }
-
-  /// Writes serialize() to the file `path` (std::runtime_error if it cannot).
-  void save(const std::string& path) const { save_state_file(path, serialize()); }
-
-  /// The predictor saved to `path` by save(); StateFormatError for a bad file.
-  static MultiStepPredictor load(const std::string& path) { return deserialize(load_state_file(path)); }
 };
 
 }  // namespace onlinekf

@@ -1,109 +1,67 @@
 // onlinekf: Algorithm 1 of Tsiamis & Pappas (2023), the online predictor that
 // learns to predict y_k from y_0 ... y_{k-1} without knowing A, C, Q, R or n.
 //
-// Schedule (Section III):
+// Schedule (Section III; detail/epoch_schedule.hpp):
 //   * warm-up k = 0 ... T_init - 1: observe only, predict() is empty;
 //   * epoch i >= 1 covers k = T_i ... 2 T_i - 1 with T_i = 2^{i-1} T_init and
 //     past horizon p_i = max(1, ceil(beta * ln T_i)) -- natural logarithm,
-//     rounded up -- or a constant past_horizon when one is given;
-//   * at the start of epoch i: a batch ridge fit over t = p_i ... T_i - 1 of
-//     the stored history (eq. 10), V_bar = lambda I + sum Z_t Z_t^T;
-//   * inside the epoch: y~_k = G~_{k-1} Z_k (eq. 11), then a rank-one update
-//     with (Z_k, y_k), allocation-free, O(d^2) with d = m p_i.
+//     rounded up -- or a constant past_horizon when one is given.
 //
-// The machinery (epochs, re-fits, the two update forms and Auto's choice
-// between them, with its numerical choices) is shared with the Section VI
-// predictors and lives in epoch_regression.hpp.
+// Equation map (what computes each equation of the paper):
+//   eq. (7)   Z_k = [y_{k-p}; ...; y_{k-1}], oldest first: a window of the
+//             stored history, never copied -- EpochRegression::regressor();
+//   eq. (10)  G~ = (sum y_t Z_t^T) V_bar^{-1}, V_bar = lambda I + sum Z_t Z_t^T,
+//             t = p_i ... T_i - 1, at the start of epoch i --
+//             EpochRegression::refit() -> RidgeFactorizer::add_rows(), a
+//             Householder QR of the stacked data (detail/ridge_refit.hpp);
+//             V_bar is never formed and nothing is inverted;
+//   eq. (11)  y~_k = G~_{k-1} Z_k -- formed by the update with y_{k-1}, in
+//             the same pass over the state (ShermanMorrisonState::update or
+//             SquareRootState::update, detail/rank_one.hpp), and returned by
+//             predict() (Predictor, predictor.hpp);
+//   the rank-one recursion after eq. (11) -- the same update functions,
+//             called by EpochRegression::advance() from update().
+// Numerical choices (update form, Auto's threshold, the magnitude bound):
+// detail/epoch_regression.hpp and detail/rank_one.hpp.
 #pragma once
 
-#include <Eigen/Dense>
+#include <Eigen/Core>
 
-#include <optional>
-#include <string>
-#include <string_view>
-
-#include "onlinekf/detail/epoch_regression.hpp"
-#include "onlinekf/error.hpp"
-#include "onlinekf/serialization.hpp"
+#include "onlinekf/predictor.hpp"
 
 namespace onlinekf {
 
-/// Algorithm 1: online prediction of the next observation by ridge
-/// regression on the past p outputs, with doubling epochs.
-///
-/// Usage per time step k: `predict()` (empty during warm-up), then
-/// `update(y_k)`.  The allocation-free pair is `predict(out)` + `update(y)`.
 template <typename Scalar_>
-class OnlinePredictor : public detail::EpochRegression<Scalar_> {
-  using Base = detail::EpochRegression<Scalar_>;
+class OnlinePredictor;
+
+/// OnlinePredictor predicts an m-vector from the outputs alone.
+template <typename Scalar_>
+struct PredictorTraits<OnlinePredictor<Scalar_>> {
+  using Scalar = Scalar_;                          ///< float or double
+  static constexpr const char* kName = "OnlinePredictor";  ///< class name
+  static constexpr bool kInputs = false;           ///< update(y)
+  static constexpr bool kMatrixPrediction = false; ///< predict() -> m-vector
+};
+
+/// Algorithm 1: online prediction of the next observation by ridge
+/// regression on the past p outputs, with doubling epochs.  The interface
+/// (predict, update, coefficients, persistence) is Predictor's.
+template <typename Scalar_>
+class OnlinePredictor : public Predictor<OnlinePredictor<Scalar_>> {
+  using Base = Predictor<OnlinePredictor<Scalar_>>;
+  friend Base;
 
  public:
-  using typename Base::Matrix;
-  using typename Base::Scalar;
-  using typename Base::Vector;
-
   /// Predictor for m >= 1 outputs.  Throws std::invalid_argument for m = 0,
   /// beta or lambda not positive and finite, or T_init / past_horizon that
   /// leave p_i >= T_i.
   explicit OnlinePredictor(Eigen::Index m, const OnlinePredictorOptions& options = OnlinePredictorOptions{})
-      : Base("OnlinePredictor", detail::RegressionLayout{m, 0, 0}, options) {}
+      : Base(detail::RegressionLayout{m, 0, 0}, options) {}
 
-  /// Current estimate G~_{k-1} (m x m p_i, oldest lag first; empty during
-  /// warm-up).  Allocates.
-  Matrix coefficients() const { return this->raw_coefficients(); }
-
-  /// Prediction y~_k of the next observation from y_0 ... y_{k-1} (eq. 11),
-  /// or empty during the warm-up k < T_init.
-  std::optional<Vector> predict() const {
-    if (!this->ready()) return std::nullopt;
-    return std::optional<Vector>(std::in_place, this->prediction());
+ private:
+  static OnlinePredictor from_settings(const detail::RegressionLayout& l, const OnlinePredictorOptions& o) {
+    return OnlinePredictor(l.outputs, o);
   }
-
-  /// Allocation-free prediction into `out` (size m).  Returns false, leaving
-  /// `out` untouched, during the warm-up.
-  bool predict(Eigen::Ref<Vector> out) const {
-    if (out.size() != this->m())
-      detail::throw_invalid_argument("OnlinePredictor::predict: out must have " + std::to_string(this->m()) +
-                                     " entries, got " + std::to_string(out.size()));
-    if (!this->ready()) return false;
-    out = this->prediction();
-    return true;
-  }
-
-  /// Consumes y_k.  Throws std::invalid_argument if y does not have m finite
-  /// entries or one exceeds max_observation(), std::domain_error if the
-  /// re-fit overflows; in every case nothing changes (time does not advance,
-  /// the statistics are untouched).
-  template <typename DY>
-  void update(const Eigen::MatrixBase<DY>& y) {
-    Base::check_entries("OnlinePredictor::update", "y", y, this->m());
-    this->reserve_record();
-    this->append(y);
-    this->advance();
-  }
-
-  /// The exact state as a versioned binary image (serialization.hpp):
-  /// deserialize() of it continues bit for bit like this predictor.
-  std::string serialize() const {
-    StateWriter w("OnlinePredictor", Base::kStateVersion);
-    this->write_state(w);
-    return w.bytes();
-  }
-
-  /// The predictor saved by serialize().  Throws StateFormatError (a
-  /// std::invalid_argument) for a corrupted, truncated or foreign image.
-  static OnlinePredictor deserialize(std::string_view bytes) {
-    const StateReader r(bytes, "OnlinePredictor", Base::kStateVersion);
-    return Base::template restore<OnlinePredictor>(r, [](const typename Base::StoredSettings& s) {
-      return OnlinePredictor(s.layout.outputs, s.options);
-    });
-  }
-
-  /// Writes serialize() to the file `path` (std::runtime_error if it cannot).
-  void save(const std::string& path) const { save_state_file(path, serialize()); }
-
-  /// The predictor saved to `path` by save(); StateFormatError for a bad file.
-  static OnlinePredictor load(const std::string& path) { return deserialize(load_state_file(path)); }
 };
 
 }  // namespace onlinekf

@@ -60,6 +60,7 @@
 #include <utility>
 #include <vector>
 
+#include "onlinekf/detail/epoch_schedule.hpp"
 #include "onlinekf/detail/rank_one.hpp"
 #include "onlinekf/detail/ridge_refit.hpp"
 #include "onlinekf/detail/state_file.hpp"
@@ -69,21 +70,6 @@
 namespace onlinekf {
 
 namespace detail {
-
-/// Shape of one regression: m outputs, q inputs per record, f extra future
-/// outputs in the target (see the header comment).
-struct RegressionLayout {
-  /// Outputs m >= 1.
-  Eigen::Index outputs = 1;
-  /// Inputs q >= 0 stored beside each output (only with lead == 0).
-  Eigen::Index inputs = 0;
-  /// f >= 0: the target is y_t ... y_{t+f}.
-  std::size_t lead = 0;
-  /// Entries per stored record (m + q).
-  Eigen::Index record() const { return outputs + inputs; }
-  /// Entries of one target, m (f + 1).
-  Eigen::Index targets() const { return outputs * static_cast<Eigen::Index>(lead + 1); }
-};
 
 /// Epochs, horizon schedule, batch re-fits and rank-one updates shared by
 /// the predictors (Algorithm 1 and its Section VI variants).  The public
@@ -101,43 +87,12 @@ class EpochRegression {
 
   /// Upper bound on T_init times the record size (and on past_horizon):
   /// 2^40 stored entries.
-  static constexpr std::size_t kMaxHistoryEntries = std::size_t(1) << 40;
+  static constexpr std::size_t kMaxHistoryEntries = EpochSchedule::kMaxHistoryEntries;
 
-  /// Default T_init for the given options and future horizon f:
-  /// ceil(2 beta ln(2 beta)) (Lemma III.1), at least 1, raised until
-  /// p_1 + f < T_init.  Returns a value above kMaxHistoryEntries when beta is
-  /// too large for any storable T_init.
+  /// Default T_init for the given options and future horizon f (see
+  /// EpochSchedule::default_t_init).
   static std::size_t default_t_init(const OnlinePredictorOptions& options, std::size_t lead = 0) {
-    constexpr std::size_t too_large = kMaxHistoryEntries + 1;
-    if (lead >= kMaxHistoryEntries) return too_large;
-    const double b2 = 2.0 * options.beta;
-    const double raw = b2 > 1.0 ? std::ceil(b2 * std::log(b2)) : 1.0;
-    if (!(raw <= double(kMaxHistoryEntries))) return too_large;
-    std::size_t T = static_cast<std::size_t>(std::max(1.0, raw));
-    if (options.past_horizon) {
-      const std::size_t p = *options.past_horizon;
-      return p >= kMaxHistoryEntries ? too_large : std::max(T, p + lead + 1);
-    }
-    // p(T) + f < T holds for every T past the smallest such T >= beta
-    // (beta ln T - T decreases there): scan a little, then bisect between
-    // doublings.
-    auto fits = [&](std::size_t t) {
-      const std::size_t p = horizon_of(options, t);
-      return p < t && lead < t - p;
-    };
-    for (int i = 0; i < 1024; ++i, ++T)
-      if (fits(T)) return T;
-    std::size_t lo = T, hi = 2 * T;
-    while (!fits(hi)) {
-      lo = hi;
-      hi *= 2;
-      if (hi > kMaxHistoryEntries) return too_large;
-    }
-    while (hi - lo > 1) {
-      const std::size_t mid = lo + (hi - lo) / 2;
-      (fits(mid) ? hi : lo) = mid;
-    }
-    return hi;
+    return EpochSchedule::default_t_init(options, lead);
   }
 
   /// Auto's default switching threshold on cond(V_bar): 0.01 / eps of the
@@ -169,7 +124,7 @@ class EpochRegression {
   /// Regressor dimension d = p_i (m + q) (0 during warm-up).
   Eigen::Index dimension() const { return static_cast<Eigen::Index>(p_) * layout_.record(); }
   /// Past horizon p that the schedule gives an epoch of length T.
-  std::size_t horizon_for(std::size_t T) const { return horizon_of(options_, T); }
+  std::size_t horizon_for(std::size_t T) const { return EpochSchedule::horizon_of(options_, T); }
   /// Update form of the current epoch (Auto only before the first epoch).
   UpdateMethod active_method() const { return active_; }
   /// Estimated cond_2(V_bar) at the last re-fit (0 during warm-up).
@@ -188,61 +143,8 @@ class EpochRegression {
   /// Validates the options for `layout` (messages start with `who`) and
   /// sets up the warm-up.  Throws std::invalid_argument.
   EpochRegression(const char* who, const RegressionLayout& layout, const OnlinePredictorOptions& options)
-      : who_(who), layout_(layout), options_(options) {
-    const std::string w(who);
-    const Eigen::Index m = layout.outputs;
-    if (m < 1) detail::throw_invalid_argument(w + ": m must be >= 1, got " + std::to_string(m));
-    if (layout.inputs < 0) detail::throw_invalid_argument(w + ": q must be >= 0, got " + std::to_string(layout.inputs));
-    if (!(options.beta > 0.0) || !std::isfinite(options.beta))
-      detail::throw_invalid_argument(w + ": beta must be positive and finite, got " + std::to_string(options.beta));
-    if (!(options.lambda > 0.0) || !std::isfinite(options.lambda))
-      detail::throw_invalid_argument(w + ": lambda must be positive and finite, got " + std::to_string(options.lambda));
-    if (!(options.auto_condition_threshold >= 0.0) || !std::isfinite(options.auto_condition_threshold))
-      detail::throw_invalid_argument(w + ": auto_condition_threshold must be >= 0 and finite");
-    if (options.past_horizon && *options.past_horizon < 1)
-      detail::throw_invalid_argument(w + ": past_horizon must be >= 1, got 0");
+      : who_(who), layout_(layout), options_(options), t_init_(EpochSchedule(who, layout, options).t_init()) {
     const std::size_t r = static_cast<std::size_t>(layout.record());
-    if (r > kMaxHistoryEntries || layout.lead >= kMaxHistoryEntries)
-      detail::throw_invalid_argument(w + ": the record (m + q = " + std::to_string(r) + ") or the horizon f = " +
-                                     std::to_string(layout.lead) + " is too large");
-    const std::size_t max_t_init = kMaxHistoryEntries / r;
-    const std::string per = " for m + q = " + std::to_string(r) + ")";
-    if (options.past_horizon && *options.past_horizon >= max_t_init)
-      detail::throw_invalid_argument(w + ": past_horizon = " + std::to_string(*options.past_horizon) +
-                                     " is too large (at most " + std::to_string(max_t_init - 1) + per);
-    const std::size_t f = layout.lead;
-    if (options.t_init) {
-      t_init_ = *options.t_init;
-      if (t_init_ < 1) detail::throw_invalid_argument(w + ": t_init must be >= 1, got 0");
-      if (t_init_ > max_t_init)
-        detail::throw_invalid_argument(w + ": t_init = " + std::to_string(t_init_) + " is too large (at most " +
-                                       std::to_string(max_t_init) + per);
-      if (options.past_horizon && *options.past_horizon + f >= t_init_)
-        detail::throw_invalid_argument(w + ": past_horizon = " + std::to_string(*options.past_horizon) +
-                                       (f ? " plus the horizon f = " + std::to_string(f) : std::string()) +
-                                       " must be smaller than t_init = " + std::to_string(t_init_));
-    } else {
-      t_init_ = default_t_init(options, f);
-      if (t_init_ > max_t_init) {
-        // Name what makes it large: f itself, or beta's horizon p_1.
-        if (default_t_init(options, 0) <= max_t_init)
-          detail::throw_invalid_argument(w + ": the horizon f = " + std::to_string(f) +
-                                         " is too large: its default t_init exceeds " + std::to_string(max_t_init));
-        detail::throw_invalid_argument(w + ": beta = " + std::to_string(options.beta) +
-                                       " is too large: its default t_init exceeds " + std::to_string(max_t_init));
-      }
-    }
-    // p_i + f < T_i for every epoch: past horizons grow like ln T_i while
-    // T_i doubles, so checking every epoch until T_i overflows is cheap.
-    for (std::size_t T = t_init_; T <= std::numeric_limits<std::size_t>::max() / 4; T *= 2) {
-      const std::size_t p = horizon_for(T);
-      if (p >= T || f >= T - p)
-        detail::throw_invalid_argument(w + ": t_init = " + std::to_string(t_init_) +
-                                       " is too small: the epoch of length T = " + std::to_string(T) +
-                                       " would need past horizon p = " + std::to_string(p) +
-                                       (f ? " and horizon f = " + std::to_string(f) + " with p + f < T"
-                                          : std::string(" < T")));
-    }
     threshold_ = options.auto_condition_threshold > 0.0 ? Scalar(options.auto_condition_threshold)
                                                         : default_condition_threshold();
     // The warm-up's storage (at most 2^16 entries up front; it grows
@@ -408,16 +310,23 @@ class EpochRegression {
   }
 
   /// Throws std::invalid_argument unless v has `size` finite entries of
-  /// magnitude <= max_observation(); `who` and `name` go into the message.
+  /// magnitude <= max_observation(); the message starts "<Class>::update:
+  /// <name>".  One pass over the entries; the message is built only on failure.
   template <typename DV>
-  static void check_entries(const char* who, const char* name, const Eigen::MatrixBase<DV>& v, Eigen::Index size) {
+  void check_entries(const char* name, const Eigen::MatrixBase<DV>& v, Eigen::Index size) const {
     if (v.size() != size)
-      detail::throw_invalid_argument(std::string(who) + ": " + name + " must have " + std::to_string(size) +
-                                     " entries, got " + std::to_string(v.size()));
-    if (!v.allFinite()) detail::throw_invalid_argument(std::string(who) + ": " + name + " has a NaN or infinite entry");
-    if (size > 0 && !(v.cwiseAbs().maxCoeff() <= max_observation()))
-      detail::throw_invalid_argument(std::string(who) + ": " + name + " has an entry larger than " +
-                                     std::to_string(double(max_observation())) + " in magnitude; rescale the observations");
+      fail_update(name, std::string(" must have ") + std::to_string(size) + " entries, got " + std::to_string(v.size()));
+    const Scalar bound = max_observation();
+    bool finite = true, bounded = true;
+    for (Eigen::Index i = 0; i < size; ++i) {
+      const auto x = v(i);  // checked in the caller's type, before any rounding to Scalar
+      finite = finite && std::isfinite(x);
+      bounded = bounded && std::abs(x) <= bound;
+    }
+    if (!finite) fail_update(name, " has a NaN or infinite entry");
+    if (!bounded)
+      fail_update(name, " has an entry larger than " + std::to_string(double(bound)) +
+                            " in magnitude; rescale the observations");
   }
 
   /// Room for one more record (only the warm-up can allocate: each re-fit
@@ -450,9 +359,9 @@ class EpochRegression {
       // after it; the next sample's regressor is one record later, and the
       // next prediction's regressor is records k + 1 - p ... k.
       const std::size_t t = k - layout_.lead;
-      const Scalar* z = history_.data() + (t - p_) * r;
+      const Scalar* z = regressor(t, p_);
       const Scalar* y = z + p_ * r;
-      const Scalar* z_pred = history_.data() + (k + 1 - p_) * r;
+      const Scalar* z_pred = regressor(k + 1, p_);
       ok = active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
     }
     if (boundary || !ok) {
@@ -469,6 +378,13 @@ class EpochRegression {
     k_ = k + 1;
   }
 
+  /// eq. (7): the regressor Z_t of time t with past horizon p, the records
+  /// t - p ... t - 1 of the history, oldest first (d = p (m + q) entries;
+  /// the sample's target follows it).  A pointer into the history, no copy.
+  const Scalar* regressor(std::size_t t, std::size_t p) const {
+    return history_.data() + (t - p) * static_cast<std::size_t>(layout_.record());
+  }
+
   /// The prediction (m (f + 1) entries) for the regressor Z_k, formed by the
   /// last advance(); only when ready().
   const Vector& prediction() const { return active_ == UpdateMethod::SquareRoot ? sr_.prediction() : sm_.prediction(); }
@@ -481,17 +397,12 @@ class EpochRegression {
   }
 
  private:
-  static std::string scalar_name() {
-    return std::is_same_v<Scalar, float> ? "float32" : std::is_same_v<Scalar, double> ? "float64" : "other";
+  [[noreturn]] void fail_update(const char* name, const std::string& what) const {
+    detail::throw_invalid_argument(std::string(who_) + "::update: " + name + what);
   }
 
-  static std::size_t horizon_of(const OnlinePredictorOptions& options, std::size_t T) {
-    if (options.past_horizon) return *options.past_horizon;
-    // p = max(1, ceil(beta ln T)), natural log, rounded up (Section III).
-    // A p beyond 2^62 (huge beta) saturates: no storable epoch has T > p.
-    const double p = std::ceil(options.beta * std::log(static_cast<double>(T)));
-    if (!(p < 4.6e18)) return std::numeric_limits<std::size_t>::max();
-    return p < 1.0 ? std::size_t(1) : static_cast<std::size_t>(p);
+  static std::string scalar_name() {
+    return std::is_same_v<Scalar, float> ? "float32" : std::is_same_v<Scalar, double> ? "float64" : "other";
   }
 
   // Batch ridge fit (eq. 10; Section VI for the variants) over the samples
@@ -532,8 +443,8 @@ class EpochRegression {
     detail::SquareRootState<Scalar> sr;
     // The regressor of the next update (sample T - f) and of the next
     // prediction, Z_T = records T - p ... T - 1.
-    const Scalar* z_next = history_.data() + (end - p) * r;
-    const Scalar* z_pred = history_.data() + (T - p) * r;
+    const Scalar* z_next = regressor(end, p);
+    const Scalar* z_pred = regressor(T, p);
     if (method == UpdateMethod::ShermanMorrison)
       sm.assign(factor.R(), factor.S(), z_next, z_pred);
     else
@@ -559,7 +470,7 @@ class EpochRegression {
   const char* who_;  // class name for messages (a string literal)
   RegressionLayout layout_;
   OnlinePredictorOptions options_;
-  std::size_t t_init_ = 0;
+  std::size_t t_init_;
   Scalar threshold_{};
   std::vector<Scalar> history_;
   std::size_t k_ = 0;

@@ -1,0 +1,154 @@
+// onlinekf: the interface shared by the three predictors of the paper --
+// OnlinePredictor (Algorithm 1), MultiStepPredictor and InputPredictor
+// (Section VI) -- written once.
+//
+// Predictor<Derived> is a CRTP base: it implements predict(), update(),
+// coefficients(), serialize() / deserialize() and save() / load() for every
+// predictor, on top of the shared engine detail::EpochRegression (epochs,
+// re-fits, rank-one updates).  Each predictor adds only what is its own: its
+// constructor, its shape (PredictorTraits) and its extra accessors.  The
+// class is public to document that interface, like Spectra's SymEigsBase.
+//
+// Where each equation of the paper is computed:
+//   eq. (7)   Z_k = [y_{k-p}; ...; y_{k-1}]: never copied; a window of the
+//             stored history, EpochRegression::regressor(t);
+//   eq. (10)  the ridge fit at an epoch start: EpochRegression::refit() ->
+//             RidgeFactorizer::add_rows() (detail/ridge_refit.hpp);
+//   eq. (11)  y~_k = G~_{k-1} Z_k: computed at the end of the update with
+//             y_{k-1}, in the same pass over the state as the rank-one
+//             update (ShermanMorrisonState / SquareRootState::update in
+//             detail/rank_one.hpp), and returned by predict();
+//   the recursion after eq. (11) (Section III): the same update functions.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <optional>
+#include <string>
+#include <string_view>
+#include <type_traits>
+
+#include "onlinekf/detail/epoch_regression.hpp"
+#include "onlinekf/error.hpp"
+#include "onlinekf/options.hpp"
+#include "onlinekf/serialization.hpp"
+
+namespace onlinekf {
+
+/// The shape of a predictor: specialised next to each predictor class with
+/// `Scalar`, `kName` (the class name, used in messages and state files),
+/// `kInputs` (whether update() takes an input u_k) and `kMatrixPrediction`
+/// (whether a prediction is an m x (f + 1) matrix rather than an m-vector).
+template <typename Derived>
+struct PredictorTraits;
+
+/// The shared interface of OnlinePredictor, MultiStepPredictor and
+/// InputPredictor (CRTP: Derived is the predictor class).
+///
+/// Usage per time step k: `predict()` (empty during the warm-up
+/// k < T_init), then `update(y_k)` (`update(y_k, u_k)` with inputs).  The
+/// allocation-free pair is `predict(out)` + `update(y)`.
+template <typename Derived>
+class Predictor : public detail::EpochRegression<typename PredictorTraits<Derived>::Scalar> {
+  using Traits = PredictorTraits<Derived>;
+  using Engine = detail::EpochRegression<typename Traits::Scalar>;
+
+ public:
+  using typename Engine::Matrix;
+  using typename Engine::Scalar;
+  using typename Engine::Vector;
+  /// One prediction: an m-vector, or m x (f + 1) for MultiStepPredictor.
+  using Prediction = std::conditional_t<Traits::kMatrixPrediction, Matrix, Vector>;
+
+  /// The prediction of y_k (or of y_k ... y_{k+f}) from the data up to
+  /// k - 1 (eq. 11), or empty during the warm-up k < T_init.  Allocates.
+  std::optional<Prediction> predict() const {
+    if (!this->ready()) return std::nullopt;
+    return std::optional<Prediction>(std::in_place, prediction_map());
+  }
+
+  /// Allocation-free prediction into `out` (m entries, or m x (f + 1)).
+  /// Returns false, leaving `out` untouched, during the warm-up.  Throws
+  /// std::invalid_argument if `out` has the wrong shape.
+  bool predict(Eigen::Ref<Prediction> out) const {
+    const Eigen::Index cols = prediction_cols();
+    if (out.rows() != this->m() || out.cols() != cols) {
+      if constexpr (Traits::kMatrixPrediction)
+        detail::throw_invalid_argument(std::string(Traits::kName) + "::predict: out must be " +
+                                       detail::shape_string(this->m(), cols) + ", got " +
+                                       detail::shape_string(out.rows(), out.cols()));
+      else
+        detail::throw_invalid_argument(std::string(Traits::kName) + "::predict: out must have " +
+                                       std::to_string(this->m()) + " entries, got " + std::to_string(out.size()));
+    }
+    if (!this->ready()) return false;
+    out = prediction_map();
+    return true;
+  }
+
+  /// Consumes y_k (predictors without inputs).  Throws
+  /// std::invalid_argument if y does not have m finite entries or one exceeds
+  /// max_observation(), std::domain_error if the re-fit overflows; in every
+  /// case nothing changes (time does not advance, the statistics are
+  /// untouched).
+  template <typename DY, bool WithInputs = Traits::kInputs, std::enable_if_t<!WithInputs, int> = 0>
+  void update(const Eigen::MatrixBase<DY>& y) {
+    this->check_entries("y", y, this->m());
+    this->reserve_record();
+    this->append(y);
+    this->advance();
+  }
+
+  /// Consumes y_k and the input u_k applied at time k (InputPredictor).
+  /// Throws std::invalid_argument if y does not have m (or u q) finite
+  /// entries or one exceeds max_observation(), std::domain_error if the
+  /// re-fit overflows; in every case nothing changes.
+  template <typename DY, typename DU, bool WithInputs = Traits::kInputs, std::enable_if_t<WithInputs, int> = 0>
+  void update(const Eigen::MatrixBase<DY>& y, const Eigen::MatrixBase<DU>& u) {
+    this->check_entries("y", y, this->m());
+    this->check_entries("u", u, this->layout().inputs);
+    this->reserve_record();
+    this->append(y);
+    this->append(u);
+    this->advance();
+  }
+
+  /// Current estimate G~ (targets x d, oldest lag first; empty during the
+  /// warm-up).  Allocates.
+  Matrix coefficients() const { return this->raw_coefficients(); }
+
+  /// The exact state as a versioned binary image (serialization.hpp):
+  /// deserialize() of it continues bit for bit like this predictor.
+  std::string serialize() const {
+    StateWriter w(Traits::kName, Engine::kStateVersion);
+    this->write_state(w);
+    return w.bytes();
+  }
+
+  /// The predictor saved by serialize().  Throws StateFormatError (a
+  /// std::invalid_argument) for a corrupted, truncated or foreign image.
+  static Derived deserialize(std::string_view bytes) {
+    const StateReader r(bytes, Traits::kName, Engine::kStateVersion);
+    return Engine::template restore<Derived>(
+        r, [](const typename Engine::StoredSettings& s) { return Derived::from_settings(s.layout, s.options); });
+  }
+
+  /// Writes serialize() to the file `path` (std::runtime_error if it cannot).
+  void save(const std::string& path) const { save_state_file(path, serialize()); }
+
+  /// The predictor saved to `path` by save(); StateFormatError for a bad file.
+  static Derived load(const std::string& path) { return deserialize(load_state_file(path)); }
+
+ protected:
+  /// Validates `options` for `layout` (std::invalid_argument otherwise).
+  Predictor(const detail::RegressionLayout& layout, const OnlinePredictorOptions& options)
+      : Engine(Traits::kName, layout, options) {}
+
+ private:
+  Eigen::Index prediction_cols() const { return static_cast<Eigen::Index>(this->layout().lead + 1); }
+  Eigen::Map<const Matrix> prediction_map() const {
+    return Eigen::Map<const Matrix>(this->prediction().data(), this->m(), prediction_cols());
+  }
+};
+
+}  // namespace onlinekf
