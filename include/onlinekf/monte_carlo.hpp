@@ -24,6 +24,8 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <type_traits>
+#include <variant>
 #include <vector>
 
 #include "onlinekf/closed_loop.hpp"
@@ -34,6 +36,7 @@
 #include "onlinekf/multi_step_predictor.hpp"
 #include "onlinekf/online_predictor.hpp"
 #include "onlinekf/random.hpp"
+#include "onlinekf/regret.hpp"
 #include "onlinekf/simulator.hpp"
 
 namespace onlinekf {
@@ -117,29 +120,66 @@ inline std::uint64_t derive_seed(std::uint64_t seed, std::uint64_t run) {
 
 namespace detail {
 
-// One predictor of one run, with the ring of its last f + 1 predictions.
+// One predictor of one run: the predictor (one of the three classes) and the
+// ring of its last f + 1 predictions (f = 0 for the one-step and input
+// predictors: every predictor is scored as an f-step predictor).
 template <typename Scalar>
 struct MonteCarloSlot {
   using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
-  std::optional<OnlinePredictor<Scalar>> one;
-  std::optional<MultiStepPredictor<Scalar>> multi;
-  std::optional<InputPredictor<Scalar>> input;
+  std::variant<OnlinePredictor<Scalar>, MultiStepPredictor<Scalar>, InputPredictor<Scalar>> predictor;
   std::size_t f = 0;
-  Matrix ring;                 // m x (f + 1) per slot, slots side by side
-  std::vector<double> regret;  // per step j
+  Matrix ring;                 // (f + 1) blocks of m x (f + 1), by time k mod (f + 1)
+  std::vector<double> regret;  // cumulative regret per step j
   double loss = 0;
 
-  MonteCarloSlot(const PredictorSpec& spec, Eigen::Index m, Eigen::Index q) {
-    switch (spec.kind) {
-      case PredictorKind::OneStep: one.emplace(m, spec.options); break;
-      case PredictorKind::MultiStep: multi.emplace(m, spec.horizon, spec.options); f = spec.horizon; break;
-      case PredictorKind::Input: input.emplace(m, q, spec.options); break;
-    }
+  MonteCarloSlot(const PredictorSpec& spec, Eigen::Index m, Eigen::Index q)
+      : predictor(make(spec, m, q)), f(spec.kind == PredictorKind::MultiStep ? spec.horizon : 0) {
     const Eigen::Index w = static_cast<Eigen::Index>(f + 1);
     ring.setZero(m, w * w);
     regret.assign(f + 1, 0.0);
   }
-  std::size_t t_init() const { return one ? one->t_init() : multi ? multi->t_init() : input->t_init(); }
+  std::size_t t_init() const {
+    return std::visit([](const auto& p) { return p.t_init(); }, predictor);
+  }
+  // The prediction made at time k into its block of the ring; false in the warm-up.
+  bool predict(std::size_t k) {
+    const Eigen::Index w = static_cast<Eigen::Index>(f + 1);
+    auto block = ring.middleCols(static_cast<Eigen::Index>(k % (f + 1)) * w, w);
+    return std::visit(
+        [&](auto& p) {
+          if constexpr (PredictorTraits<std::decay_t<decltype(p)>>::kMatrixPrediction)
+            return p.predict(block);
+          else
+            return p.predict(block.col(0));
+        },
+        predictor);
+  }
+  // The prediction of y_{made + i} made at time `made`.
+  auto prediction(std::size_t made, std::size_t i) const {
+    return ring.col(static_cast<Eigen::Index>((made % (f + 1)) * (f + 1) + i));
+  }
+  template <typename DY, typename DU>
+  void update(const Eigen::MatrixBase<DY>& y, const Eigen::MatrixBase<DU>& u) {
+    std::visit(
+        [&](auto& p) {
+          if constexpr (PredictorTraits<std::decay_t<decltype(p)>>::kInputs)
+            p.update(y, u);
+          else
+            p.update(y);
+        },
+        predictor);
+  }
+
+ private:
+  using Variant = std::variant<OnlinePredictor<Scalar>, MultiStepPredictor<Scalar>, InputPredictor<Scalar>>;
+  static Variant make(const PredictorSpec& spec, Eigen::Index m, Eigen::Index q) {
+    switch (spec.kind) {
+      case PredictorKind::MultiStep: return Variant(std::in_place_index<1>, m, spec.horizon, spec.options);
+      case PredictorKind::Input: return Variant(std::in_place_index<2>, m, q, spec.options);
+      case PredictorKind::OneStep: break;
+    }
+    return Variant(std::in_place_index<0>, m, spec.options);
+  }
 };
 
 }  // namespace detail
@@ -177,7 +217,6 @@ std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& s
   }
   std::vector<MonteCarloSeries> out(predictors.size());
   std::size_t f_max = 0;
-  bool any_multi = false;
   for (std::size_t j = 0; j < predictors.size(); ++j) {
     const PredictorSpec& spec = predictors[j];
     const std::string where = "monte_carlo: predictors[" + std::to_string(j) + "]";
@@ -193,7 +232,6 @@ std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& s
     if (spec.kind == PredictorKind::MultiStep) {
       out[j].regret_by_step.assign(spec.horizon + 1, out[j].regret);
       f_max = std::max(f_max, spec.horizon);
-      any_multi = true;
     }
   }
 
@@ -211,9 +249,8 @@ std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& s
     std::vector<detail::MonteCarloSlot<Scalar>> online;
     online.reserve(predictors.size());
     for (const auto& spec : predictors) online.emplace_back(spec, m, q);
-    typename LinearSystem<Scalar, N, M, U>::OutputVector y(m), yk(m);
+    typename LinearSystem<Scalar, N, M, U>::OutputVector y(m);
     typename LinearSystem<Scalar, N, M, U>::InputVector u = LinearSystem<Scalar, N, M, U>::InputVector::Zero(q);
-    Eigen::Matrix<Scalar, Eigen::Dynamic, 1> yo(m);
     const Eigen::Index W = static_cast<Eigen::Index>(f_max + 1);
     Matrix kring = Matrix::Zero(m, W * W);  // the oracle's C A^j x^_k of the last f_max + 1 times
     const Eigen::Index row = static_cast<Eigen::Index>(r);
@@ -227,51 +264,34 @@ std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& s
       } else {
         sim->step_into(y);
       }
-      kalman.predict(yk);
-      if (any_multi) kalman.predict_ahead(kring.middleCols(static_cast<Eigen::Index>(k % (f_max + 1)) * W, W));
+      // The oracle's forecasts C A^j x^_k, j = 0 ... f_max, of this time k.
+      kalman.predict_ahead(kring.middleCols(static_cast<Eigen::Index>(k % (f_max + 1)) * W, W));
       for (std::size_t j = 0; j < online.size(); ++j) {
         auto& s = online[j];
         const std::size_t t0 = out[j].t_init;
-        if (s.multi) {
+        if (s.predict(k)) {
+          // eq. (4) and eq. (16), scored from k = T_init: every prediction
+          // of y_k, made at time k - i for step i (i = 0 only, for the
+          // one-step and input predictors).
           const std::size_t w = s.f + 1;
-          const Eigen::Index ww = static_cast<Eigen::Index>(w);
-          auto mine = s.ring.middleCols(static_cast<Eigen::Index>(k % w) * ww, ww);
-          const bool ready = s.multi->predict(mine);
-          if (ready) {
-            // Score every prediction of y_k: made at k - i for step i.
-            double total = 0, loss_k = 0;
-            for (std::size_t i = 0; i < w && i <= k; ++i) {
-              const std::size_t made = k - i;
-              if (made >= t0) {
-                const auto pred = s.ring.col(static_cast<Eigen::Index>((made % w) * w + i));
-                const auto orac = kring.col(static_cast<Eigen::Index>((made % (f_max + 1)) * (f_max + 1) + i));
-                s.regret[i] += static_cast<double>((y - pred).squaredNorm() - (y - orac).squaredNorm());
-                loss_k += static_cast<double>((orac - pred).squaredNorm());
-              }
-            }
-            for (std::size_t i = 0; i < w; ++i) total += s.regret[i];
-            s.loss += loss_k;
-            const Eigen::Index col = static_cast<Eigen::Index>(k - t0);
-            for (std::size_t i = 0; i < w; ++i) out[j].regret_by_step[i](row, col) = s.regret[i];
-            out[j].regret(row, col) = total;
-            out[j].square_loss(row, col) = s.loss;
+          double total = 0, loss_k = 0;
+          for (std::size_t i = 0; i < w && i <= k; ++i) {
+            const std::size_t made = k - i;
+            if (made < t0) continue;
+            const auto oracle = kring.col(static_cast<Eigen::Index>((made % (f_max + 1)) * (f_max + 1) + i));
+            const RegretStep step = regret_step(y, s.prediction(made, i), oracle);
+            s.regret[i] += step.regret;
+            loss_k += step.square_loss;
           }
-          s.multi->update(y);
-          continue;
-        }
-        const bool ready = s.one ? s.one->predict(yo) : s.input->predict(yo);
-        if (ready) {
-          // eq. (4) and eq. (16), scored from k = T_init.
-          s.regret[0] += static_cast<double>((y - yo).squaredNorm() - (y - yk).squaredNorm());
-          s.loss += static_cast<double>((yk - yo).squaredNorm());
+          for (std::size_t i = 0; i < w; ++i) total += s.regret[i];
+          s.loss += loss_k;
           const Eigen::Index col = static_cast<Eigen::Index>(k - t0);
-          out[j].regret(row, col) = s.regret[0];
+          if (!out[j].regret_by_step.empty())
+            for (std::size_t i = 0; i < w; ++i) out[j].regret_by_step[i](row, col) = s.regret[i];
+          out[j].regret(row, col) = total;
           out[j].square_loss(row, col) = s.loss;
         }
-        if (s.one)
-          s.one->update(y);
-        else
-          s.input->update(y, u);
+        s.update(y, u);
       }
       if (with_inputs)
         kalman.update(y, u);
