@@ -105,4 +105,10 @@ class InputPredictor : public Predictor<InputPredictor<Scalar_>> {
   }
 };
 
+#if defined(ONLINEKF_PRECOMPILED)
+// Compiled once in onlinekf::precompiled (src/predictors.cpp).
+extern template class Predictor<InputPredictor<double>>;
+extern template class InputPredictor<double>;
+#endif
+
 }  // namespace onlinekf

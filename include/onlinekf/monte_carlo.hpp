@@ -211,9 +211,15 @@ std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& s
   using Feedback = typename ClosedLoopSimulator<Scalar, N, M, U>::FeedbackMatrix;
   Feedback L;
   if (inputs.mode == InputMode::ClosedLoop) {
+    try {
+      ClosedLoopSimulator<Scalar, N, M, U> probe(system, inputs.feedback.template cast<Scalar>(), 0,
+                                                 ClosedLoopOptions{inputs.excitation});
+    } catch (const std::invalid_argument& e) {
+      detail::throw_invalid_argument(std::string("monte_carlo: inputs.feedback: ") + e.what());
+    }
     L = inputs.feedback.template cast<Scalar>();
-    ClosedLoopSimulator<Scalar, N, M, U> probe(system, inputs.feedback.template cast<Scalar>(), 0,
-                                               ClosedLoopOptions{inputs.excitation});
+  } else if (inputs.feedback.size() != 0) {
+    detail::throw_invalid_argument("monte_carlo: inputs.feedback is only used with InputMode::ClosedLoop");
   }
   std::vector<MonteCarloSeries> out(predictors.size());
   std::size_t f_max = 0;
@@ -221,12 +227,19 @@ std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& s
     const PredictorSpec& spec = predictors[j];
     const std::string where = "monte_carlo: predictors[" + std::to_string(j) + "]";
     if (spec.kind == PredictorKind::Input && !with_inputs)
-      detail::throw_invalid_argument(where + " is an Input predictor but options.inputs.mode is None");
+      detail::throw_invalid_argument(where + ": an input predictor needs inputs (PredictorKind::Input with "
+                                             "InputMode::None)");
     if (spec.kind == PredictorKind::MultiStep && with_inputs)
-      detail::throw_invalid_argument(where + " is a MultiStep predictor, which is scored without inputs");
-    const detail::MonteCarloSlot<Scalar> probe(spec, m, q);
-    const std::size_t t0 = std::min(probe.t_init(), options.n_steps);
-    out[j].t_init = probe.t_init();
+      detail::throw_invalid_argument(where + ": a multi_step predictor (PredictorKind::MultiStep) is scored without "
+                                             "inputs: its oracle C A^j x^_k assumes none");
+    std::optional<detail::MonteCarloSlot<Scalar>> probe;
+    try {
+      probe.emplace(spec, m, q);
+    } catch (const std::invalid_argument& e) {
+      detail::throw_invalid_argument(where + ": " + e.what());
+    }
+    const std::size_t t0 = std::min(probe->t_init(), options.n_steps);
+    out[j].t_init = probe->t_init();
     out[j].regret.setZero(static_cast<Eigen::Index>(options.runs), static_cast<Eigen::Index>(options.n_steps - t0));
     out[j].square_loss.setZero(out[j].regret.rows(), out[j].regret.cols());
     if (spec.kind == PredictorKind::MultiStep) {

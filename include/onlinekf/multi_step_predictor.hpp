@@ -68,4 +68,10 @@ class MultiStepPredictor : public Predictor<MultiStepPredictor<Scalar_>> {
   }
 };
 
+#if defined(ONLINEKF_PRECOMPILED)
+// Compiled once in onlinekf::precompiled (src/predictors.cpp).
+extern template class Predictor<MultiStepPredictor<double>>;
+extern template class MultiStepPredictor<double>;
+#endif
+
 }  // namespace onlinekf

@@ -64,4 +64,10 @@ class OnlinePredictor : public Predictor<OnlinePredictor<Scalar_>> {
   }
 };
 
+#if defined(ONLINEKF_PRECOMPILED)
+// Compiled once in onlinekf::precompiled (src/predictors.cpp).
+extern template class Predictor<OnlinePredictor<double>>;
+extern template class OnlinePredictor<double>;
+#endif
+
 }  // namespace onlinekf

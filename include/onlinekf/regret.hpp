@@ -5,7 +5,7 @@
 // both summed from k = start (T_init: the warm-up is not scored, Section IV-A).
 #pragma once
 
-#include <Eigen/Dense>
+#include <Eigen/Core>
 
 #include <cstddef>
 #include <string>

@@ -48,7 +48,7 @@
 //     cond * eps; 0.01 / eps leaves a factor ~8 for the extrapolation.
 #pragma once
 
-#include <Eigen/Dense>
+#include <Eigen/Core>
 
 #include <algorithm>
 #include <cmath>
@@ -142,16 +142,7 @@ class EpochRegression {
  protected:
   /// Validates the options for `layout` (messages start with `who`) and
   /// sets up the warm-up.  Throws std::invalid_argument.
-  EpochRegression(const char* who, const RegressionLayout& layout, const OnlinePredictorOptions& options)
-      : who_(who), layout_(layout), options_(options), t_init_(EpochSchedule(who, layout, options).t_init()) {
-    const std::size_t r = static_cast<std::size_t>(layout.record());
-    threshold_ = options.auto_condition_threshold > 0.0 ? Scalar(options.auto_condition_threshold)
-                                                        : default_condition_threshold();
-    // The warm-up's storage (at most 2^16 entries up front; it grows
-    // geometrically beyond, and each re-fit reserves its whole epoch).
-    history_.reserve(std::min<std::size_t>(t_init_ * r, std::size_t(1) << 16));
-    next_refit_ = t_init_;
-  }
+  EpochRegression(const char* who, const RegressionLayout& layout, const OnlinePredictorOptions& options);
 
   /// The shape of the regression.
   const RegressionLayout& layout() const { return layout_; }
@@ -167,58 +158,11 @@ class EpochRegression {
 
   /// Writes the settings and the exact state: everything the next predict()
   /// and update() read, so that a restored predictor continues bit for bit.
-  void write_state(StateWriter& w) const {
-    w.put("scalar", scalar_name());
-    w.put("m", static_cast<std::uint64_t>(layout_.outputs))
-        .put("q", static_cast<std::uint64_t>(layout_.inputs))
-        .put("f", static_cast<std::uint64_t>(layout_.lead));
-    w.put("beta", options_.beta).put("lambda", options_.lambda);
-    w.put("has_t_init", bool(options_.t_init)).put("t_init", static_cast<std::uint64_t>(options_.t_init.value_or(0)));
-    w.put("has_past_horizon", bool(options_.past_horizon))
-        .put("past_horizon", static_cast<std::uint64_t>(options_.past_horizon.value_or(0)));
-    w.put("method", static_cast<std::uint64_t>(options_.method));
-    w.put("auto_condition_threshold", options_.auto_condition_threshold);
-    w.put("k", static_cast<std::uint64_t>(k_))
-        .put("epoch", static_cast<std::uint64_t>(epoch_))
-        .put("T", static_cast<std::uint64_t>(T_))
-        .put("p", static_cast<std::uint64_t>(p_))
-        .put("recoveries", static_cast<std::uint64_t>(recoveries_))
-        .put("active", static_cast<std::uint64_t>(active_))
-        .put("cond", static_cast<double>(cond_));
-    w.put_array("history", history_.data(), static_cast<Eigen::Index>(history_.size()), 1);
-    if (ready()) {
-      if (active_ == UpdateMethod::SquareRoot)
-        sr_.write(w);
-      else
-        sm_.write(w);
-    }
-  }
+  void write_state(StateWriter& w) const;
 
   /// The settings of a state file (StateFormatError if they are missing or
   /// out of range; the constructor validates them further).
-  static StoredSettings read_settings(const StateReader& r) {
-    auto count = [&](const char* name) {
-      const std::uint64_t v = r.get_u64(name);
-      if (v > kMaxHistoryEntries)
-        detail::throw_state_format_error(std::string("state file: record '") + name + "' = " + std::to_string(v) +
-                                         " is out of range");
-      return v;
-    };
-    StoredSettings s;
-    s.layout.outputs = static_cast<Eigen::Index>(count("m"));
-    s.layout.inputs = static_cast<Eigen::Index>(count("q"));
-    s.layout.lead = static_cast<std::size_t>(count("f"));
-    s.options.beta = r.get_f64("beta");
-    s.options.lambda = r.get_f64("lambda");
-    if (r.get_bool("has_t_init")) s.options.t_init = static_cast<std::size_t>(count("t_init"));
-    if (r.get_bool("has_past_horizon")) s.options.past_horizon = static_cast<std::size_t>(count("past_horizon"));
-    const std::uint64_t method = r.get_u64("method");
-    if (method > static_cast<std::uint64_t>(UpdateMethod::SquareRoot))
-      detail::throw_state_format_error("state file: record 'method' = " + std::to_string(method) + " is not a method");
-    s.options.method = static_cast<UpdateMethod>(method);
-    s.options.auto_condition_threshold = r.get_f64("auto_condition_threshold");
-    return s;
-  }
+  static StoredSettings read_settings(const StateReader& r);
 
   /// Builds a predictor with `make` from the settings of a state file and
   /// restores its state.  Errors of the settings (the constructor's
@@ -243,71 +187,7 @@ class EpochRegression {
   /// algorithm can reach (epoch schedule, shapes, finite values), so that a
   /// crafted file with a valid checksum cannot cause out-of-range access;
   /// throws StateFormatError, leaving *this unchanged, otherwise.
-  void read_state(const StateReader& r, const RegressionLayout& layout) {
-    auto fail = [](const std::string& what) { detail::throw_state_format_error("state file: " + what); };
-    const std::string scalar = r.get_string("scalar");
-    if (scalar != scalar_name()) fail("scalar type '" + scalar + "', expected '" + scalar_name() + "'");
-    if (layout.outputs != layout_.outputs || layout.inputs != layout_.inputs || layout.lead != layout_.lead)
-      fail("m, q, f = " + std::to_string(layout.outputs) + ", " + std::to_string(layout.inputs) + ", " +
-           std::to_string(layout.lead) + " do not fit this predictor (" + std::to_string(layout_.outputs) + ", " +
-           std::to_string(layout_.inputs) + ", " + std::to_string(layout_.lead) + ")");
-    const std::uint64_t k = r.get_u64("k"), epoch = r.get_u64("epoch"), T = r.get_u64("T"), p = r.get_u64("p");
-    const std::uint64_t recoveries = r.get_u64("recoveries"), active = r.get_u64("active");
-    const double cond = r.get_f64("cond");
-    const std::size_t rec = static_cast<std::size_t>(layout_.record());
-    // The schedule: epoch 0 is the warm-up k < T_init; epoch i >= 1 has
-    // T = 2^{i-1} T_init <= k < 2 T and p = the schedule's p(T).
-    if (epoch == 0) {
-      if (k >= t_init_ || T != 0 || p != 0 || active != 0 || cond != 0.0 || recoveries != 0)
-        fail("inconsistent warm-up state (k = " + std::to_string(k) + ", T_init = " + std::to_string(t_init_) + ")");
-    } else {
-      if (epoch > 64) fail("epoch = " + std::to_string(epoch) + " is out of range");
-      std::uint64_t expected_T = t_init_;
-      for (std::uint64_t i = 1; i < epoch; ++i) {
-        if (expected_T > kMaxHistoryEntries) fail("epoch = " + std::to_string(epoch) + " is out of range");
-        expected_T *= 2;
-      }
-      if (T != expected_T || p != horizon_for(T) || k < T || k >= 2 * T)
-        fail("inconsistent epoch state (epoch " + std::to_string(epoch) + ", T = " + std::to_string(T) +
-             ", p = " + std::to_string(p) + ", k = " + std::to_string(k) + ")");
-      if (active != static_cast<std::uint64_t>(UpdateMethod::ShermanMorrison) &&
-          active != static_cast<std::uint64_t>(UpdateMethod::SquareRoot))
-        fail("record 'active' = " + std::to_string(active) + " is not an update method");
-      if (options_.method != UpdateMethod::Auto && active != static_cast<std::uint64_t>(options_.method))
-        fail("record 'active' does not match the requested method");
-      if (!(cond >= 0.0) || recoveries > k) fail("inconsistent records 'cond' / 'recoveries'");
-    }
-    if (k > kMaxHistoryEntries / rec) fail("k = " + std::to_string(k) + " is out of range");
-    const Matrix hist = detail::read_finite_array<Scalar>(r, "history", static_cast<Eigen::Index>(k * rec), 1);
-    if (hist.size() > 0 && !(hist.cwiseAbs().maxCoeff() <= max_observation()))
-      fail("record 'history' has an entry larger than max_observation()");
-    detail::ShermanMorrisonState<Scalar> sm;
-    detail::SquareRootState<Scalar> sr;
-    const UpdateMethod method = static_cast<UpdateMethod>(active);
-    if (epoch > 0) {
-      const Eigen::Index d = static_cast<Eigen::Index>(p) * layout_.record();
-      if (method == UpdateMethod::SquareRoot)
-        sr.read(r, d, layout_.targets());
-      else
-        sm.read(r, d, layout_.targets());
-    }
-    std::vector<Scalar> history(hist.data(), hist.data() + hist.size());
-    const std::size_t need = epoch > 0 ? 2 * static_cast<std::size_t>(T) * rec
-                                       : std::min<std::size_t>(t_init_ * rec, std::size_t(1) << 16);
-    history.reserve(std::max(need, history.size()));
-    // Commit (nothing below throws).
-    history_.swap(history);
-    std::swap(sm_, sm);
-    std::swap(sr_, sr);
-    k_ = static_cast<std::size_t>(k);
-    epoch_ = static_cast<std::size_t>(epoch);
-    T_ = static_cast<std::size_t>(T);
-    p_ = static_cast<std::size_t>(p);
-    next_refit_ = epoch > 0 ? 2 * T_ : t_init_;
-    active_ = method;
-    cond_ = static_cast<Scalar>(cond);
-    recoveries_ = static_cast<std::size_t>(recoveries);
-  }
+  void read_state(const StateReader& r, const RegressionLayout& layout);
 
   /// Throws std::invalid_argument unless v has `size` finite entries of
   /// magnitude <= max_observation(); the message starts "<Class>::update:
@@ -349,34 +229,7 @@ class EpochRegression {
   /// t = k - f, which also prepares the prediction from Z_{k+1}; at an epoch
   /// boundary the re-fit.  If it throws (std::domain_error: the re-fit
   /// overflowed) the record is removed again and nothing has changed.
-  void advance() {
-    const std::size_t k = k_;
-    const bool boundary = (k + 1 == next_refit_);
-    const std::size_t r = static_cast<std::size_t>(layout_.record());
-    bool ok = true;
-    if (!boundary && ready()) {
-      // Sample t = k - f: regressor records t - p ... t - 1, target right
-      // after it; the next sample's regressor is one record later, and the
-      // next prediction's regressor is records k + 1 - p ... k.
-      const std::size_t t = k - layout_.lead;
-      const Scalar* z = regressor(t, p_);
-      const Scalar* y = z + p_ * r;
-      const Scalar* z_pred = regressor(k + 1, p_);
-      ok = active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
-    }
-    if (boundary || !ok) {
-      try {
-        if (boundary)
-          refit(k + 1, horizon_for(k + 1), true);
-        else
-          refit(k + 1, p_, false);
-      } catch (...) {
-        history_.resize(history_.size() - r);
-        throw;
-      }
-    }
-    k_ = k + 1;
-  }
+  void advance();
 
   /// eq. (7): the regressor Z_t of time t with past horizon p, the records
   /// t - p ... t - 1 of the history, oldest first (d = p (m + q) entries;
@@ -391,10 +244,7 @@ class EpochRegression {
 
   /// Current coefficients (targets x d, in the record-interleaved regressor
   /// order; empty during warm-up).  Allocates.
-  Matrix raw_coefficients() const {
-    if (!ready()) return Matrix(layout_.targets(), 0);
-    return active_ == UpdateMethod::SquareRoot ? sr_.coefficients() : sm_.coefficients();
-  }
+  Matrix raw_coefficients() const;
 
  private:
   [[noreturn]] void fail_update(const char* name, const std::string& what) const {
@@ -413,59 +263,7 @@ class EpochRegression {
   // (Auto moves to SquareRoot for the rest of the epoch; an explicit
   // ShermanMorrison rebuilds P).  Builds everything into locals and commits
   // with non-throwing swaps.
-  void refit(std::size_t T, std::size_t p, bool new_epoch) {
-    const Eigen::Index rec = layout_.record();
-    const std::size_t r = static_cast<std::size_t>(rec);
-    const Eigen::Index d = static_cast<Eigen::Index>(p) * rec;
-    const std::size_t end = T - layout_.lead;  // one past the last complete sample
-    detail::RidgeFactorizer<Scalar> factor(d, layout_.targets(), static_cast<Scalar>(options_.lambda), rec);
-    // First half, then the rest: the growth of cond(V_bar) over one doubling.
-    // (Only Auto needs the first-half estimate.)
-    const bool choose = new_epoch && options_.method == UpdateMethod::Auto;
-    const std::size_t half = choose ? std::clamp(end / 2, p, end) : p;
-    factor.add_rows(history_.data(), p, p, half);
-    const Scalar cond_half = choose ? detail::gram_condition_estimate(factor.R()) : Scalar(0);
-    factor.add_rows(history_.data(), p, half, end);
-    if (!factor.R().allFinite() || !factor.S().allFinite())
-      detail::throw_domain_error(std::string(who_) + "::update: the ridge fit overflowed; rescale the observations");
-    const Scalar cond = detail::gram_condition_estimate(factor.R());
-
-    UpdateMethod method = options_.method;
-    if (!new_epoch) {
-      if (method == UpdateMethod::Auto) method = UpdateMethod::SquareRoot;
-    } else if (method == UpdateMethod::Auto) {
-      const Scalar growth = cond_half > Scalar(0) ? std::max(Scalar(1), cond / cond_half) : Scalar(1);
-      const Scalar predicted = cond * growth;
-      method = (std::isfinite(predicted) && predicted <= threshold_) ? UpdateMethod::ShermanMorrison
-                                                                     : UpdateMethod::SquareRoot;
-    }
-    detail::ShermanMorrisonState<Scalar> sm;
-    detail::SquareRootState<Scalar> sr;
-    // The regressor of the next update (sample T - f) and of the next
-    // prediction, Z_T = records T - p ... T - 1.
-    const Scalar* z_next = regressor(end, p);
-    const Scalar* z_pred = regressor(T, p);
-    if (method == UpdateMethod::ShermanMorrison)
-      sm.assign(factor.R(), factor.S(), z_next, z_pred);
-    else
-      sr.assign(factor.R(), factor.S(), z_next, z_pred);
-    const std::size_t epoch_start = new_epoch ? T : T_;
-    const std::size_t need = 2 * epoch_start * r;
-    if (history_.capacity() < need) history_.reserve(need);
-    // Commit (nothing below throws).
-    std::swap(sm_, sm);
-    std::swap(sr_, sr);
-    active_ = method;
-    cond_ = cond;
-    if (new_epoch) {
-      p_ = p;
-      T_ = T;
-      next_refit_ = 2 * T;
-      ++epoch_;
-    } else {
-      ++recoveries_;
-    }
-  }
+  void refit(std::size_t T, std::size_t p, bool new_epoch);
 
   const char* who_;  // class name for messages (a string literal)
   RegressionLayout layout_;
@@ -484,6 +282,234 @@ class EpochRegression {
   detail::ShermanMorrisonState<Scalar> sm_;
   detail::SquareRootState<Scalar> sr_;
 };
+
+template <typename Scalar_>
+EpochRegression<Scalar_>::EpochRegression(const char* who, const RegressionLayout& layout, const OnlinePredictorOptions& options)
+    : who_(who), layout_(layout), options_(options), t_init_(EpochSchedule(who, layout, options).t_init()) {
+  const std::size_t r = static_cast<std::size_t>(layout.record());
+  threshold_ = options.auto_condition_threshold > 0.0 ? Scalar(options.auto_condition_threshold)
+                                                      : default_condition_threshold();
+  // The warm-up's storage (at most 2^16 entries up front; it grows
+  // geometrically beyond, and each re-fit reserves its whole epoch).
+  history_.reserve(std::min<std::size_t>(t_init_ * r, std::size_t(1) << 16));
+  next_refit_ = t_init_;
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::write_state(StateWriter& w) const {
+  w.put("scalar", scalar_name());
+  w.put("m", static_cast<std::uint64_t>(layout_.outputs))
+      .put("q", static_cast<std::uint64_t>(layout_.inputs))
+      .put("f", static_cast<std::uint64_t>(layout_.lead));
+  w.put("beta", options_.beta).put("lambda", options_.lambda);
+  w.put("has_t_init", bool(options_.t_init)).put("t_init", static_cast<std::uint64_t>(options_.t_init.value_or(0)));
+  w.put("has_past_horizon", bool(options_.past_horizon))
+      .put("past_horizon", static_cast<std::uint64_t>(options_.past_horizon.value_or(0)));
+  w.put("method", static_cast<std::uint64_t>(options_.method));
+  w.put("auto_condition_threshold", options_.auto_condition_threshold);
+  w.put("k", static_cast<std::uint64_t>(k_))
+      .put("epoch", static_cast<std::uint64_t>(epoch_))
+      .put("T", static_cast<std::uint64_t>(T_))
+      .put("p", static_cast<std::uint64_t>(p_))
+      .put("recoveries", static_cast<std::uint64_t>(recoveries_))
+      .put("active", static_cast<std::uint64_t>(active_))
+      .put("cond", static_cast<double>(cond_));
+  w.put_array("history", history_.data(), static_cast<Eigen::Index>(history_.size()), 1);
+  if (ready()) {
+    if (active_ == UpdateMethod::SquareRoot)
+      sr_.write(w);
+    else
+      sm_.write(w);
+  }
+}
+
+template <typename Scalar_>
+auto EpochRegression<Scalar_>::read_settings(const StateReader& r) -> StoredSettings {
+  auto count = [&](const char* name) {
+    const std::uint64_t v = r.get_u64(name);
+    if (v > kMaxHistoryEntries)
+      detail::throw_state_format_error(std::string("state file: record '") + name + "' = " + std::to_string(v) +
+                                       " is out of range");
+    return v;
+  };
+  StoredSettings s;
+  s.layout.outputs = static_cast<Eigen::Index>(count("m"));
+  s.layout.inputs = static_cast<Eigen::Index>(count("q"));
+  s.layout.lead = static_cast<std::size_t>(count("f"));
+  s.options.beta = r.get_f64("beta");
+  s.options.lambda = r.get_f64("lambda");
+  if (r.get_bool("has_t_init")) s.options.t_init = static_cast<std::size_t>(count("t_init"));
+  if (r.get_bool("has_past_horizon")) s.options.past_horizon = static_cast<std::size_t>(count("past_horizon"));
+  const std::uint64_t method = r.get_u64("method");
+  if (method > static_cast<std::uint64_t>(UpdateMethod::SquareRoot))
+    detail::throw_state_format_error("state file: record 'method' = " + std::to_string(method) + " is not a method");
+  s.options.method = static_cast<UpdateMethod>(method);
+  s.options.auto_condition_threshold = r.get_f64("auto_condition_threshold");
+  return s;
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::read_state(const StateReader& r, const RegressionLayout& layout) {
+  auto fail = [](const std::string& what) { detail::throw_state_format_error("state file: " + what); };
+  const std::string scalar = r.get_string("scalar");
+  if (scalar != scalar_name()) fail("scalar type '" + scalar + "', expected '" + scalar_name() + "'");
+  if (layout.outputs != layout_.outputs || layout.inputs != layout_.inputs || layout.lead != layout_.lead)
+    fail("m, q, f = " + std::to_string(layout.outputs) + ", " + std::to_string(layout.inputs) + ", " +
+         std::to_string(layout.lead) + " do not fit this predictor (" + std::to_string(layout_.outputs) + ", " +
+         std::to_string(layout_.inputs) + ", " + std::to_string(layout_.lead) + ")");
+  const std::uint64_t k = r.get_u64("k"), epoch = r.get_u64("epoch"), T = r.get_u64("T"), p = r.get_u64("p");
+  const std::uint64_t recoveries = r.get_u64("recoveries"), active = r.get_u64("active");
+  const double cond = r.get_f64("cond");
+  const std::size_t rec = static_cast<std::size_t>(layout_.record());
+  // The schedule: epoch 0 is the warm-up k < T_init; epoch i >= 1 has
+  // T = 2^{i-1} T_init <= k < 2 T and p = the schedule's p(T).
+  if (epoch == 0) {
+    if (k >= t_init_ || T != 0 || p != 0 || active != 0 || cond != 0.0 || recoveries != 0)
+      fail("inconsistent warm-up state (k = " + std::to_string(k) + ", T_init = " + std::to_string(t_init_) + ")");
+  } else {
+    if (epoch > 64) fail("epoch = " + std::to_string(epoch) + " is out of range");
+    std::uint64_t expected_T = t_init_;
+    for (std::uint64_t i = 1; i < epoch; ++i) {
+      if (expected_T > kMaxHistoryEntries) fail("epoch = " + std::to_string(epoch) + " is out of range");
+      expected_T *= 2;
+    }
+    if (T != expected_T || p != horizon_for(T) || k < T || k >= 2 * T)
+      fail("inconsistent epoch state (epoch " + std::to_string(epoch) + ", T = " + std::to_string(T) +
+           ", p = " + std::to_string(p) + ", k = " + std::to_string(k) + ")");
+    if (active != static_cast<std::uint64_t>(UpdateMethod::ShermanMorrison) &&
+        active != static_cast<std::uint64_t>(UpdateMethod::SquareRoot))
+      fail("record 'active' = " + std::to_string(active) + " is not an update method");
+    if (options_.method != UpdateMethod::Auto && active != static_cast<std::uint64_t>(options_.method))
+      fail("record 'active' does not match the requested method");
+    if (!(cond >= 0.0) || recoveries > k) fail("inconsistent records 'cond' / 'recoveries'");
+  }
+  if (k > kMaxHistoryEntries / rec) fail("k = " + std::to_string(k) + " is out of range");
+  const Matrix hist = detail::read_finite_array<Scalar>(r, "history", static_cast<Eigen::Index>(k * rec), 1);
+  if (hist.size() > 0 && !(hist.cwiseAbs().maxCoeff() <= max_observation()))
+    fail("record 'history' has an entry larger than max_observation()");
+  detail::ShermanMorrisonState<Scalar> sm;
+  detail::SquareRootState<Scalar> sr;
+  const UpdateMethod method = static_cast<UpdateMethod>(active);
+  if (epoch > 0) {
+    const Eigen::Index d = static_cast<Eigen::Index>(p) * layout_.record();
+    if (method == UpdateMethod::SquareRoot)
+      sr.read(r, d, layout_.targets());
+    else
+      sm.read(r, d, layout_.targets());
+  }
+  std::vector<Scalar> history(hist.data(), hist.data() + hist.size());
+  const std::size_t need = epoch > 0 ? 2 * static_cast<std::size_t>(T) * rec
+                                     : std::min<std::size_t>(t_init_ * rec, std::size_t(1) << 16);
+  history.reserve(std::max(need, history.size()));
+  // Commit (nothing below throws).
+  history_.swap(history);
+  std::swap(sm_, sm);
+  std::swap(sr_, sr);
+  k_ = static_cast<std::size_t>(k);
+  epoch_ = static_cast<std::size_t>(epoch);
+  T_ = static_cast<std::size_t>(T);
+  p_ = static_cast<std::size_t>(p);
+  next_refit_ = epoch > 0 ? 2 * T_ : t_init_;
+  active_ = method;
+  cond_ = static_cast<Scalar>(cond);
+  recoveries_ = static_cast<std::size_t>(recoveries);
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::advance() {
+  const std::size_t k = k_;
+  const bool boundary = (k + 1 == next_refit_);
+  const std::size_t r = static_cast<std::size_t>(layout_.record());
+  bool ok = true;
+  if (!boundary && ready()) {
+    // Sample t = k - f: regressor records t - p ... t - 1, target right
+    // after it; the next sample's regressor is one record later, and the
+    // next prediction's regressor is records k + 1 - p ... k.
+    const std::size_t t = k - layout_.lead;
+    const Scalar* z = regressor(t, p_);
+    const Scalar* y = z + p_ * r;
+    const Scalar* z_pred = regressor(k + 1, p_);
+    ok = active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
+  }
+  if (boundary || !ok) {
+    try {
+      if (boundary)
+        refit(k + 1, horizon_for(k + 1), true);
+      else
+        refit(k + 1, p_, false);
+    } catch (...) {
+      history_.resize(history_.size() - r);
+      throw;
+    }
+  }
+  k_ = k + 1;
+}
+
+template <typename Scalar_>
+auto EpochRegression<Scalar_>::raw_coefficients() const -> Matrix {
+  if (!ready()) return Matrix(layout_.targets(), 0);
+  return active_ == UpdateMethod::SquareRoot ? sr_.coefficients() : sm_.coefficients();
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::refit(std::size_t T, std::size_t p, bool new_epoch) {
+  const Eigen::Index rec = layout_.record();
+  const std::size_t r = static_cast<std::size_t>(rec);
+  const Eigen::Index d = static_cast<Eigen::Index>(p) * rec;
+  const std::size_t end = T - layout_.lead;  // one past the last complete sample
+  detail::RidgeFactorizer<Scalar> factor(d, layout_.targets(), static_cast<Scalar>(options_.lambda), rec);
+  // First half, then the rest: the growth of cond(V_bar) over one doubling.
+  // (Only Auto needs the first-half estimate.)
+  const bool choose = new_epoch && options_.method == UpdateMethod::Auto;
+  const std::size_t half = choose ? std::clamp(end / 2, p, end) : p;
+  factor.add_rows(history_.data(), p, p, half);
+  const Scalar cond_half = choose ? factor.condition_estimate() : Scalar(0);
+  factor.add_rows(history_.data(), p, half, end);
+  if (!factor.R().allFinite() || !factor.S().allFinite())
+    detail::throw_domain_error(std::string(who_) + "::update: the ridge fit overflowed; rescale the observations");
+  const Scalar cond = factor.condition_estimate();
+
+  UpdateMethod method = options_.method;
+  if (!new_epoch) {
+    if (method == UpdateMethod::Auto) method = UpdateMethod::SquareRoot;
+  } else if (method == UpdateMethod::Auto) {
+    const Scalar growth = cond_half > Scalar(0) ? std::max(Scalar(1), cond / cond_half) : Scalar(1);
+    const Scalar predicted = cond * growth;
+    method = (std::isfinite(predicted) && predicted <= threshold_) ? UpdateMethod::ShermanMorrison
+                                                                   : UpdateMethod::SquareRoot;
+  }
+  detail::ShermanMorrisonState<Scalar> sm;
+  detail::SquareRootState<Scalar> sr;
+  // The regressor of the next update (sample T - f) and of the next
+  // prediction, Z_T = records T - p ... T - 1.
+  const Scalar* z_next = regressor(end, p);
+  const Scalar* z_pred = regressor(T, p);
+  if (method == UpdateMethod::ShermanMorrison)
+    sm.assign_factor(factor.factor(), layout_.targets(), z_next, z_pred);
+  else
+    sr.assign_factor(factor.factor(), layout_.targets(), z_pred);
+  const std::size_t epoch_start = new_epoch ? T : T_;
+  const std::size_t need = 2 * epoch_start * r;
+  if (history_.capacity() < need) history_.reserve(need);
+  // Commit (nothing below throws).
+  std::swap(sm_, sm);
+  std::swap(sr_, sr);
+  active_ = method;
+  cond_ = cond;
+  if (new_epoch) {
+    p_ = p;
+    T_ = T;
+    next_refit_ = 2 * T;
+    ++epoch_;
+  } else {
+    ++recoveries_;
+  }
+}
+
+#if defined(ONLINEKF_PRECOMPILED)
+// Compiled once in onlinekf::precompiled (src/predictors.cpp).
+extern template class EpochRegression<double>;
+#endif
 
 }  // namespace detail
 }  // namespace onlinekf

@@ -24,9 +24,9 @@
 // that writes the state, and predict() costs O(m).  Regressor dimensions
 // d <= kMaxFixedDimension run kernels compiled for that size.
 //
-// The batch re-fit at each epoch start (ridge_factor) is a Householder QR of
-// the stacked data, done in chunks of rows so that memory stays O(d^2) and
-// never forms V_bar or an explicit inverse of it.
+// The batch re-fit at each epoch start (RidgeFactorizer, ridge_refit.hpp) is
+// a chunked Householder QR of the stacked data, in O(d^2) memory; it never
+// forms V_bar or an explicit inverse of it.
 // IWYU pragma: private, include "onlinekf/online_predictor.hpp"
 #pragma once
 
@@ -80,6 +80,24 @@ inline Scalar dot(const Scalar* x, const Scalar* y) {
   return (acc[0] + acc[1]) + (acc[2] + acc[3]);
 }
 
+/// Solves R X = B in place for an upper-triangular R given as the leading
+/// d x d block of a row-major array with leading dimension ld (X overwrites
+/// B, d x n, column-major with leading dimension d): back substitution in
+/// plain loops.  Used once per epoch (O(d^2 n)); plain loops keep the
+/// compile time of the predictors low (Eigen's triangular_solve_matrix and
+/// GEMM kernels cost seconds per translation unit).
+template <typename Scalar>
+void back_substitute(const Scalar* R, Eigen::Index ld, Eigen::Index d, Scalar* B, Eigen::Index n) {
+  for (Eigen::Index c = 0; c < n; ++c) {
+    Scalar* x = B + c * d;
+    for (Eigen::Index i = d - 1; i >= 0; --i) {
+      Scalar acc = x[i];
+      for (Eigen::Index l = i + 1; l < d; ++l) acc -= R[i * ld + l] * x[l];
+      x[i] = acc / R[i * ld + i];
+    }
+  }
+}
+
 /// Sherman-Morrison form: P = V_bar^{-1} (d x d), G~^T (d x m), and the
 /// products the next step needs, g = P z_{k+1} and the prediction G~ z_{k+1}.
 ///
@@ -109,19 +127,15 @@ class ShermanMorrisonState {
   template <typename DR, typename DS>
   void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* z_next,
               const Scalar* z_pred) {
-    d_ = R.rows();
-    m_ = S.cols();
-    Matrix<Scalar> Rinv = Matrix<Scalar>::Identity(d_, d_);
-    R.template triangularView<Eigen::Upper>().solveInPlace(Rinv);
-    P_.noalias() = Rinv * Rinv.transpose();
-    Gt_ = S;
-    R.template triangularView<Eigen::Upper>().solveInPlace(Gt_);
-    g_.noalias() = P_ * Eigen::Map<const Vector<Scalar>>(z_next, d_);
-    pred_.noalias() = Gt_.transpose() * Eigen::Map<const Vector<Scalar>>(z_pred, d_);
-    h_.resize(d_);
-    gn_.resize(d_);
-    step_ = select_kernel<StepFn, Step>(d_);
+    RowMatrix<Scalar> RS(R.rows(), R.rows() + S.cols());
+    RS << R, S;
+    assign_factor(RS, S.cols(), z_next, z_pred);
   }
+
+  /// As above from the row-major factor [R | S] (d x (d + m)) of the
+  /// re-fit: P = R^{-1} R^{-T} (R^{-1} by triangular solves against the
+  /// identity; V_bar is never formed or inverted), G~^T = R^{-1} S.
+  void assign_factor(const RowMatrix<Scalar>& RS, Eigen::Index m, const Scalar* z_next, const Scalar* z_pred);
 
   /// The prediction G~ z_pred for the regressor given to the last
   /// assign() or update().
@@ -148,7 +162,7 @@ class ShermanMorrisonState {
   }
 
   /// G~ (m x d); allocates, not for the hot path.
-  Matrix<Scalar> coefficients() const { return Gt_.transpose(); }
+  Matrix<Scalar> coefficients() const;
 
   /// Writes the exact state (P, G~^T, g = P z_next, the prediction).
   void write(StateWriter& w) const {
@@ -157,22 +171,7 @@ class ShermanMorrisonState {
   /// Reads a state of dimension d with m targets written by write();
   /// throws StateFormatError (and changes nothing) for other shapes or
   /// non-finite entries.
-  void read(const StateReader& r, Eigen::Index d, Eigen::Index m) {
-    Matrix<Scalar> P = read_finite_array<Scalar>(r, "sm_P", d, d);
-    Matrix<Scalar> Gt = read_finite_array<Scalar>(r, "sm_Gt", d, m);
-    Vector<Scalar> g = read_finite_array<Scalar>(r, "sm_g", d, 1);
-    Vector<Scalar> pred = read_finite_array<Scalar>(r, "sm_pred", m, 1);
-    Vector<Scalar> h(d), gn(d);
-    P_.swap(P);
-    Gt_.swap(Gt);
-    g_.swap(g);
-    pred_.swap(pred);
-    h_.swap(h);
-    gn_.swap(gn);
-    d_ = d;
-    m_ = m;
-    step_ = select_kernel<StepFn, Step>(d_);
-  }
+  void read(const StateReader& r, Eigen::Index d, Eigen::Index m);
 
   /// P = V_bar^{-1} (symmetrised from its upper triangle); allocates.
   Matrix<Scalar> inverse_gram() const {
@@ -274,6 +273,45 @@ class ShermanMorrisonState {
   StepFn step_ = nullptr;
 };
 
+template <typename Scalar>
+void ShermanMorrisonState<Scalar>::assign_factor(const RowMatrix<Scalar>& RS, Eigen::Index m, const Scalar* z_next,
+                                                 const Scalar* z_pred) {
+  d_ = RS.rows();
+  m_ = m;
+  const auto R = RS.leftCols(d_).template triangularView<Eigen::Upper>();
+  Matrix<Scalar> Rinv = Matrix<Scalar>::Identity(d_, d_);
+  R.solveInPlace(Rinv);
+  P_.noalias() = Rinv * Rinv.transpose();
+  Gt_ = RS.rightCols(m);
+  R.solveInPlace(Gt_);
+  g_.noalias() = P_ * Eigen::Map<const Vector<Scalar>>(z_next, d_);
+  pred_.noalias() = Gt_.transpose() * Eigen::Map<const Vector<Scalar>>(z_pred, d_);
+  h_.resize(d_);
+  gn_.resize(d_);
+  step_ = select_kernel<StepFn, Step>(d_);
+}
+
+template <typename Scalar>
+void ShermanMorrisonState<Scalar>::read(const StateReader& r, Eigen::Index d, Eigen::Index m) {
+  Matrix<Scalar> P = read_finite_array<Scalar>(r, "sm_P", d, d);
+  Matrix<Scalar> Gt = read_finite_array<Scalar>(r, "sm_Gt", d, m);
+  Vector<Scalar> g = read_finite_array<Scalar>(r, "sm_g", d, 1);
+  Vector<Scalar> pred = read_finite_array<Scalar>(r, "sm_pred", m, 1);
+  Vector<Scalar> h(d), gn(d);
+  P_.swap(P);
+  Gt_.swap(Gt);
+  g_.swap(g);
+  pred_.swap(pred);
+  h_.swap(h);
+  gn_.swap(gn);
+  d_ = d;
+  m_ = m;
+  step_ = select_kernel<StepFn, Step>(d_);
+}
+
+template <typename Scalar>
+auto ShermanMorrisonState<Scalar>::coefficients() const -> Matrix<Scalar> { return Gt_.transpose(); }
+
 /// Square-root (QR-RLS) form: the upper-trapezoidal factor [R | S]
 /// (d x (d + m), row-major) with R^T R = V_bar and G~^T = R^{-1} S.
 ///
@@ -305,25 +343,18 @@ class SquareRootState {
   template <typename DR, typename DS>
   void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* /*z_next*/,
               const Scalar* z_pred) {
-    d_ = R.rows();
-    m_ = S.cols();
-    const Eigen::Index w = d_ + m_;
-    RS_.resize(d_, w);
-    RS_.leftCols(d_) = R.template triangularView<Eigen::Upper>();
-    RS_.rightCols(m_) = S;
-    x_.resize(w);
-    w_.resize(w);
-    pred_.resize(m_);
-    // w = R^{-T} z_pred by forward substitution along the rows.
-    w_.head(d_) = Eigen::Map<const Vector<Scalar>>(z_pred, d_);
-    w_.tail(m_).setZero();
-    for (Eigen::Index j = 0; j < d_; ++j) {
-      w_(j) /= RS_(j, j);
-      w_.tail(w - j - 1) -= w_(j) * RS_.row(j).tail(w - j - 1).transpose();
-    }
-    pred_ = -w_.tail(m_);
-    step_ = select_kernel<StepFn, Step>(d_);
+    RowMatrix<Scalar> RS(R.rows(), R.rows() + S.cols());
+    RS << R.template triangularView<Eigen::Upper>().toDenseMatrix(), S;
+    assign_factor(RS, S.cols(), z_pred);
   }
+
+  /// As above from the row-major factor [R | S] (d x (d + m), zero below
+  /// the diagonal of R), predicting from `z_pred`.
+  void assign_factor(const RowMatrix<Scalar>& RS, Eigen::Index m, const Scalar* z_pred);
+
+  /// The prediction S^T R^{-T} z_pred (eq. 11) for the current factor, by
+  /// forward substitution along the rows of R.
+  void predict_from(const Scalar* z_pred);
 
   /// The prediction S^T R^{-T} z_pred for the regressor given to the last
   /// assign() or update().
@@ -348,11 +379,7 @@ class SquareRootState {
   }
 
   /// G~ = (R^{-1} S)^T (m x d); allocates, not for the hot path.
-  Matrix<Scalar> coefficients() const {
-    Matrix<Scalar> Gt = RS_.rightCols(m_);
-    RS_.leftCols(d_).template triangularView<Eigen::Upper>().solveInPlace(Gt);
-    return Gt.transpose();
-  }
+  Matrix<Scalar> coefficients() const;
   /// The triangular factor [R | S] with R^T R = V_bar.
   const RowMatrix<Scalar>& factor() const { return RS_; }
 
@@ -362,26 +389,18 @@ class SquareRootState {
   /// throws StateFormatError (and changes nothing) for other shapes,
   /// non-finite entries, a nonzero entry below the diagonal of R or a zero
   /// on it.
-  void read(const StateReader& r, Eigen::Index d, Eigen::Index m) {
-    RowMatrix<Scalar> RS = read_finite_array<Scalar>(r, "sr_RS", d, d + m);
-    Vector<Scalar> pred = read_finite_array<Scalar>(r, "sr_pred", m, 1);
-    for (Eigen::Index j = 0; j < d; ++j) {
-      if (RS(j, j) == Scalar(0))
-        throw_state_format_error("state file: record 'sr_RS' has a zero on the diagonal of R");
-      if (!RS.row(j).head(j).isZero(Scalar(0)))
-        throw_state_format_error("state file: record 'sr_RS' is not upper triangular");
-    }
-    Vector<Scalar> x(d + m), w(d + m);
-    RS_.swap(RS);
-    pred_.swap(pred);
-    x_.swap(x);
-    w_.swap(w);
-    d_ = d;
-    m_ = m;
-    step_ = select_kernel<StepFn, Step>(d_);
-  }
+  void read(const StateReader& r, Eigen::Index d, Eigen::Index m);
 
  private:
+  void resize_scratch(Eigen::Index d, Eigen::Index m) {
+    d_ = d;
+    m_ = m;
+    x_.resize(d + m);
+    w_.resize(d + m);
+    pred_.resize(m);
+    step_ = select_kernel<StepFn, Step>(d);
+  }
+
   using StepFn = bool (*)(SquareRootState&, const Scalar*, const Scalar*, const Scalar*);
 
   template <int D>
@@ -427,6 +446,58 @@ class SquareRootState {
   Eigen::Index d_ = 0, m_ = 0;
   StepFn step_ = nullptr;
 };
+
+template <typename Scalar>
+void SquareRootState<Scalar>::assign_factor(const RowMatrix<Scalar>& RS, Eigen::Index m, const Scalar* z_pred) {
+  RS_ = RS;
+  resize_scratch(RS.rows(), m);
+  predict_from(z_pred);
+}
+
+template <typename Scalar>
+void SquareRootState<Scalar>::predict_from(const Scalar* z_pred) {
+  const Eigen::Index w = d_ + m_;
+  for (Eigen::Index l = 0; l < d_; ++l) w_(l) = z_pred[l];
+  w_.tail(m_).setZero();
+  for (Eigen::Index j = 0; j < d_; ++j) {
+    w_(j) /= RS_(j, j);
+    for (Eigen::Index l = j + 1; l < w; ++l) w_(l) -= w_(j) * RS_(j, l);
+  }
+  for (Eigen::Index l = 0; l < m_; ++l) pred_(l) = -w_(d_ + l);
+}
+
+template <typename Scalar>
+auto SquareRootState<Scalar>::coefficients() const -> Matrix<Scalar> {
+  Matrix<Scalar> Gt = RS_.rightCols(m_);
+  back_substitute(RS_.data(), RS_.cols(), d_, Gt.data(), m_);
+  return Gt.transpose();
+}
+
+template <typename Scalar>
+void SquareRootState<Scalar>::read(const StateReader& r, Eigen::Index d, Eigen::Index m) {
+  RowMatrix<Scalar> RS = read_finite_array<Scalar>(r, "sr_RS", d, d + m);
+  Vector<Scalar> pred = read_finite_array<Scalar>(r, "sr_pred", m, 1);
+  for (Eigen::Index j = 0; j < d; ++j) {
+    if (RS(j, j) == Scalar(0))
+      throw_state_format_error("state file: record 'sr_RS' has a zero on the diagonal of R");
+    if (!RS.row(j).head(j).isZero(Scalar(0)))
+      throw_state_format_error("state file: record 'sr_RS' is not upper triangular");
+  }
+  Vector<Scalar> x(d + m), w(d + m);
+  RS_.swap(RS);
+  pred_.swap(pred);
+  x_.swap(x);
+  w_.swap(w);
+  d_ = d;
+  m_ = m;
+  step_ = select_kernel<StepFn, Step>(d_);
+}
+
+#if defined(ONLINEKF_PRECOMPILED)
+// Compiled once in onlinekf::precompiled (src/predictors.cpp).
+extern template class ShermanMorrisonState<double>;
+extern template class SquareRootState<double>;
+#endif
 
 }  // namespace detail
 }  // namespace onlinekf

@@ -11,7 +11,7 @@
 // IWYU pragma: private, include "onlinekf/online_predictor.hpp"
 #pragma once
 
-#include <Eigen/Dense>
+#include <Eigen/Core>
 
 #include <algorithm>
 #include <cmath>
@@ -23,54 +23,54 @@
 namespace onlinekf {
 namespace detail {
 
-/// Accumulates the triangular factor of the augmented ridge data matrix
-///   [sqrt(lambda) I_d, 0_{d x m}; Z_t^T, y_t^T  (t = t_begin ... t_end - 1)]
-/// by chunked Householder QR.  The history is a sequence of records of
-/// `stride` entries (y_t for the one-step predictor, [y_t; u_t] with inputs),
-/// and row t is the contiguous window of d + m entries starting at record
-/// t - p: [y_{t-p}; ...; y_{t-1} | y_t], i.e. [Z_t^T | y_t^T] with Z_t
-/// oldest first (eq. 7); with f-step targets the window simply runs on to
-/// y_{t+f} (Section VI).
+/// Reduces the column-major rows x cols array A (leading dimension lda,
+/// rows >= cols) to upper-triangular form in place by Householder
+/// reflections, H_j = I - tau v v^T with v_j = 1 (the formulas of LAPACK's
+/// dlarfg, as in Eigen's makeHouseholder: beta = -sign(a_jj) ||a_j:||,
+/// tau = (beta - a_jj) / beta).  The reflectors are not kept (the re-fit
+/// needs only R); the entries below the diagonal are left as garbage.
+///
+/// Plain loops over contiguous columns: they vectorise, and cost a fraction
+/// of the compile time of Eigen's blocked HouseholderQR and the GEMM kernels
+/// it instantiates.
 template <typename Scalar>
-class RidgeFactorizer {
- public:
-  /// d = m p regressors, m targets, ridge lambda > 0, records of m entries.
-  RidgeFactorizer(Eigen::Index d, Eigen::Index m, Scalar lambda) : RidgeFactorizer(d, m, lambda, m) {}
-  /// d regressors, m targets, ridge lambda > 0, records of `stride` entries
-  /// (row t starts at history + (t - p) stride).
-  RidgeFactorizer(Eigen::Index d, Eigen::Index m, Scalar lambda, Eigen::Index stride)
-      : d_(d), m_(m), stride_(stride), F_(Matrix<Scalar>::Zero(d + m, d + m)) {
-    F_.topLeftCorner(d, d).diagonal().setConstant(std::sqrt(lambda));
-  }
-
-  /// Appends the rows t = t_begin ... t_end - 1 (requires t_begin >= p).
-  void add_rows(const Scalar* history, std::size_t p, std::size_t t_begin, std::size_t t_end) {
-    const Eigen::Index w = d_ + m_;
-    const Eigen::Index chunk = std::max<Eigen::Index>(256, 4 * w);
-    Matrix<Scalar> stack(w + chunk, w);
-    for (std::size_t t0 = t_begin; t0 < t_end; t0 += static_cast<std::size_t>(chunk)) {
-      const Eigen::Index rows = static_cast<Eigen::Index>(std::min<std::size_t>(chunk, t_end - t0));
-      stack.topRows(w) = F_;
-      for (Eigen::Index r = 0; r < rows; ++r) {
-        const std::size_t t = t0 + static_cast<std::size_t>(r);
-        stack.row(w + r) = Eigen::Map<const Eigen::Matrix<Scalar, 1, Eigen::Dynamic>>(
-            history + (t - p) * static_cast<std::size_t>(stride_), w);
-      }
-      Eigen::Ref<Matrix<Scalar>> block = stack.topRows(w + rows);
-      Eigen::HouseholderQR<Eigen::Ref<Matrix<Scalar>>> qr(block);  // in place
-      F_ = qr.matrixQR().topRows(w).template triangularView<Eigen::Upper>();
+void householder_triangularize(Scalar* A, Eigen::Index rows, Eigen::Index cols, Eigen::Index lda) {
+  for (Eigen::Index j = 0; j < cols; ++j) {
+    Scalar* ONLINEKF_RESTRICT aj = A + j * lda;
+    Scalar tail = 0;  // ||a_{j+1:, j}||^2
+    for (Eigen::Index i = j + 1; i < rows; ++i) tail += aj[i] * aj[i];
+    if (tail == Scalar(0)) continue;  // already triangular in this column: H_j = I
+    const Scalar alpha = aj[j];
+    const Scalar norm = std::sqrt(alpha * alpha + tail);
+    const Scalar beta = alpha >= Scalar(0) ? -norm : norm;
+    const Scalar tau = (beta - alpha) / beta;
+    const Scalar scale = Scalar(1) / (alpha - beta);
+    for (Eigen::Index i = j + 1; i < rows; ++i) aj[i] *= scale;  // v_{j+1:}
+    aj[j] = beta;
+    // A_{j:, c} -= tau v (v^T A_{j:, c}) for the columns c > j, two at a
+    // time so that each pass over v serves two columns.
+    Eigen::Index c = j + 1;
+    for (; c + 1 < cols; c += 2) {
+      Scalar* ONLINEKF_RESTRICT a0 = A + c * lda;
+      Scalar* ONLINEKF_RESTRICT a1 = a0 + lda;
+      Scalar s0 = a0[j], s1 = a1[j];
+      for (Eigen::Index i = j + 1; i < rows; ++i) s0 += aj[i] * a0[i], s1 += aj[i] * a1[i];
+      s0 *= tau;
+      s1 *= tau;
+      a0[j] -= s0;
+      a1[j] -= s1;
+      for (Eigen::Index i = j + 1; i < rows; ++i) a0[i] -= s0 * aj[i], a1[i] -= s1 * aj[i];
+    }
+    for (; c < cols; ++c) {
+      Scalar* ONLINEKF_RESTRICT ac = A + c * lda;
+      Scalar s = ac[j];
+      for (Eigen::Index i = j + 1; i < rows; ++i) s += aj[i] * ac[i];
+      s *= tau;
+      ac[j] -= s;
+      for (Eigen::Index i = j + 1; i < rows; ++i) ac[i] -= s * aj[i];
     }
   }
-
-  /// Upper-triangular factor R (d x d) with R^T R = V_bar.
-  auto R() const { return F_.topLeftCorner(d_, d_); }
-  /// S (d x m) with G~^T = R^{-1} S.
-  auto S() const { return F_.topRightCorner(d_, m_); }
-
- private:
-  Eigen::Index d_, m_, stride_;
-  Matrix<Scalar> F_;
-};
+}
 
 /// Estimate of the 2-norm condition number of V_bar = R^T R, i.e.
 /// (sigma_max(R) / sigma_min(R))^2, by power iteration on R^T R and inverse
@@ -118,6 +118,70 @@ typename DR::Scalar gram_condition_estimate(const Eigen::MatrixBase<DR>& R) {
   }
   return smax2 * sminv2;
 }
+
+/// Accumulates the triangular factor of the augmented ridge data matrix
+///   [sqrt(lambda) I_d, 0_{d x m}; Z_t^T, y_t^T  (t = t_begin ... t_end - 1)]
+/// (eq. 10) by a chunked Householder QR: each chunk of rows is stacked under
+/// the current factor and triangularised again, so memory stays O(d^2) and
+/// V_bar = R^T R is never formed.  The history is a sequence of records of
+/// `stride` entries (y_t for the one-step predictor, [y_t; u_t] with
+/// inputs), and row t is the contiguous window of d + m entries starting at
+/// record t - p: [y_{t-p}; ...; y_{t-1} | y_t], i.e. [Z_t^T | y_t^T] with Z_t
+/// oldest first (eq. 7); with f-step targets the window simply runs on to
+/// y_{t+f} (Section VI).
+template <typename Scalar>
+class RidgeFactorizer {
+ public:
+  /// d = m p regressors, m targets, ridge lambda > 0, records of m entries.
+  RidgeFactorizer(Eigen::Index d, Eigen::Index m, Scalar lambda) : RidgeFactorizer(d, m, lambda, m) {}
+  /// d regressors, m targets, ridge lambda > 0, records of `stride` entries
+  /// (row t starts at history + (t - p) stride).
+  RidgeFactorizer(Eigen::Index d, Eigen::Index m, Scalar lambda, Eigen::Index stride)
+      : d_(d), m_(m), stride_(stride), F_(Matrix<Scalar>::Zero(d + m, d + m)) {
+    F_.topLeftCorner(d, d).diagonal().setConstant(std::sqrt(lambda));
+  }
+
+  /// Appends the rows t = t_begin ... t_end - 1 (requires t_begin >= p).
+  void add_rows(const Scalar* history, std::size_t p, std::size_t t_begin, std::size_t t_end);
+
+  /// Upper-triangular factor R (d x d) with R^T R = V_bar.
+  auto R() const { return F_.topLeftCorner(d_, d_); }
+  /// S (d x m) with G~^T = R^{-1} S.
+  auto S() const { return F_.topRightCorner(d_, m_); }
+  /// [R | S] (d x (d + m)), row-major, zero below the diagonal of R.
+  RowMatrix<Scalar> factor() const { return F_.topRows(d_); }
+  /// gram_condition_estimate() of the current R: cond_2(V_bar), for Auto.
+  Scalar condition_estimate() const;
+
+ private:
+  Eigen::Index d_, m_, stride_;
+  Matrix<Scalar> F_;
+};
+
+template <typename Scalar>
+void RidgeFactorizer<Scalar>::add_rows(const Scalar* history, std::size_t p, std::size_t t_begin, std::size_t t_end) {
+  const Eigen::Index w = d_ + m_;
+  const Eigen::Index chunk = std::max<Eigen::Index>(256, 4 * w);
+  Matrix<Scalar> stack(w + chunk, w);
+  for (std::size_t t0 = t_begin; t0 < t_end; t0 += static_cast<std::size_t>(chunk)) {
+    const Eigen::Index rows = static_cast<Eigen::Index>(std::min<std::size_t>(chunk, t_end - t0));
+    stack.topRows(w) = F_;
+    for (Eigen::Index r = 0; r < rows; ++r) {
+      const Scalar* row = history + (t0 + static_cast<std::size_t>(r) - p) * static_cast<std::size_t>(stride_);
+      for (Eigen::Index c = 0; c < w; ++c) stack(w + r, c) = row[c];
+    }
+    householder_triangularize(stack.data(), w + rows, w, stack.rows());
+    F_ = stack.topRows(w).template triangularView<Eigen::Upper>();
+  }
+}
+
+template <typename Scalar>
+auto RidgeFactorizer<Scalar>::condition_estimate() const -> Scalar { return gram_condition_estimate(R()); }
+
+#if defined(ONLINEKF_PRECOMPILED)
+// Compiled once in onlinekf::precompiled (src/predictors.cpp).
+extern template class RidgeFactorizer<double>;
+#endif
 
 }  // namespace detail
 }  // namespace onlinekf
