@@ -34,6 +34,8 @@ option(ONLINEKF_BUILD_BENCHMARKS "Build the benchmarks in bench/ (needs google b
 option(ONLINEKF_BUILD_EXAMPLES "Build example programs (bench/paper_regret_table)" ${ONLINEKF_IS_TOP_LEVEL})
 option(ONLINEKF_BUILD_PYTHON "Build the Python extension in python/ (turned on by scikit-build)" OFF)
 option(ONLINEKF_INSTALL "Generate install rules and the onlinekf CMake package" ${ONLINEKF_IS_TOP_LEVEL})
+option(ONLINEKF_BUILD_PRECOMPILED
+       "Define onlinekf::precompiled, the optional library of the double instantiations (see src/)" ON)
 set(ONLINEKF_SANITIZE "" CACHE STRING
     "Comma separated sanitizers for tests/bench, e.g. address,undefined (empty = none)")
 set(ONLINEKF_TEST_FILTER "" CACHE STRING
@@ -107,6 +109,18 @@ elseif(MSVC)
 endif()
 
 # ---------------------------------------------------------------------------
+# onlinekf::precompiled (optional; the headers stay usable alone): a static
+# library of the explicit instantiations of the double classes.  Linking it
+# defines ONLINEKF_PRECOMPILED, under which the headers declare those
+# instantiations `extern template`, so a program's translation units do not
+# compile them again.  Built with `all` when it is installed (top level);
+# otherwise only when something links it.
+# ---------------------------------------------------------------------------
+if(ONLINEKF_BUILD_PRECOMPILED)
+  add_subdirectory(src)
+endif()
+
+# ---------------------------------------------------------------------------
 # Install / package.
 # ---------------------------------------------------------------------------
 if(ONLINEKF_INSTALL)
@@ -117,6 +131,10 @@ if(ONLINEKF_INSTALL)
   install(DIRECTORY "${CMAKE_CURRENT_SOURCE_DIR}/include/onlinekf"
           DESTINATION "${CMAKE_INSTALL_INCLUDEDIR}")
   install(TARGETS onlinekf EXPORT onlinekfTargets)
+  if(TARGET onlinekf_precompiled)
+    install(TARGETS onlinekf_precompiled EXPORT onlinekfTargets
+            ARCHIVE DESTINATION "${CMAKE_INSTALL_LIBDIR}")
+  endif()
   install(EXPORT onlinekfTargets
           NAMESPACE onlinekf::
           DESTINATION "${ONLINEKF_INSTALL_CMAKEDIR}")
@@ -125,11 +143,18 @@ if(ONLINEKF_INSTALL)
     "${CMAKE_CURRENT_SOURCE_DIR}/cmake/onlinekfConfig.cmake.in"
     "${CMAKE_CURRENT_BINARY_DIR}/onlinekfConfig.cmake"
     INSTALL_DESTINATION "${ONLINEKF_INSTALL_CMAKEDIR}")
+  # Architecture-independent unless the package holds the compiled library.
+  if(TARGET onlinekf_precompiled)
+    set(_onlinekf_arch "")
+  else()
+    set(_onlinekf_arch ARCH_INDEPENDENT)
+  endif()
   write_basic_package_version_file(
     "${CMAKE_CURRENT_BINARY_DIR}/onlinekfConfigVersion.cmake"
     VERSION ${PROJECT_VERSION}
     COMPATIBILITY SameMajorVersion
-    ARCH_INDEPENDENT)
+    ${_onlinekf_arch})
+  unset(_onlinekf_arch)
   install(FILES
             "${CMAKE_CURRENT_BINARY_DIR}/onlinekfConfig.cmake"
             "${CMAKE_CURRENT_BINARY_DIR}/onlinekfConfigVersion.cmake"
@@ -151,7 +176,7 @@ if((ONLINEKF_BUILD_EXAMPLES OR ONLINEKF_BUILD_BENCHMARKS)
   add_executable(paper_regret_table bench/paper_regret_table.cpp)
   target_link_libraries(paper_regret_table PRIVATE onlinekf::onlinekf onlinekf_warnings)
 endif()
-# long_run_accuracy (issue 6): accuracy of the update methods up to N = 1e6
+# long_run_accuracy : accuracy of the update methods up to N = 1e6
 # against a long double reference; a plain program like paper_regret_table.
 # Not part of `all` (its long double Eigen code takes minutes to compile):
 # `cmake --build <dir> --target long_run_accuracy`.

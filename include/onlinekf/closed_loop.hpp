@@ -55,20 +55,7 @@ class ClosedLoopSimulator {
   ClosedLoopSimulator(const System& system, const Eigen::MatrixBase<DL>& L, std::uint64_t seed,
                       const ClosedLoopOptions& options = ClosedLoopOptions{})
       : plant_(system, seed), filter_(system), excitation_rng_(seed ^ 0xD1B54A32D192ED03ull) {
-    const char* who = "ClosedLoopSimulator";
-    if (system.q() < 1) detail::throw_invalid_argument(std::string(who) + ": the system has no inputs (B is n x 0)");
-    detail::check_shape(who, "L", L, system.q(), system.n());
-    detail::check_finite(who, "L", L);
-    if (!(options.excitation >= 0.0) || !std::isfinite(options.excitation))
-      detail::throw_invalid_argument(std::string(who) + ": excitation must be >= 0 and finite, got " +
-                                     std::to_string(options.excitation));
-    L_ = L;
-    rho_ = detail::spectral_radius(typename System::StateMatrix(system.A() - system.B() * L_));
-    if (!(rho_ < Scalar(1)))
-      detail::throw_invalid_argument(std::string(who) + ": L does not stabilise the loop: rho(A - B L) = " +
-                                     std::to_string(double(rho_)) + " >= 1");
-    sigma_ = static_cast<Scalar>(options.excitation);
-    xi_ = InputVector::Zero(system.q());
+    init(detail::to_dynamic(L), options);
   }
 
   /// The plant simulator.
@@ -97,6 +84,10 @@ class ClosedLoopSimulator {
   }
 
  private:
+  // The constructor's checks and set-up on a dynamic-size L (defined below
+  // the class, so that the precompiled library holds it for double).
+  void init(const detail::Matrix<Scalar>& L, const ClosedLoopOptions& options);
+
   Simulator<Scalar, N, M, U> plant_;
   SteadyStateKalmanFilter<Scalar, N, M, U> filter_;
   NormalGenerator excitation_rng_;
@@ -105,5 +96,29 @@ class ClosedLoopSimulator {
   Scalar sigma_{};
   InputVector xi_;
 };
+
+template <typename Scalar_, int N, int M, int U>
+void ClosedLoopSimulator<Scalar_, N, M, U>::init(const detail::Matrix<Scalar>& L, const ClosedLoopOptions& options) {
+  const System& system = plant_.system();
+  const char* who = "ClosedLoopSimulator";
+  if (system.q() < 1) detail::throw_invalid_argument(std::string(who) + ": the system has no inputs (B is n x 0)");
+  detail::check_shape(who, "L", L, system.q(), system.n());
+  detail::check_finite(who, "L", L);
+  if (!(options.excitation >= 0.0) || !std::isfinite(options.excitation))
+    detail::throw_invalid_argument(std::string(who) + ": excitation must be >= 0 and finite, got " +
+                                   std::to_string(options.excitation));
+  detail::copy_elementwise(L_, L);
+  rho_ = detail::spectral_radius_dynamic<Scalar>(detail::to_dynamic(system.A()) -
+                                                 detail::multiply(detail::to_dynamic(system.B()), L));
+  if (!(rho_ < Scalar(1)))
+    detail::throw_invalid_argument(std::string(who) + ": L does not stabilise the loop: rho(A - B L) = " +
+                                   std::to_string(double(rho_)) + " >= 1");
+  sigma_ = static_cast<Scalar>(options.excitation);
+  xi_ = InputVector::Zero(system.q());
+}
+
+#if defined(ONLINEKF_PRECOMPILED)
+extern template class ClosedLoopSimulator<double>;
+#endif
 
 }  // namespace onlinekf

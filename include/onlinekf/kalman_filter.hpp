@@ -13,14 +13,75 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 
-#include "onlinekf/error.hpp"
 #include "onlinekf/detail/linalg.hpp"
+#include "onlinekf/detail/types.hpp"
+#include "onlinekf/error.hpp"
 #include "onlinekf/linear_system.hpp"
 #include "onlinekf/riccati.hpp"
 #include "onlinekf/serialization.hpp"
 
 namespace onlinekf {
+
+namespace detail {
+
+/// What the steady-state filter of (A, C, Q, R) needs, on dynamic sizes.
+template <typename Scalar>
+struct SteadyStateGains {
+  Matrix<Scalar> P;     ///< filter DARE solution (eq. 6)
+  Matrix<Scalar> K;     ///< gain A P C^T R_bar^{-1} (Proposition 1)
+  Matrix<Scalar> Rbar;  ///< C P C^T + R (eq. 23)
+  Matrix<Scalar> F;     ///< A - K C
+  Scalar rho{};         ///< rho(A - K C)
+};
+
+/// The filter's DARE and gain for every SteadyStateKalmanFilter<Scalar, ...>
+/// (one instantiation per Scalar, whatever the compile-time sizes).
+template <typename Scalar>
+SteadyStateGains<Scalar> steady_state_gains_dynamic(const Matrix<Scalar>& A, const Matrix<Scalar>& C,
+                                                    const Matrix<Scalar>& Q, const Matrix<Scalar>& R) {
+  // P = A P A^T - A P C^T (C P C^T + R)^{-1} C P A^T + Q: the dual of the
+  // control DARE with (A^T, C^T).
+  // The dual problem's failures are reworded in the filter's terms:
+  // (A^T, C^T) not stabilizable is (A, C) not detectable, and (A^T, Q) not
+  // detectable is (A, Q^{1/2}) not stabilizable.
+  DareSolution<Scalar> dare;
+  try {
+    dare = solve_dare_dynamic<Scalar>(transposed(A), transposed(C), Q, R, DareOptions{});
+  } catch (const DareError& e) {
+    const std::string what = e.what();
+    const auto from = what.find("lambda = "), to = what.find(" is ", from);
+    const std::string mode = from == std::string::npos ? std::string() : what.substr(from, to - from);
+    const char* who = "SteadyStateKalmanFilter: ";
+    if (e.reason() == DareFailure::NotStabilizable)
+      throw_dare_error(e.reason(), who + std::string("(A, C) is not detectable: the mode ") + mode +
+                                       " is unobservable");
+    if (e.reason() == DareFailure::NotDetectable)
+      throw_dare_error(e.reason(), who + std::string("(A, Q^{1/2}) is not stabilizable: the mode ") + mode +
+                                       " is not excited by the noise");
+    throw_dare_error(e.reason(), who + what);
+  }
+  SteadyStateGains<Scalar> g;
+  g.P = std::move(dare.X);
+  // The DARE's final check has already formed, for the dual problem,
+  // S = R + C P C^T = R_bar (eq. 23) and L = R_bar^{-1} C P A^T = K^T by a
+  // Cholesky solve: K = A P C^T R_bar^{-1} without an inverse.
+  g.Rbar = std::move(dare.S);
+  g.K = transposed(dare.L);
+  g.F = A - multiply(g.K, C);
+  g.rho = spectral_radius_dynamic(g.F);
+  return g;
+}
+
+#if defined(ONLINEKF_PRECOMPILED)
+extern template SteadyStateGains<double> steady_state_gains_dynamic<double>(const Matrix<double>&,
+                                                                            const Matrix<double>&,
+                                                                            const Matrix<double>&,
+                                                                            const Matrix<double>&);
+#endif
+
+}  // namespace detail
 
 /// The Kalman filter oracle of the paper: knows the model, runs in steady state.
 template <typename Scalar_, int N = Eigen::Dynamic, int M = Eigen::Dynamic, int U = Eigen::Dynamic>
@@ -38,34 +99,14 @@ class SteadyStateKalmanFilter {
   /// Solves the filter DARE for `system`.  Throws DareError when (A, C) is not
   /// detectable, (A, Q^{1/2}) not stabilizable, or no stabilizing P exists.
   explicit SteadyStateKalmanFilter(const System& system) : system_(system) {
-    const auto& A = system.A();
-    const auto& C = system.C();
-    // P = A P A^T - A P C^T (C P C^T + R)^{-1} C P A^T + Q: the dual of the
-    // control DARE with (A^T, C^T).
-    // The dual problem's failures are reworded in the filter's terms:
-    // (A^T, C^T) not stabilizable is (A, C) not detectable, and (A^T, Q) not
-    // detectable is (A, Q^{1/2}) not stabilizable.
-    try {
-      P_ = solve_dare(A.transpose(), C.transpose(), system.Q(), system.R());
-    } catch (const DareError& e) {
-      const std::string what = e.what();
-      const auto from = what.find("lambda = "), to = what.find(" is ", from);
-      const std::string mode = from == std::string::npos ? std::string() : what.substr(from, to - from);
-      const char* who = "SteadyStateKalmanFilter: ";
-      if (e.reason() == DareFailure::NotStabilizable)
-        detail::throw_dare_error(e.reason(), who + std::string("(A, C) is not detectable: the mode ") + mode +
-                                                 " is unobservable");
-      if (e.reason() == DareFailure::NotDetectable)
-        detail::throw_dare_error(e.reason(), who + std::string("(A, Q^{1/2}) is not stabilizable: the mode ") +
-                                                 mode + " is not excited by the noise");
-      detail::throw_dare_error(e.reason(), who + what);
-    }
-    // R_bar = C P C^T + R (eq. 23).
-    Rbar_ = C * P_ * C.transpose() + system.R();
-    // K = A P C^T R_bar^{-1}, i.e. K^T = R_bar^{-1} C P A^T: a Cholesky solve.
-    K_ = Rbar_.llt().solve(C * P_ * A.transpose()).transpose();
-    closed_loop_ = A - K_ * C;
-    rho_closed_ = detail::spectral_radius(closed_loop_);
+    const auto g = detail::steady_state_gains_dynamic<Scalar>(
+        detail::to_dynamic(system.A()), detail::to_dynamic(system.C()), detail::to_dynamic(system.Q()),
+        detail::to_dynamic(system.R()));
+    detail::copy_elementwise(P_, g.P);
+    detail::copy_elementwise(Rbar_, g.Rbar);
+    detail::copy_elementwise(K_, g.K);
+    detail::copy_elementwise(closed_loop_, g.F);
+    rho_closed_ = g.rho;
     xhat_ = StateVector::Zero(system.n());
     tmp_ = StateVector::Zero(system.n());
     ahead_ = StateVector::Zero(system.n());
@@ -257,5 +298,9 @@ class SteadyStateKalmanFilter {
   OutputVector yhat_;  // scratch: the innovation e_k
   std::size_t k_ = 0;
 };
+
+#if defined(ONLINEKF_PRECOMPILED)
+extern template class SteadyStateKalmanFilter<double>;
+#endif
 
 }  // namespace onlinekf

@@ -6,10 +6,32 @@
 
 #include <Eigen/Dense>
 
-#include "onlinekf/error.hpp"
 #include "onlinekf/detail/linalg.hpp"
+#include "onlinekf/detail/types.hpp"
+#include "onlinekf/error.hpp"
 
 namespace onlinekf {
+
+namespace detail {
+
+/// [C; C A; ...; C A^{n-1}] (n m x n) for an n x n A and an m x n C.
+template <typename Scalar>
+Matrix<Scalar> observability_matrix_dynamic(const Matrix<Scalar>& A, const Matrix<Scalar>& C) {
+  const Eigen::Index n = A.rows(), m = C.rows();
+  Matrix<Scalar> O(m * n, n);
+  Matrix<Scalar> block = C;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    O.middleRows(i * m, m) = block;
+    if (i + 1 < n) block = multiply(block, A);
+  }
+  return O;
+}
+
+#if defined(ONLINEKF_PRECOMPILED)
+extern template Matrix<double> observability_matrix_dynamic<double>(const Matrix<double>&, const Matrix<double>&);
+#endif
+
+}  // namespace detail
 
 /// A linear Gaussian state-space system, validated on construction.
 ///
@@ -44,31 +66,8 @@ class LinearSystem {
   template <typename DA, typename DB, typename DC, typename DQ, typename DR>
   LinearSystem(const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B, const Eigen::MatrixBase<DC>& C,
                const Eigen::MatrixBase<DQ>& Q, const Eigen::MatrixBase<DR>& R) {
-    const char* who = "LinearSystem";
-    detail::check_nonempty(who, "A", A);
-    detail::check_shape(who, "A", A, A.rows(), A.rows());
-    const Eigen::Index n = A.rows();
-    if (N != Eigen::Dynamic && n != N) detail::check_shape(who, "A", A, N, N);
-    detail::check_nonempty(who, "C", C);
-    detail::check_shape(who, "C", C, -1, n);
-    const Eigen::Index m = C.rows();
-    if (M != Eigen::Dynamic && m != M) detail::check_shape(who, "C", C, M, n);
-    detail::check_shape(who, "B", B, n, -1);
-    if (U != Eigen::Dynamic && B.cols() != U) detail::check_shape(who, "B", B, n, U);
-    detail::check_shape(who, "Q", Q, n, n);
-    detail::check_shape(who, "R", R, m, m);
-    detail::check_finite(who, "A", A);
-    detail::check_finite(who, "B", B);
-    detail::check_finite(who, "C", C);
-    detail::check_finite(who, "Q", Q);
-    detail::check_finite(who, "R", R);
-    detail::check_symmetric_psd(who, "Q", Q);
-    detail::check_symmetric_pd(who, "R", R);
-    detail::copy_elementwise(A_, A);
-    detail::copy_elementwise(B_, B);
-    detail::copy_elementwise(C_, C);
-    detail::copy_elementwise(Q_, Q);
-    detail::copy_elementwise(R_, R);
+    assign(detail::to_dynamic(A), detail::to_dynamic(B), detail::to_dynamic(C), detail::to_dynamic(Q),
+           detail::to_dynamic(R));
   }
 
   /// State dimension n.
@@ -96,34 +95,67 @@ class LinearSystem {
   /// O_n = [C; CA; ...; CA^{n-1}] (eq. 5) has rank n.  The rank is numerical,
   /// from the SVD; tol < 0 selects numpy's default n m sigma_max eps.
   bool is_observable(Scalar tol = Scalar(-1)) const {
-    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> O(m() * n(), n());
-    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> block = C_;
-    for (Eigen::Index i = 0; i < n(); ++i) {
-      O.middleRows(i * m(), m()) = block;
-      block = block * A_;
-    }
-    return detail::numerical_rank(O, tol) == n();
+    return detail::numerical_rank(detail::observability_matrix_dynamic(detail::to_dynamic(A_), detail::to_dynamic(C_)),
+                                  tol) == n();
   }
 
   /// Whether (A, Q^{1/2}) is controllable (Assumption 2): the matrix
-  /// [Q^{1/2}, A Q^{1/2}, ..., A^{n-1} Q^{1/2}] has numerical rank n.
+  /// [Q^{1/2}, A Q^{1/2}, ..., A^{n-1} Q^{1/2}] has numerical rank n.  (Its
+  /// transpose, [Q^{1/2}; Q^{1/2} A^T; ...], is the observability matrix of
+  /// (A^T, Q^{1/2}); the rank is the same.)
   bool is_noise_controllable(Scalar tol = Scalar(-1)) const {
-    const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> Qh = detail::psd_sqrt(Q_);
-    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> K(n(), n() * n());
-    Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> block = Qh;
-    for (Eigen::Index i = 0; i < n(); ++i) {
-      K.middleCols(i * n(), n()) = block;
-      block = A_ * block;
-    }
-    return detail::numerical_rank(K, tol) == n();
+    const detail::Matrix<Scalar> At = detail::to_dynamic(A_).transpose();
+    const detail::Matrix<Scalar> Qh = detail::psd_sqrt_dynamic(detail::to_dynamic(Q_));
+    return detail::numerical_rank(detail::observability_matrix_dynamic(At, Qh), tol) == n();
   }
 
  private:
+  // The constructor's checks and copies, on dynamic-size copies of the
+  // arguments: one instantiation per class whatever the argument types (and
+  // held by the precompiled library for LinearSystem<double>).
+  void assign(const detail::Matrix<Scalar>& A, const detail::Matrix<Scalar>& B, const detail::Matrix<Scalar>& C,
+              const detail::Matrix<Scalar>& Q, const detail::Matrix<Scalar>& R);
+
   StateMatrix A_;
   InputMatrix B_;
   OutputMatrix C_;
   StateMatrix Q_;
   OutputCovariance R_;
 };
+
+template <typename Scalar_, int N, int M, int U>
+void LinearSystem<Scalar_, N, M, U>::assign(const detail::Matrix<Scalar>& A, const detail::Matrix<Scalar>& B,
+                                            const detail::Matrix<Scalar>& C, const detail::Matrix<Scalar>& Q,
+                                            const detail::Matrix<Scalar>& R) {
+  const char* who = "LinearSystem";
+  detail::check_nonempty(who, "A", A);
+  detail::check_shape(who, "A", A, A.rows(), A.rows());
+  const Eigen::Index n = A.rows();
+  if (N != Eigen::Dynamic && n != N) detail::check_shape(who, "A", A, N, N);
+  detail::check_nonempty(who, "C", C);
+  detail::check_shape(who, "C", C, -1, n);
+  const Eigen::Index m = C.rows();
+  if (M != Eigen::Dynamic && m != M) detail::check_shape(who, "C", C, M, n);
+  detail::check_shape(who, "B", B, n, -1);
+  if (U != Eigen::Dynamic && B.cols() != U) detail::check_shape(who, "B", B, n, U);
+  detail::check_shape(who, "Q", Q, n, n);
+  detail::check_shape(who, "R", R, m, m);
+  detail::check_finite(who, "A", A);
+  detail::check_finite(who, "B", B);
+  detail::check_finite(who, "C", C);
+  detail::check_finite(who, "Q", Q);
+  detail::check_finite(who, "R", R);
+  detail::check_symmetric_psd(who, "Q", Q);
+  detail::check_symmetric_pd(who, "R", R);
+  detail::copy_elementwise(A_, A);
+  detail::copy_elementwise(B_, B);
+  detail::copy_elementwise(C_, C);
+  detail::copy_elementwise(Q_, Q);
+  detail::copy_elementwise(R_, R);
+}
+
+#if defined(ONLINEKF_PRECOMPILED)
+extern template class LinearSystem<double>;
+#endif
 
 }  // namespace onlinekf

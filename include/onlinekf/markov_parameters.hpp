@@ -56,4 +56,11 @@ Eigen::Matrix<Scalar, M, Eigen::Dynamic> input_markov_parameters(
   return G;
 }
 
+#if defined(ONLINEKF_PRECOMPILED)
+extern template Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic> markov_parameters(
+    const SteadyStateKalmanFilter<double>&, std::size_t);
+extern template Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic> input_markov_parameters(
+    const SteadyStateKalmanFilter<double>&, std::size_t);
+#endif
+
 }  // namespace onlinekf

@@ -20,10 +20,14 @@
 
 #include <cmath>
 #include <complex>
+#include <limits>
 #include <sstream>
+#include <string>
+#include <utility>
 
-#include "onlinekf/error.hpp"
 #include "onlinekf/detail/linalg.hpp"
+#include "onlinekf/detail/types.hpp"
+#include "onlinekf/error.hpp"
 
 namespace onlinekf {
 
@@ -39,35 +43,62 @@ struct DareOptions {
 
 namespace detail {
 
+/// What the DARE's checks compute from a candidate solution X: S = R + B^T X B,
+/// B^T X A and the gain L = S^{-1} B^T X A (by a Cholesky solve; `ok` is
+/// false, and L meaningless, when S is not numerically positive definite).
+template <typename Scalar>
+struct DareGain {
+  Matrix<Scalar> S, BtXA, L;
+  bool ok = false;
+};
+
+/// DareGain of X for (A, B, R), with Bt = B^T.
+///
+/// Numerical choice: S is factored by Cholesky (LLT), not LDLT: for R > 0 and
+/// X >= 0 it is symmetric positive definite, and LLT is backward stable
+/// there; a candidate X that makes S indefinite is no stabilizing solution
+/// (`ok` is false, and the callers treat its residual as infinite).  One
+/// factorisation type for the whole solver (G_0 = B R^{-1} B^T uses it too).
+template <typename Scalar>
+DareGain<Scalar> dare_gain(const Matrix<Scalar>& A, const Matrix<Scalar>& B, const Matrix<Scalar>& Bt,
+                           const Matrix<Scalar>& R, const Matrix<Scalar>& X) {
+  DareGain<Scalar> g;
+  const Matrix<Scalar> BtX = multiply(Bt, X);
+  g.S = R + multiply(BtX, B);
+  g.BtXA = multiply(BtX, A);
+  const Eigen::LLT<Matrix<Scalar>> llt(g.S);
+  g.ok = llt.info() == Eigen::Success;
+  if (g.ok) g.L = llt.solve(g.BtXA);
+  return g;
+}
+
 /// Relative Riccati residual ||X - (A^T X A - A^T X B S^{-1} B^T X A + Q)||_F
-/// divided by ||Q||_F + ||X||_F (1 + ||A||_F^2), with S = R + B^T X B.
-template <typename DA, typename DB, typename DQ, typename DR, typename DX>
-typename DA::RealScalar dare_relative_residual(const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B,
-                                               const Eigen::MatrixBase<DQ>& Q, const Eigen::MatrixBase<DR>& R,
-                                               const Eigen::MatrixBase<DX>& X) {
-  using Scalar = typename DA::Scalar;
-  using Mat = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
-  const Mat BtXA = B.transpose() * X * A;
-  const Mat S = R + B.transpose() * X * B;
-  const Mat res = A.transpose() * X * A - BtXA.transpose() * S.ldlt().solve(BtXA) + Q - X;
+/// divided by ||Q||_F + ||X||_F (1 + ||A||_F^2), with S = R + B^T X B and
+/// g = dare_gain(A, B, B^T, R, X); infinite when S is not positive definite.
+template <typename Scalar>
+Scalar dare_relative_residual(const Matrix<Scalar>& A, const Matrix<Scalar>& At, const Matrix<Scalar>& Q,
+                              const Matrix<Scalar>& X, const DareGain<Scalar>& g) {
+  if (!g.ok) return std::numeric_limits<Scalar>::infinity();
+  const Matrix<Scalar> res =
+      multiply(multiply(At, X), A) - multiply(transposed(g.BtXA), g.L) + Q - X;
   const Scalar denom = Q.norm() + X.norm() * (Scalar(1) + A.squaredNorm());
   return res.norm() / (denom > Scalar(0) ? denom : Scalar(1));
 }
 
-}  // namespace detail
-
-namespace detail {
+/// The result of solve_dare_dynamic(): the stabilizing solution X and, from
+/// the final check, S = R + B^T X B and the gain L = S^{-1} B^T X A.
+template <typename Scalar>
+struct DareSolution {
+  Matrix<Scalar> X, S, L;
+};
 
 /// solve_dare() on dynamic-size matrices: the DARE is never on a hot path,
-/// so every fixed-size front end shares this one instantiation per Scalar.
+/// so every fixed-size front end (and the Kalman filter, and lqr_gain()) shares
+/// this one instantiation per Scalar.
 template <typename Scalar>
-Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> solve_dare_dynamic(
-    const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& A,
-    const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& B,
-    const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& Q,
-    const Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>& R, const DareOptions& options) {
-  using MatN = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
-  using Mat = MatN;
+DareSolution<Scalar> solve_dare_dynamic(const Matrix<Scalar>& A, const Matrix<Scalar>& B, const Matrix<Scalar>& Q,
+                                        const Matrix<Scalar>& R, const DareOptions& options) {
+  using Mat = Matrix<Scalar>;
   const char* who = "solve_dare";
 
   const Eigen::Index n = A.rows();
@@ -91,6 +122,7 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> solve_dare_dynamic(
     detail::throw_dare_error(DareFailure::InvalidArgument,
                              std::string(who) + ": A, B, Q and R must have finite entries");
 
+  const Mat At = transposed(A), Bt = transposed(B);
   if (options.check_preconditions) {
     try {
       detail::check_symmetric_pd(who, "R", R);
@@ -103,14 +135,14 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> solve_dare_dynamic(
       detail::throw_dare_error(DareFailure::QNotPositiveSemidefinite, e.what());
     }
     std::complex<Scalar> mode;
-    if (detail::find_uncontrollable_unstable_mode(A, B, &mode)) {
+    if (detail::find_uncontrollable_unstable_mode_dynamic(A, B, &mode)) {
       std::ostringstream os;
       os << who << ": (A, B) is not stabilizable: the mode lambda = " << mode << " is uncontrollable";
       detail::throw_dare_error(DareFailure::NotStabilizable, os.str());
     }
     // Detectability of (A, Q^{1/2}) is stabilizability of (A^T, Q^{1/2}); the
     // range of Q^{1/2} is that of Q, so PBH on (A^T, Q) is the same test.
-    if (detail::find_uncontrollable_unstable_mode(A.transpose(), Q, &mode)) {
+    if (detail::find_uncontrollable_unstable_mode_dynamic(At, Q, &mode)) {
       std::ostringstream os;
       os << who << ": (A, Q) is not detectable: the mode lambda = " << mode << " is unobservable";
       detail::throw_dare_error(DareFailure::NotDetectable, os.str());
@@ -118,20 +150,22 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> solve_dare_dynamic(
   }
 
   // SDA initial values.  G_0 = B R^{-1} B^T via a Cholesky solve, not an inverse.
-  MatN Ak = A;
-  MatN Gk = B * R.llt().solve(B.transpose());
-  MatN Hk = Q;
-  const MatN I = MatN::Identity(n, n);
-  Eigen::PartialPivLU<MatN> lu(n);
+  Mat Ak = A;
+  Mat Gk = multiply<Scalar>(B, R.llt().solve(Bt));
+  Mat Hk = Q;
+  Eigen::PartialPivLU<Mat> lu(n);
   // Converged when the relative change of H is at rounding level.
   const Scalar tol = Scalar(10) * Scalar(n) * detail::eps<Scalar>();
   for (int it = 0; it < options.max_iterations; ++it) {
-    lu.compute(I + Gk * Hk);
-    const MatN V1 = lu.solve(Ak);  // W^{-1} A_k
-    const MatN V2 = lu.solve(Gk);  // W^{-1} G_k
-    const MatN Hn = Hk + Ak.transpose() * Hk * V1;
-    MatN Gn = Gk + Ak * V2 * Ak.transpose();
-    Ak = Ak * V1;
+    Mat W = multiply(Gk, Hk);  // W_k = I + G_k H_k
+    W.diagonal().array() += Scalar(1);
+    lu.compute(W);
+    const Mat V1 = lu.solve(Ak);  // W^{-1} A_k
+    const Mat V2 = lu.solve(Gk);  // W^{-1} G_k
+    const Mat AkT = transposed(Ak);
+    const Mat Hn = Hk + multiply(multiply(AkT, Hk), V1);
+    const Mat Gn = Gk + multiply(multiply(Ak, V2), AkT);
+    Ak = multiply(Ak, V1);
     // Keep G and H symmetric against rounding.
     Gk = Scalar(0.5) * (Gn + Gn.transpose());
     const Scalar change = (Hn - Hk).norm();
@@ -146,25 +180,27 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> solve_dare_dynamic(
   // B R^{-1} B^T is large (small R) the doubling loses digits that this
   // recovers; a step is kept only if it lowers the residual.
   if (Hk.allFinite()) {
-    Scalar best = detail::dare_relative_residual(A, B, Q, R, Hk);
-    for (int step = 0; step < 2 && best > Scalar(10) * Scalar(n) * detail::eps<Scalar>(); ++step) {
-      const Mat BtX = B.transpose() * Hk;
-      const Mat Kc = (R + BtX * B).ldlt().solve(BtX * A);
-      Mat Ac = A - B * Kc;
-      if (!(detail::spectral_radius(Ac) < Scalar(1))) break;
-      Mat X = Q + Kc.transpose() * R * Kc;
+    DareGain<Scalar> gain = dare_gain(A, B, Bt, R, Hk);
+    Scalar best = dare_relative_residual(A, At, Q, Hk, gain);
+    for (int step = 0; step < 2 && gain.ok && best > Scalar(10) * Scalar(n) * detail::eps<Scalar>(); ++step) {
+      const Mat& Kc = gain.L;
+      Mat Ac = A - multiply(B, Kc);
+      if (!(detail::spectral_radius_dynamic(Ac) < Scalar(1))) break;
+      Mat X = Q + multiply(multiply(transposed(Kc), R), Kc);
       for (int j = 0; j < 200; ++j) {  // Smith doubling: X <- X + Ac^T X Ac, Ac <- Ac^2
-        const Mat next = X + Ac.transpose() * X * Ac;
-        Ac = Ac * Ac;
+        const Mat next = X + multiply(multiply(transposed(Ac), X), Ac);
+        Ac = multiply(Ac, Ac);
         const bool done = (next - X).norm() <= detail::eps<Scalar>() * next.norm();
         X = Scalar(0.5) * (next + next.transpose());
         if (done || !X.allFinite()) break;
       }
       if (!X.allFinite()) break;
-      const Scalar res = detail::dare_relative_residual(A, B, Q, R, X);
+      DareGain<Scalar> next_gain = dare_gain(A, B, Bt, R, X);
+      const Scalar res = dare_relative_residual(A, At, Q, X, next_gain);
       if (!(res < best)) break;
       best = res;
       Hk = X;
+      gain = std::move(next_gain);
     }
   }
 
@@ -174,23 +210,27 @@ Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic> solve_dare_dynamic(
   if (!Hk.allFinite())
     detail::throw_dare_error(DareFailure::NoStabilizingSolution,
                              std::string(who) + ": no stabilizing solution (the doubling iteration diverged)");
-  const Scalar residual = detail::dare_relative_residual(A, B, Q, R, Hk);
+  DareGain<Scalar> gain = dare_gain(A, B, Bt, R, Hk);
+  const Scalar residual = dare_relative_residual(A, At, Q, Hk, gain);
   if (!(residual <= res_tol)) {
     std::ostringstream os;
     os << who << ": no stabilizing solution (relative Riccati residual " << residual << " > " << res_tol << ")";
     detail::throw_dare_error(DareFailure::NoStabilizingSolution, os.str());
   }
-  const Mat BtX = B.transpose() * Hk;
-  const Mat S = R + BtX * B;
-  const Mat Kc = S.ldlt().solve(BtX * A);
-  const Scalar rho = detail::spectral_radius(Mat(A - B * Kc));
+  const Scalar rho = detail::spectral_radius_dynamic<Scalar>(A - multiply(B, gain.L));
   if (!(rho < Scalar(1))) {
     std::ostringstream os;
     os << who << ": no stabilizing solution (closed-loop spectral radius " << rho << " >= 1)";
     detail::throw_dare_error(DareFailure::NoStabilizingSolution, os.str());
   }
-  return Hk;
+  return DareSolution<Scalar>{std::move(Hk), std::move(gain.S), std::move(gain.L)};
 }
+
+#if defined(ONLINEKF_PRECOMPILED)
+extern template DareSolution<double> solve_dare_dynamic<double>(const Matrix<double>&, const Matrix<double>&,
+                                                                const Matrix<double>&, const Matrix<double>&,
+                                                                const DareOptions&);
+#endif
 
 }  // namespace detail
 
@@ -207,12 +247,28 @@ template <typename DA, typename DB, typename DQ, typename DR>
 Eigen::Matrix<typename DA::Scalar, DA::RowsAtCompileTime, DA::RowsAtCompileTime> solve_dare(
     const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B, const Eigen::MatrixBase<DQ>& Q,
     const Eigen::MatrixBase<DR>& R, const DareOptions& options = DareOptions{}) {
-  const auto X = detail::solve_dare_dynamic<typename DA::Scalar>(detail::to_dynamic(A), detail::to_dynamic(B),
-                                                                 detail::to_dynamic(Q), detail::to_dynamic(R), options);
-  Eigen::Matrix<typename DA::Scalar, DA::RowsAtCompileTime, DA::RowsAtCompileTime> out(X.rows(), X.cols());
-  for (Eigen::Index j = 0; j < X.cols(); ++j)
-    for (Eigen::Index i = 0; i < X.rows(); ++i) out(i, j) = X(i, j);
-  return out;
+  const auto solution = detail::solve_dare_dynamic<typename DA::Scalar>(
+      detail::to_dynamic(A), detail::to_dynamic(B), detail::to_dynamic(Q), detail::to_dynamic(R), options);
+  Eigen::Matrix<typename DA::Scalar, DA::RowsAtCompileTime, DA::RowsAtCompileTime> X;
+  detail::copy_elementwise(X, solution.X);
+  return X;
+}
+
+/// The LQR gain L = (R + B^T X B)^{-1} B^T X A, with X = solve_dare(A, B, Q, R)
+/// the stabilizing solution: u_k = -L x_k minimises sum x^T Q x + u^T R u for
+/// x_{k+1} = A x_k + B u_k, and A - B L is stable.  L is q x n.  The solve is a
+/// Cholesky solve with R + B^T X B (never an explicit inverse), the one
+/// solve_dare() checks its result with.  Throws DareError exactly as
+/// solve_dare() does.
+template <typename DA, typename DB, typename DQ, typename DR>
+Eigen::Matrix<typename DA::Scalar, DB::ColsAtCompileTime, DA::RowsAtCompileTime> lqr_gain(
+    const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B, const Eigen::MatrixBase<DQ>& Q,
+    const Eigen::MatrixBase<DR>& R, const DareOptions& options = DareOptions{}) {
+  const auto solution = detail::solve_dare_dynamic<typename DA::Scalar>(
+      detail::to_dynamic(A), detail::to_dynamic(B), detail::to_dynamic(Q), detail::to_dynamic(R), options);
+  Eigen::Matrix<typename DA::Scalar, DB::ColsAtCompileTime, DA::RowsAtCompileTime> L;
+  detail::copy_elementwise(L, solution.L);
+  return L;
 }
 
 }  // namespace onlinekf

@@ -30,26 +30,13 @@ class Simulator {
 
   /// x_0 ~ N(0, P) with P the steady-state Kalman covariance (Assumption 3).
   /// Throws DareError if the filter DARE has no stabilizing solution.
-  Simulator(const System& system, std::uint64_t seed)
-      : Simulator(system, seed, SteadyStateKalmanFilter<Scalar, N, M, U>(system).error_covariance()) {}
+  Simulator(const System& system, std::uint64_t seed);
 
   /// x_0 ~ N(0, Sigma0); Sigma0 must be n x n symmetric PSD and finite.
   template <typename DS>
   Simulator(const System& system, std::uint64_t seed, const Eigen::MatrixBase<DS>& Sigma0)
       : system_(system), rng_(seed) {
-    const char* who = "Simulator";
-    detail::check_shape(who, "Sigma0", Sigma0, system.n(), system.n());
-    detail::check_finite(who, "Sigma0", Sigma0);
-    detail::check_symmetric_psd(who, "Sigma0", Sigma0);
-    Qh_ = detail::psd_sqrt(system.Q());
-    Rh_ = system.R().llt().matrixL();
-    x_ = StateVector::Zero(system.n());
-    noise_x_ = StateVector::Zero(system.n());
-    next_ = StateVector::Zero(system.n());
-    noise_y_ = OutputVector::Zero(system.m());
-    const StateMatrix S0h = detail::psd_sqrt(Sigma0);
-    rng_.fill(noise_x_);
-    x_.noalias() = S0h * noise_x_;
+    init(detail::to_dynamic(Sigma0));
   }
 
   /// The simulated system.
@@ -95,6 +82,10 @@ class Simulator {
   }
 
  private:
+  // The constructors' checks and set-up, on a dynamic-size Sigma0 (defined
+  // below the class, so that the precompiled library holds it for double).
+  void init(const detail::Matrix<Scalar>& Sigma0);
+
   void check_y(const Eigen::Ref<OutputVector>& y) const {
     if (y.size() != system_.m())
       detail::throw_invalid_argument("Simulator::step: y must have " + std::to_string(system_.m()) +
@@ -125,5 +116,31 @@ class Simulator {
   OutputVector noise_y_;
   std::size_t k_ = 0;
 };
+
+template <typename Scalar_, int N, int M, int U>
+Simulator<Scalar_, N, M, U>::Simulator(const System& system, std::uint64_t seed) : system_(system), rng_(seed) {
+  init(detail::to_dynamic(SteadyStateKalmanFilter<Scalar, N, M, U>(system).error_covariance()));
+}
+
+template <typename Scalar_, int N, int M, int U>
+void Simulator<Scalar_, N, M, U>::init(const detail::Matrix<Scalar>& Sigma0) {
+  const char* who = "Simulator";
+  detail::check_shape(who, "Sigma0", Sigma0, system_.n(), system_.n());
+  detail::check_finite(who, "Sigma0", Sigma0);
+  detail::check_symmetric_psd(who, "Sigma0", Sigma0);
+  Qh_ = detail::psd_sqrt(system_.Q());
+  detail::copy_elementwise(Rh_, detail::cholesky_lower_dynamic(detail::to_dynamic(system_.R())));
+  x_ = StateVector::Zero(system_.n());
+  noise_x_ = StateVector::Zero(system_.n());
+  next_ = StateVector::Zero(system_.n());
+  noise_y_ = OutputVector::Zero(system_.m());
+  const StateMatrix S0h = detail::psd_sqrt(Sigma0);
+  rng_.fill(noise_x_);
+  x_.noalias() = S0h * noise_x_;
+}
+
+#if defined(ONLINEKF_PRECOMPILED)
+extern template class Simulator<double>;
+#endif
 
 }  // namespace onlinekf

@@ -1,5 +1,19 @@
-// onlinekf: small numerical helpers shared by the headers (validation of
-// user matrices, spectral radius, rank tests).  Nothing here is on a hot path.
+// onlinekf (internal): small numerical helpers shared by the model headers
+// (validation of user matrices, spectral radius, rank tests).  Nothing here is
+// on a hot path.
+//
+// Compile time: every decomposition runs in a "core" function on dynamic-size
+// matrices (the *_dynamic functions), so that a translation unit instantiates
+// each Eigen decomposition once per Scalar whatever the fixed sizes of its
+// models, and the precompiled library (ONLINEKF_PRECOMPILED) can hold them
+// for double.  The front ends taking Eigen::MatrixBase only copy and forward.
+// The decompositions used are SelfAdjointEigenSolver (symmetric eigenvalues,
+// PSD square root), EigenSolver (eigenvalues) and JacobiSVD without a QR
+// preconditioner (singular values); JacobiSVD's default preconditioner
+// instantiates two column-pivoting QRs (one for each shape) and costs several
+// seconds of compile time, so a non-square matrix is reduced to a square
+// triangular factor by Givens rotations first (see singular_values_dynamic).
+// IWYU pragma: private, include "onlinekf/linear_system.hpp"
 #pragma once
 
 #include <Eigen/Dense>
@@ -12,6 +26,7 @@
 #include <string>
 #include <type_traits>
 
+#include "onlinekf/detail/types.hpp"
 #include "onlinekf/error.hpp"
 
 namespace onlinekf {
@@ -27,8 +42,8 @@ constexpr Scalar eps() {
 /// fixed 1 x 1 matrix with Eigen's vectorised copy trips a GCC 12
 /// -Warray-bounds false positive; the checks here are not on a hot path.)
 template <typename Derived>
-Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic> to_dynamic(const Eigen::MatrixBase<Derived>& M) {
-  Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic> out(M.rows(), M.cols());
+Matrix<typename Derived::Scalar> to_dynamic(const Eigen::MatrixBase<Derived>& M) {
+  Matrix<typename Derived::Scalar> out(M.rows(), M.cols());
   for (Eigen::Index j = 0; j < M.cols(); ++j)
     for (Eigen::Index i = 0; i < M.rows(); ++i) out(i, j) = M(i, j);
   return out;
@@ -83,13 +98,163 @@ bool is_symmetric(const Eigen::MatrixBase<Derived>& M) {
   return max_abs(M - M.transpose()) <= Scalar(100) * eps<Scalar>() * scale;
 }
 
+// ---------------------------------------------------------------------------
+// Cores on dynamic-size matrices (one instantiation per Scalar).
+// ---------------------------------------------------------------------------
+
+/// a * b.  Every product of the cores goes through this one function (and
+/// operands are plain matrices, transposes materialised), so that Eigen's
+/// product machinery is instantiated once per Scalar instead of once per
+/// product expression, and is not inlined at every call.
+template <typename Scalar>
+EIGEN_DONT_INLINE Matrix<Scalar> multiply(const Matrix<Scalar>& a, const Matrix<Scalar>& b) {
+  Matrix<Scalar> out(a.rows(), b.cols());
+  out.noalias() = a * b;
+  return out;
+}
+
+/// a^T as a plain matrix (see multiply).
+template <typename Scalar>
+Matrix<Scalar> transposed(const Matrix<Scalar>& a) {
+  return a.transpose();
+}
+
+/// Eigenvalues of a symmetric matrix, ascending.
+template <typename Scalar>
+Vector<Scalar> symmetric_eigenvalues_dynamic(const Matrix<Scalar>& M) {
+  Eigen::SelfAdjointEigenSolver<Matrix<Scalar>> es(M, Eigen::EigenvaluesOnly);
+  return es.eigenvalues();
+}
+
+/// Principal square root of a symmetric PSD matrix (negative rounding-level
+/// eigenvalues are clamped to 0: the caller has validated PSD already).
+template <typename Scalar>
+Matrix<Scalar> psd_sqrt_dynamic(const Matrix<Scalar>& M) {
+  if (M.size() == 0) return Matrix<Scalar>(M.rows(), M.cols());
+  Eigen::SelfAdjointEigenSolver<Matrix<Scalar>> es(M);
+  return es.eigenvectors() * es.eigenvalues().cwiseMax(0).cwiseSqrt().asDiagonal() * es.eigenvectors().transpose();
+}
+
+/// Lower Cholesky factor L, L L^T = M, of a symmetric positive definite M.
+template <typename Scalar>
+Matrix<Scalar> cholesky_lower_dynamic(const Matrix<Scalar>& M) {
+  return Eigen::LLT<Matrix<Scalar>>(M).matrixL();
+}
+
+/// Eigenvalues of a square, non-empty matrix (EigenSolver, no eigenvectors).
+template <typename Scalar>
+Eigen::Matrix<std::complex<Scalar>, Eigen::Dynamic, 1> eigenvalues_dynamic(const Matrix<Scalar>& A) {
+  Eigen::EigenSolver<Matrix<Scalar>> es(A, false);
+  return es.eigenvalues();
+}
+
+/// Spectral radius max |lambda_i(A)| of a square matrix (0 if empty).
+template <typename Scalar>
+Scalar spectral_radius_dynamic(const Matrix<Scalar>& A) {
+  if (A.size() == 0) return Scalar(0);
+  return eigenvalues_dynamic(A).cwiseAbs().maxCoeff();
+}
+
+/// Singular values of M, descending (min(rows, cols) of them).
+///
+/// Numerical choice: a non-square M (transposed first if wide) is reduced to
+/// its square upper-triangular factor R, M = Q [R; 0], by Givens rotations,
+/// and R goes to JacobiSVD without a QR preconditioner.  Q is orthogonal, so
+/// R has M's singular values, and both steps are backward stable: the result
+/// agrees with JacobiSVD's own (column-pivoting) QR preconditioning to
+/// rounding error, O(eps ||M||).  (The default preconditioner would
+/// instantiate a column-pivoting QR for each shape, the single most
+/// expensive template of these headers to compile.)
+template <typename Scalar>
+Vector<Scalar> singular_values_dynamic(const Matrix<Scalar>& M) {
+  Matrix<Scalar> T = M.rows() >= M.cols() ? M : Matrix<Scalar>(M.transpose());
+  const Eigen::Index r = T.rows(), c = T.cols();
+  if (r > c) {
+    // Column by column, bottom up: rotate rows (i - 1, i) to zero T(i, j).
+    for (Eigen::Index j = 0; j < c; ++j)
+      for (Eigen::Index i = r - 1; i > j; --i) {
+        if (T(i, j) == Scalar(0)) continue;
+        Eigen::JacobiRotation<Scalar> G;
+        G.makeGivens(T(i - 1, j), T(i, j));
+        T.applyOnTheLeft(i - 1, i, G.adjoint());
+        T(i, j) = Scalar(0);
+      }
+    T.conservativeResize(c, c);
+  }
+  Eigen::JacobiSVD<Matrix<Scalar>, Eigen::NoQRPreconditioner> svd(T);
+  return svd.singularValues();
+}
+
+/// The PBH test of find_uncontrollable_unstable_mode() (see there) on
+/// dynamic-size matrices; Real is the input's type.
+template <typename Real>
+bool find_uncontrollable_unstable_mode_dynamic(const Matrix<Real>& A, const Matrix<Real>& B,
+                                               std::complex<Real>* mode) {
+  // Working precision: double for float input (see the front end), else Real.
+  using Work = std::conditional_t<std::is_same<Real, float>::value, double, Real>;
+  using Mat = Matrix<Work>;
+  const Eigen::Index n = A.rows();
+  if (n == 0) return false;
+  const Mat Aw = A.template cast<Work>();
+  const Mat Bw = B.template cast<Work>();
+  const auto lambdas = eigenvalues_dynamic<Work>(Aw);
+  // Tolerances of the input type Real.
+  const Work root_eps = std::sqrt(Work(eps<Real>()));
+  Work scale = std::max(Work(1), max_abs(Aw));
+  if (Bw.size() > 0) scale = std::max(scale, max_abs(Bw));
+  // [lambda I - A, B] = Mr + i Mi, Mr = [Re(lambda) I - A, B] and
+  // Mi = [Im(lambda) I, 0], through its real embedding [[Mr, -Mi], [Mi, Mr]]
+  // (2n x 2(n + q)): sigma_n of the complex matrix is the 2n-th singular
+  // value of the embedding.  E0 is the embedding for lambda = 0.
+  const Eigen::Index w = n + Bw.cols();
+  Mat E0 = Mat::Zero(2 * n, 2 * w);
+  E0.topLeftCorner(n, n) = -Aw;
+  E0.block(0, n, n, Bw.cols()) = Bw;
+  E0.bottomRightCorner(n, w) = E0.topLeftCorner(n, w);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const std::complex<Work> lambda = lambdas(i);
+    if (std::abs(lambda) < Work(1) - root_eps) continue;
+    Mat E = E0;
+    E.topLeftCorner(n, n).diagonal().array() += lambda.real();
+    E.block(n, w, n, n).diagonal().array() += lambda.real();
+    E.block(0, w, n, n).diagonal().setConstant(-lambda.imag());  // -Mi
+    E.block(n, 0, n, n).diagonal().setConstant(lambda.imag());   //  Mi
+    if (singular_values_dynamic<Work>(E)(2 * n - 1) <= root_eps * scale * Work(n)) {
+      if (mode) *mode = std::complex<Real>(static_cast<Real>(lambda.real()), static_cast<Real>(lambda.imag()));
+      return true;
+    }
+  }
+  return false;
+}
+
+/// The cores held by the precompiled library for double.  KEYWORD is
+/// `extern template` (declarations, below) or `template` (src/linalg.cpp).
+#define ONLINEKF_LINALG_INSTANTIATIONS(KEYWORD)                                                              \
+  KEYWORD Vector<double> symmetric_eigenvalues_dynamic<double>(const Matrix<double>&);                       \
+  KEYWORD Matrix<double> psd_sqrt_dynamic<double>(const Matrix<double>&);                                    \
+  KEYWORD Matrix<double> cholesky_lower_dynamic<double>(const Matrix<double>&);                              \
+  KEYWORD Matrix<double> multiply<double>(const Matrix<double>&, const Matrix<double>&);                      \
+  KEYWORD Eigen::Matrix<std::complex<double>, Eigen::Dynamic, 1> eigenvalues_dynamic<double>(                \
+      const Matrix<double>&);                                                                                \
+  KEYWORD double spectral_radius_dynamic<double>(const Matrix<double>&);                                     \
+  KEYWORD Vector<double> singular_values_dynamic<double>(const Matrix<double>&);                             \
+  KEYWORD bool find_uncontrollable_unstable_mode_dynamic<double>(const Matrix<double>&, const Matrix<double>&, \
+                                                                 std::complex<double>*);                     \
+  KEYWORD bool find_uncontrollable_unstable_mode_dynamic<float>(const Matrix<float>&, const Matrix<float>&,    \
+                                                                std::complex<float>*);
+
+#if defined(ONLINEKF_PRECOMPILED)
+ONLINEKF_LINALG_INSTANTIATIONS(extern template)
+#endif
+
+// ---------------------------------------------------------------------------
+// Front ends (any Eigen expression; they copy to dynamic size and forward).
+// ---------------------------------------------------------------------------
+
 /// Eigenvalues of a symmetric matrix, ascending.
 template <typename Derived>
-Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, 1> symmetric_eigenvalues(
-    const Eigen::MatrixBase<Derived>& M) {
-  using Mat = Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic>;
-  Eigen::SelfAdjointEigenSolver<Mat> es{to_dynamic(M), Eigen::EigenvaluesOnly};
-  return es.eigenvalues();
+Vector<typename Derived::Scalar> symmetric_eigenvalues(const Eigen::MatrixBase<Derived>& M) {
+  return symmetric_eigenvalues_dynamic(to_dynamic(M));
 }
 
 /// Throws std::invalid_argument unless M is square, symmetric and positive
@@ -128,11 +293,7 @@ void check_symmetric_pd(const char* who, const char* name, const Eigen::MatrixBa
 /// Spectral radius max |lambda_i(A)| of a square matrix (0 if empty).
 template <typename Derived>
 typename Derived::RealScalar spectral_radius(const Eigen::MatrixBase<Derived>& A) {
-  using Scalar = typename Derived::Scalar;
-  using Mat = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
-  if (A.size() == 0) return Scalar(0);
-  Eigen::EigenSolver<Mat> es{to_dynamic(A), false};
-  return es.eigenvalues().cwiseAbs().maxCoeff();
+  return spectral_radius_dynamic(to_dynamic(A));
 }
 
 /// Numerical rank from the singular values.  Default tolerance, as in
@@ -140,10 +301,8 @@ typename Derived::RealScalar spectral_radius(const Eigen::MatrixBase<Derived>& A
 template <typename Derived>
 Eigen::Index numerical_rank(const Eigen::MatrixBase<Derived>& M, typename Derived::RealScalar tol = -1) {
   using Real = typename Derived::RealScalar;
-  using Mat = Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic>;
   if (M.size() == 0) return 0;
-  Eigen::JacobiSVD<Mat> svd{to_dynamic(M)};
-  const auto& s = svd.singularValues();
+  const Vector<Real> s = singular_values_dynamic(to_dynamic(M));
   if (tol < 0) tol = Real(std::max(M.rows(), M.cols())) * s(0) * eps<Real>();
   return static_cast<Eigen::Index>((s.array() > tol).count());
 }
@@ -157,10 +316,9 @@ Eigen::Index numerical_rank(const Eigen::MatrixBase<Derived>& M, typename Derive
 ///
 /// Numerical choices:
 ///  * the rank of the complex matrix [lambda I - A, B] is read off the real
-///    SVD of its real embedding [[Re, -Im], [Im, Re]], which has the same
-///    singular values, each twice; no complex decomposition is instantiated
-///    (a complex JacobiSVD was the most expensive template of the library
-///    to compile);
+///    singular values of its real embedding [[Re, -Im], [Im, Re]], which has
+///    the same singular values, each twice; no complex decomposition is
+///    instantiated;
 ///  * float input is tested in double.  The tolerances stay those of float
 ///    (the data and the DARE that follows are float), but the eigenvalues and
 ///    singular values are computed in double: the eigenvalues of a defective
@@ -172,55 +330,18 @@ Eigen::Index numerical_rank(const Eigen::MatrixBase<Derived>& M, typename Derive
 template <typename DA, typename DB>
 bool find_uncontrollable_unstable_mode(const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B,
                                        std::complex<typename DA::RealScalar>* mode) {
-  using Real = typename DA::RealScalar;
-  // Working precision: double for float input (see above), else Real.
-  using Work = std::conditional_t<std::is_same<Real, float>::value, double, Real>;
-  using Mat = Eigen::Matrix<Work, Eigen::Dynamic, Eigen::Dynamic>;
-  const Eigen::Index n = A.rows();
-  if (n == 0) return false;
-  const Mat Aw = to_dynamic(A).template cast<Work>();
-  const Mat Bw = to_dynamic(B).template cast<Work>();
-  Eigen::EigenSolver<Mat> es{Aw, false};
-  // Tolerances of the input type Real.
-  const Work root_eps = std::sqrt(Work(eps<Real>()));
-  Work scale = std::max(Work(1), max_abs(Aw));
-  if (Bw.size() > 0) scale = std::max(scale, max_abs(Bw));
-  // [lambda I - A, B] = Mr + i Mi, Mr = [Re(lambda) I - A, B] and
-  // Mi = [Im(lambda) I, 0], through its real embedding [[Mr, -Mi], [Mi, Mr]]
-  // (2n x 2(n + q)): sigma_n of the complex matrix is the 2n-th singular
-  // value of the embedding.  E0 is the embedding for lambda = 0.
-  const Eigen::Index w = n + Bw.cols();
-  Mat E0 = Mat::Zero(2 * n, 2 * w);
-  E0.topLeftCorner(n, n) = -Aw;
-  E0.block(0, n, n, Bw.cols()) = Bw;
-  E0.bottomRightCorner(n, w) = E0.topLeftCorner(n, w);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const std::complex<Work> lambda = es.eigenvalues()(i);
-    if (std::abs(lambda) < Work(1) - root_eps) continue;
-    Mat E = E0;
-    E.topLeftCorner(n, n).diagonal().array() += lambda.real();
-    E.block(n, w, n, n).diagonal().array() += lambda.real();
-    E.block(0, w, n, n).diagonal().setConstant(-lambda.imag());  // -Mi
-    E.block(n, 0, n, n).diagonal().setConstant(lambda.imag());   //  Mi
-    Eigen::JacobiSVD<Mat> svd(E);
-    if (svd.singularValues()(2 * n - 1) <= root_eps * scale * Work(n)) {
-      if (mode) *mode = std::complex<Real>(static_cast<Real>(lambda.real()), static_cast<Real>(lambda.imag()));
-      return true;
-    }
-  }
-  return false;
+  return find_uncontrollable_unstable_mode_dynamic(to_dynamic(A), to_dynamic(B), mode);
 }
 
 /// Principal square root of a symmetric PSD matrix (negative rounding-level
-/// eigenvalues are clamped to 0: the caller has validated PSD already).
+/// eigenvalues are clamped to 0: the caller has validated PSD already), with
+/// M's compile-time sizes.
 template <typename Derived>
 Eigen::Matrix<typename Derived::Scalar, Derived::RowsAtCompileTime, Derived::ColsAtCompileTime> psd_sqrt(
     const Eigen::MatrixBase<Derived>& M) {
-  // Computed on dynamic sizes: one eigensolver instantiation per Scalar.
-  using Mat = Eigen::Matrix<typename Derived::Scalar, Eigen::Dynamic, Eigen::Dynamic>;
-  if (M.size() == 0) return Mat(M.rows(), M.cols());
-  Eigen::SelfAdjointEigenSolver<Mat> es{to_dynamic(M)};
-  return es.eigenvectors() * es.eigenvalues().cwiseMax(0).cwiseSqrt().asDiagonal() * es.eigenvectors().transpose();
+  Eigen::Matrix<typename Derived::Scalar, Derived::RowsAtCompileTime, Derived::ColsAtCompileTime> out;
+  copy_elementwise(out, psd_sqrt_dynamic(to_dynamic(M)));
+  return out;
 }
 
 }  // namespace detail

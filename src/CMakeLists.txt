@@ -1,0 +1,23 @@
+# onlinekf::precompiled: the explicit instantiations, for double, of the
+# model classes, the DARE and decomposition cores (linalg.cpp, models.cpp) and
+# the three predictors with their engine (predictors.cpp).  PUBLIC
+# ONLINEKF_PRECOMPILED=1: the headers then declare these instantiations
+# extern, in the consumers and in this library's own files alike (so each is
+# compiled in exactly one of them).
+if(ONLINEKF_INSTALL)
+  set(_onlinekf_exclude "")
+else()
+  set(_onlinekf_exclude EXCLUDE_FROM_ALL)
+endif()
+add_library(onlinekf_precompiled STATIC ${_onlinekf_exclude} linalg.cpp models.cpp predictors.cpp)
+unset(_onlinekf_exclude)
+add_library(onlinekf::precompiled ALIAS onlinekf_precompiled)
+set_target_properties(onlinekf_precompiled PROPERTIES
+  EXPORT_NAME precompiled
+  POSITION_INDEPENDENT_CODE ON)
+target_link_libraries(onlinekf_precompiled PUBLIC onlinekf)
+target_compile_definitions(onlinekf_precompiled PUBLIC ONLINEKF_PRECOMPILED=1)
+if(ONLINEKF_IS_TOP_LEVEL)
+  # Our own warning (and sanitizer) compile flags; not part of the export.
+  target_compile_options(onlinekf_precompiled PRIVATE $<TARGET_PROPERTY:onlinekf_warnings,INTERFACE_COMPILE_OPTIONS>)
+endif()
