@@ -26,16 +26,13 @@ import numpy as np  # noqa: E402
 import scipy.linalg.blas as blas  # noqa: E402
 
 import onlinekf  # noqa: E402
+from onlinekf._experiments import figure_experiments  # noqa: E402
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import numpy_reference  # noqa: E402
 
-FIG1 = {
-    "β=1": {"beta": 1.0, "t_init": 20},
-    "β=2": {"beta": 2.0, "t_init": 20},
-    "β=3": {"beta": 3.0, "t_init": 20},
-    "p=4": {"past_horizon": 4, "t_init": 20},
-}
+#: The predictors of the paper's Fig. 1, as `onlinekf figure1` runs them.
+FIG1 = figure_experiments("figure1")[0].predictors
 
 
 def median_time(fn, repeats):

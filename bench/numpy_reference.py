@@ -16,12 +16,13 @@ import math
 import numpy as np
 import scipy.linalg
 
+import onlinekf
+
 
 def paper_matrices():
-    """A, C, Q, R of the Section V system."""
-    A = np.array([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0], [0.0, 0.0, 0.9]])
-    C = np.array([[1.0, 0.0, 0.0]])
-    return A, C, np.eye(3), np.eye(1)
+    """A, C, Q, R of the Section V system (onlinekf.paper_system(), its one definition)."""
+    s = onlinekf.paper_system()
+    return s.A, s.C, s.Q, s.R
 
 
 def kalman_gain(A, C, Q, R):

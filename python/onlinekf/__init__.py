@@ -8,37 +8,36 @@ Kalman filter that grows only polylogarithmically.  Section VI's extensions are 
 driven by exogenous (open- or closed-loop) inputs.
 
 The compiled core (``onlinekf._core``) does every loop over time steps and Monte Carlo
-runs; this package adds the experiment runner and plotting (``onlinekf.plotting``, the
-only module that imports matplotlib).
+runs and checks every argument; this package adds the experiment runner and plotting
+(``onlinekf.plotting``, the only module that imports matplotlib).
 """
 
 from ._core import (
+    InputMode,
     InputPredictor,
     LinearSystem,
+    MonteCarloInputs,
+    MonteCarloOptions,
     MultiStepPredictor,
     OnlinePredictor,
+    PredictorKind,
+    PredictorSpec,
     SteadyStateKalmanFilter,
     __version__,
     input_markov_parameters,
+    lqr_gain,
     markov_parameters,
     paper_system,
+    paper_system_with_input,
     regret,
     solve_dare,
+    stable_two_output_system,
 )
 from ._experiments import MonteCarloResult, monte_carlo
 
 __all__ = [
-    "InputPredictor",
-    "LinearSystem",
-    "MonteCarloResult",
-    "MultiStepPredictor",
-    "OnlinePredictor",
-    "SteadyStateKalmanFilter",
-    "__version__",
-    "input_markov_parameters",
-    "markov_parameters",
-    "monte_carlo",
-    "paper_system",
-    "regret",
-    "solve_dare",
+    "InputMode", "InputPredictor", "LinearSystem", "MonteCarloInputs", "MonteCarloOptions", "MonteCarloResult",
+    "MultiStepPredictor", "OnlinePredictor", "PredictorKind", "PredictorSpec", "SteadyStateKalmanFilter",
+    "__version__", "input_markov_parameters", "lqr_gain", "markov_parameters", "monte_carlo",
+    "paper_system", "paper_system_with_input", "regret", "solve_dare", "stable_two_output_system",
 ]

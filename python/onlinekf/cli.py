@@ -1,26 +1,11 @@
 """Command line interface: ``onlinekf`` (also ``python -m onlinekf``).
 
-Subcommands:
-
-``figure1``
-    The paper's Fig. 1: Monte Carlo regret of the online predictor with past
-    horizons ``β ln t`` (β = 1, 2, 3) and the constant ``p = 4`` on the
-    Section V system; writes the figure and prints the regret table.
-``figure2``
-    The paper's Fig. 2: the β = 2 regret normalized by ``log^k t``.
-``figure-fstep``
-    Section VI's f-step-ahead predictor: regret per step j and summed, for
-    past horizons ``β ln t`` and a short constant one.
-``figure-inputs``
-    Section VI's predictor with inputs vs the output-only predictor, with
-    open-loop and with closed-loop inputs.
-``predict``
-    Runs the online predictor over a CSV file of observations and writes the
-    one-step-ahead predictions as CSV.
-
-Exit codes: 0 success, 1 missing matplotlib or a figure that cannot be
-written, 2 invalid arguments or input (a one-line message on stderr), 130
-interrupted.
+Subcommands: ``figure1``, ``figure2``, ``figure-fstep`` and ``figure-inputs`` run the
+experiments of the paper's figures (the table ``onlinekf._experiments.figure_experiments``),
+print their tables and draw them; ``predict`` runs the online predictor over a CSV file.
+Exit codes: 0 success, 1 missing matplotlib or a figure that cannot be written, 2 invalid
+arguments or input (a one-line message on stderr), 130 interrupted.  At module level it
+imports only the standard library and numpy (tests/fuzz/fuzz_csv.py fuzzes the CSV reader).
 """
 
 from __future__ import annotations
@@ -30,17 +15,18 @@ import contextlib
 import csv
 import math
 import os
+import re
 import sys
-from collections.abc import Callable, Iterator, Sequence
+import warnings
+from collections.abc import Sequence
 from typing import IO, Any
 
 import numpy as np
 
-__all__ = ["build_parser", "main"]
+__all__ = ["build_parser", "main", "read_observations"]
 
 _PROG = "onlinekf"
 _AUTO_PROGRESS_WORK = 200_000  # runs * n_steps from which progress is shown
-_BETA = "\u03b2"
 _PM = "\u00b1"
 
 
@@ -48,43 +34,8 @@ class InputError(Exception):
     """A malformed observations file; the message names the file and row."""
 
 
-# --------------------------------------------------------------------------
-# argument types
-
-
-def _int_at_least(minimum: int) -> Callable[[str], int]:
-    """Return an argparse type that parses an integer >= ``minimum``."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"expected an integer, got {text!r}"
-            ) from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
-        return value
-
-    parse.__name__ = "integer"
-    return parse
-
-
-def _float_at_least(minimum: float, strict: bool = False) -> Callable[[str], float]:
-    """Return an argparse type that parses a finite float >= (or >) ``minimum``."""
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not math.isfinite(value) or value < minimum or (strict and value == minimum):
-            relation = ">" if strict else ">="
-            raise argparse.ArgumentTypeError(f"must be finite and {relation} {minimum:g}, got {text}")
-        return value
-
-    parse.__name__ = "number"
-    return parse
+class _FigureError(Exception):
+    """matplotlib is missing or the figure cannot be written (exit code 1)."""
 
 
 def _delimiter(text: str) -> str:
@@ -92,253 +43,124 @@ def _delimiter(text: str) -> str:
     if text in ("\\t", "tab", "TAB"):
         return "\t"
     if len(text) != 1:
-        raise argparse.ArgumentTypeError(
-            f"must be a single character (or \\t), got {text!r}"
-        )
+        raise argparse.ArgumentTypeError(f"must be a single character (or \\t), got {text!r}")
     if text in '\r\n"' or text.isalnum() or text in ".+-_":
         raise argparse.ArgumentTypeError(f"{text!r} cannot separate numbers")
     return text
 
 
 def _version() -> str:
-    """Return the installed version of the package, or ``unknown``."""
+    """The installed version of the package, else ``onlinekf.__version__``."""
+    from importlib.metadata import PackageNotFoundError, version
+
     try:
-        from importlib.metadata import PackageNotFoundError, version
+        return version("onlinekf")
+    except PackageNotFoundError:
+        return str(getattr(sys.modules.get(__package__ or "onlinekf"), "__version__", "unknown"))
 
-        try:
-            return version("onlinekf")
-        except PackageNotFoundError:
-            pass
-    except ImportError:  # pragma: no cover - Python < 3.8
-        pass
-    package = sys.modules.get(__package__ or "onlinekf")
-    return str(getattr(package, "__version__", "unknown"))
 
+_STABLE = "A = [[0.8, 0.3, 0], [-0.2, 0.7, 0.1], [0, 0.1, 0.5]], C = [[1, 0, 0], [0, 1, 1]], Q = 0.5 I, R = 0.3 I"
+_COMMANDS = {  # name: (summary, default figure file, description)
+    "figure1": ("Fig. 1: regret of past horizons beta ln t (beta = 1, 2, 3) and p = 4 on the Section V system, "
+                "mean +- std over runs", "fig1.png", ""),
+    "figure2": ("Fig. 2: regret of beta = 2 normalized by log^k t, k = 1 .. 4", "fig2.png", ""),
+    "figure-fstep": ("Section VI: regret of the f-step-ahead predictor per step j and summed, past horizons beta ln t "
+                     "vs a short constant one", "fig_fstep.png", f"""
+Section VI of Tsiamis & Pappas, "f-steps ahead predictor": at each time k the predictor
+forecasts y_k ... y_(k+f) from y_0 ... y_(k-1) by regressing the future outputs on the past
+p ones.  Its regret is eq. (4) with Y_k = [y_k; ...; y_(k+f)] in place of y_k, against the
+Kalman forecast C A^j x^_k, per step j and summed over j, for the past horizons
+p = ceil(beta ln T) of Algorithm 1 and for a short constant past horizon.
+Systems: paper = the Section V system (A = [[1, 1, 0], [0, 1, 1], [0, 0, 0.9]],
+C = [1, 0, 0], Q = I, R = 1); stable = {_STABLE}.
+T_init = 20, lambda = 1.  Prints the summed regret (mean +- std over runs) and the mean
+regret of each step; writes the figure."""),
+    "figure-inputs": ("Section VI: regret of the predictor with inputs vs the output-only predictor, with open-loop "
+                      "and closed-loop inputs", "fig_inputs.png", """
+Section VI of Tsiamis & Pappas, "Prediction with inputs", on the Section V system driven
+through B = [0; 0; 1]: x_(k+1) = A x_k + B u_k + w_k, y_k = C x_k + v_k.  The predictor
+with inputs regresses y_k on the past p outputs and inputs; the output-only predictor
+(Algorithm 1) sees the outputs alone.  Both are scored against the Kalman filter driven by
+the inputs, with open loop: white inputs u_k ~ N(0, excitation^2), and closed loop:
+u_k = -L x^_k + excitation * xi_k, L the LQR gain of Q_c = I, R_c = 1 (onlinekf.lqr_gain),
+which stabilises the marginally stable plant.  T_init = 20, lambda = 1.  Prints one regret
+table per experiment (mean +- std over runs); writes the figure (log-log, one panel each)."""),
+}
+#: The options of each command beyond the common ones: (flags, type, default, help).
+_OPTIONS: dict[str, list[tuple[str, Any, Any, str]]] = {
+    "figure-fstep": [
+        ("--horizon", int, 2, "future horizon f: predictions of y_k ... y_{k+f} (default: 2)"),
+        ("--beta", float, 2.0, "past horizon p = ceil(beta ln T) of the learning predictor (default: 2)"),
+        ("--past-horizon", int, 4, "the constant past horizon of the baseline (default: 4, the paper's p = 4)"),
+        ("--system", ("paper", "stable"), "paper", "paper: the Section V system; stable: a stable two-output "
+                                                    "system (see the description) (default: paper)")],
+    "figure-inputs": [
+        ("--beta", float, 2.0, "past horizon p = ceil(beta ln T) of both predictors (default: 2)"),
+        ("--excitation", float, 1.0, "standard deviation of the open-loop input and of the closed-loop "
+                                     "excitation (default: 1)")],
+    "predict": [
+        ("--beta", float, 2.0, "past horizon p = ceil(beta ln T) per epoch (default: 2)"),
+        ("--lam", float, 1.0, "ridge regularization lambda (default: 1)"),
+        ("--t-init", int, None, "warm-up length T_init (default: ceil(2 beta ln 2 beta), raised until the "
+                                "first past horizon fits)"),
+        ("--past-horizon", int, None, "constant past horizon p instead of beta ln T"),
+        ("--method", ("auto", "square_root", "sherman_morrison"), "auto",
+         "rank-one update inside an epoch (default: auto)"),
+        ("--delimiter", _delimiter, ",", "field separator of input and output, one character; \\t for a tab "
+                                         "(default: ,)")],
+}
 
 _PREDICT_HELP = """\
-Run the online predictor (Algorithm 1) over a CSV file of observations and
-write the one-step-ahead predictions to stdout as CSV.
+Run the online predictor (Algorithm 1) over a CSV file of observations and write the
+one-step-ahead predictions to stdout as CSV.
 
-Input: one row per time step k, one numeric column per output (m columns).
-An optional single header line is allowed when none of its fields is a
-number; it is then echoed as the first output line.  Blank lines at the end
-are ignored.  Ragged rows, empty or non-numeric cells, NaN or Inf give a
-one-line error naming the file and the row, and exit code 2.  '-' reads
-stdin.
+Input: one row per time step k, one numeric column per output (m columns).  An optional
+single header line is allowed when none of its fields is a number; it is then echoed as the
+first output line.  Blank lines at the end are ignored.  Ragged rows, empty or non-numeric
+cells, NaN or Inf give a one-line error naming the file and the row, and exit code 2.  '-'
+reads stdin.
 
-Output: one row per input row and one column per output, separated by the
-input delimiter.  Row k is the prediction of y_k from rows 0 .. k-1, written
-with full precision (shortest repr that round-trips).  The first t_init rows
-(the warm-up, where there is no prediction yet) have empty fields, e.g. ",,"
-for three outputs (an empty line for one output).
+Output: one row per input row and one column per output, separated by the input delimiter.
+Row k is the prediction of y_k from rows 0 .. k-1, written with full precision (shortest
+repr that round-trips).  The first t_init rows (the warm-up, where there is no prediction
+yet) have empty fields, e.g. ",," for three outputs (an empty line for one output).
 """
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Build the ``onlinekf`` argument parser.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        The parser, with subcommands ``figure1``, ``figure2``,
-        ``figure-fstep``, ``figure-inputs`` and ``predict``; each sets
-        ``func`` to its handler.
-    """
-    parser = argparse.ArgumentParser(
-        prog=_PROG,
-        description=(
-            "Online learning of the Kalman filter with logarithmic regret "
-            "(Tsiamis & Pappas): reproduce the paper's figures or predict "
-            "a CSV of observations."
-        ),
-    )
+    """The ``onlinekf`` argument parser: subcommands figure1, figure2, figure-fstep,
+    figure-inputs and predict, each setting ``func`` to its handler.  Values are checked
+    where they are used (the C++ library), so an invalid one exits with status 2."""
+    parser = argparse.ArgumentParser(prog=_PROG, description=(
+        "Online learning of the Kalman filter with logarithmic regret (Tsiamis & Pappas): "
+        "reproduce the paper's figures or predict a CSV of observations."))
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
-    commands = parser.add_subparsers(
-        dest="command", metavar="command", title="commands", required=True
-    )
-
-    def experiment_parser(
-        name: str, summary: str, out: str, description: str | None = None
-    ) -> argparse.ArgumentParser:
-        sub = commands.add_parser(
-            name,
-            help=summary,
-            description=description or summary,
-            formatter_class=argparse.RawDescriptionHelpFormatter,
-        )
-        sub.add_argument(
-            "--runs",
-            type=_int_at_least(1),
-            default=1000,
-            help="Monte Carlo runs (default: 1000)",
-        )
-        sub.add_argument(
-            "--n-steps",
-            type=_int_at_least(1),
-            default=1000,
-            help="time steps N per run (default: 1000)",
-        )
-        sub.add_argument(
-            "--seed",
-            type=_int_at_least(0),
-            default=0,
-            help="base seed (default: 0)",
-        )
-        sub.add_argument(
-            "--threads",
-            type=_int_at_least(1),
-            default=None,
-            help="worker threads (default: all cores)",
-        )
-        sub.add_argument(
-            "--out",
-            default=out,
-            help=f"figure file; the format follows the extension (default: {out})",
-        )
-        sub.add_argument(
-            "--progress",
-            action=argparse.BooleanOptionalAction,
-            default=None,
-            help="show progress on stderr (default: when runs * n_steps >= "
-            f"{_AUTO_PROGRESS_WORK})",
-        )
-        return sub
-
-    fig1 = experiment_parser(
-        "figure1",
-        "Fig. 1: regret of past horizons beta ln t (beta = 1, 2, 3) and p = 4 "
-        "on the Section V system, mean +- std over runs",
-        "fig1.png",
-    )
-    fig1.set_defaults(func=_cmd_figure1)
-    fig2 = experiment_parser(
-        "figure2",
-        "Fig. 2: regret of beta = 2 normalized by log^k t, k = 1 .. 4",
-        "fig2.png",
-    )
-    fig2.set_defaults(func=_cmd_figure2)
-
-    fstep = experiment_parser(
-        "figure-fstep",
-        "Section VI: regret of the f-step-ahead predictor per step j and summed, "
-        "past horizons beta ln t vs a short constant one",
-        "fig_fstep.png",
-        _FSTEP_HELP,
-    )
-    fstep.add_argument(
-        "--horizon",
-        type=_int_at_least(0),
-        default=2,
-        help="future horizon f: predictions of y_k ... y_{k+f} (default: 2)",
-    )
-    fstep.add_argument(
-        "--beta",
-        type=_float_at_least(0.0, strict=True),
-        default=2.0,
-        help="past horizon p = ceil(beta ln T) of the learning predictor (default: 2)",
-    )
-    fstep.add_argument(
-        "--past-horizon",
-        type=_int_at_least(1),
-        default=4,
-        help="the constant past horizon of the baseline (default: 4, the paper's p = 4)",
-    )
-    fstep.add_argument(
-        "--system",
-        choices=tuple(_FSTEP_SYSTEMS),
-        default="paper",
-        help="paper: the Section V system; stable: a stable two-output system "
-        "(see the description) (default: paper)",
-    )
-    fstep.set_defaults(func=_cmd_figure_fstep)
-
-    inputs = experiment_parser(
-        "figure-inputs",
-        "Section VI: regret of the predictor with inputs vs the output-only "
-        "predictor, with open-loop and closed-loop inputs",
-        "fig_inputs.png",
-        _INPUTS_HELP,
-    )
-    inputs.add_argument(
-        "--beta",
-        type=_float_at_least(0.0, strict=True),
-        default=2.0,
-        help="past horizon p = ceil(beta ln T) of both predictors (default: 2)",
-    )
-    inputs.add_argument(
-        "--excitation",
-        type=_float_at_least(0.0),
-        default=1.0,
-        help="standard deviation of the open-loop input and of the closed-loop "
-        "excitation (default: 1)",
-    )
-    inputs.set_defaults(func=_cmd_figure_inputs)
-
-    predict = commands.add_parser(
-        "predict",
-        help="one-step-ahead predictions for a CSV of observations",
-        description=_PREDICT_HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    commands = parser.add_subparsers(dest="command", metavar="command", title="commands", required=True)
+    for name, (summary, out, description) in _COMMANDS.items():
+        sub = commands.add_parser(name, help=summary, description=description.strip() or summary,
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+        sub.add_argument("--runs", type=int, default=1000, help="Monte Carlo runs (default: 1000)")
+        sub.add_argument("--n-steps", type=int, default=1000, help="time steps N per run (default: 1000)")
+        sub.add_argument("--seed", type=int, default=0, help="base seed (default: 0)")
+        sub.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")
+        sub.add_argument("--out", default=out, help=f"figure file; the format follows the extension (default: {out})")
+        sub.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                         help=f"show progress on stderr (default: when runs * n_steps >= {_AUTO_PROGRESS_WORK})")
+        sub.set_defaults(func=_cmd_figure)
+    predict = commands.add_parser("predict", help="one-step-ahead predictions for a CSV of observations",
+                                  description=_PREDICT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     predict.add_argument("observations", help="CSV file of observations, '-' for stdin")
-    predict.add_argument(
-        "--beta",
-        type=float,
-        default=2.0,
-        help="past horizon p = ceil(beta ln T) per epoch (default: 2)",
-    )
-    predict.add_argument(
-        "--lam",
-        type=float,
-        default=1.0,
-        help="ridge regularization lambda (default: 1)",
-    )
-    predict.add_argument(
-        "--t-init",
-        type=_int_at_least(1),
-        default=None,
-        help="warm-up length T_init (default: ceil(2 beta ln 2 beta), raised "
-        "until the first past horizon fits)",
-    )
-    predict.add_argument(
-        "--past-horizon",
-        type=_int_at_least(1),
-        default=None,
-        help="constant past horizon p instead of beta ln T",
-    )
-    predict.add_argument(
-        "--method",
-        choices=("auto", "square_root", "sherman_morrison"),
-        default="auto",
-        help="rank-one update inside an epoch (default: auto)",
-    )
-    predict.add_argument(
-        "--delimiter",
-        type=_delimiter,
-        default=",",
-        help="field separator of input and output, one character; \\t for a "
-        "tab (default: ,)",
-    )
     predict.set_defaults(func=_cmd_predict)
+    for name, options in _OPTIONS.items():
+        sub = commands.choices[name]
+        for flag, kind, default, text in options:
+            typed = {"choices": kind} if isinstance(kind, tuple) else {"type": kind}
+            sub.add_argument(flag, default=default, help=text, **typed)
     return parser
 
 
 # --------------------------------------------------------------------------
-# figure1 / figure2
-
-
-def _fig1_predictors() -> dict[str, dict[str, Any]]:
-    """Return the predictors of the paper's Fig. 1 (T_init = 20, lambda = 1)."""
-    predictors: dict[str, dict[str, Any]] = {
-        f"{_BETA}={beta}": {"beta": float(beta), "lam": 1.0, "t_init": 20}
-        for beta in (1, 2, 3)
-    }
-    predictors["p=4"] = {"past_horizon": 4, "lam": 1.0, "t_init": 20}
-    return predictors
-
-
-class _FigureError(Exception):
-    """matplotlib is missing or the figure cannot be written (exit code 1)."""
+# the figures
 
 
 def _check_figure_output(path: str) -> None:
@@ -354,289 +176,88 @@ def _check_figure_output(path: str) -> None:
     extension = os.path.splitext(path)[1][1:].lower()
     supported = FigureCanvasBase.get_supported_filetypes()
     if extension and extension not in supported:
-        raise ValueError(
-            f"--out {path!r}: unsupported figure format {extension!r} "
-            f"(supported: {', '.join(sorted(supported))})"
-        )
+        raise ValueError(f"--out {path!r}: unsupported figure format {extension!r} "
+                         f"(supported: {', '.join(sorted(supported))})")
     directory = os.path.dirname(path) or "."
     if not os.path.isdir(directory):
         raise _FigureError(f"cannot write {path!r}: no directory {directory!r}")
 
 
-def _save(ax: Any, path: str) -> None:
-    """Save the figure of ``ax`` at 150 dpi and close it."""
-    import matplotlib.pyplot as plt
+def _report(args: argparse.Namespace, experiments: list, results: list) -> tuple[list[str], list, str]:
+    """The text of a figure command and its panels, (draw(ax), title, log y) each, and the title."""
+    from . import _core, plotting
+    from ._experiments import align, lqr_feedback
 
-    figure = ax.figure
+    size = f"{args.runs} runs x {args.n_steps} steps, T_init = 20, lambda = 1, seed {args.seed}"
+    result, runs = results[0], f"{args.runs} runs"
+    if args.command == "figure1":
+        return ([f"Fig. 1 (Tsiamis & Pappas, Section V): regret R_t of Algorithm 1 vs the Kalman filter, {size}; "
+                 f"mean {_PM} std over runs", result.format_table()],
+                [(lambda ax: plotting.plot_regret(result, ax=ax), f"Section V system, {runs}", False)], "")
+    if args.command == "figure2":
+        name, powers = result.names[0], (1, 2, 3, 4)
+        lines = [["t", "R_t", *(f"R_t/log^{k} t" for k in powers)]]
+        lines += [[str(t), f"{c[name][0]:.1f}", *(f"{c[name][0] / math.log(t) ** k:#.4g}" if t > 1 else "-"
+                                                  for k in powers)] for t, c in result.table() if name in c]
+        return ([f"Fig. 2 (Tsiamis & Pappas, Section V): mean regret R_t of {name} normalized by log^k t "
+                 f"(natural log), {size}", align(lines)],
+                [(lambda ax: plotting.plot_normalized_regret(result, name, powers, ax), f"Section V system, {runs}",
+                  False)], "")
+    if args.command == "figure-fstep":
+        f, label = args.horizon, experiments[0].title
+        columns = [(n, j) for n in result.names for j in range(result.horizon[n] + 1)]
+        steps = {j: dict(result.table(step=j)) for _, j in columns}
+        lines = [["t", *(f"{n} j={j}" for n, j in columns)]]
+        lines += [[str(t), *(f"{steps[j][t][n][0]:.1f}" if n in steps[j][t] else "-" for n, j in columns)]
+                  for t, _ in result.table()]
+        return ([f"f-step-ahead prediction (Tsiamis & Pappas, Section VI): regret of Y_k = [y_k ... y_k+{f}] vs the "
+                 f"Kalman forecast C A^j x^_k, {label}, {size}", f"Summed over j = 0 .. {f} (mean {_PM} std over runs):",
+                 result.format_table(), "Per step j (mean over runs):", align(lines)],
+                [(lambda ax: plotting.plot_regret(result, ax=ax), f"summed over j = 0 .. {f}", False),
+                 (lambda ax: plotting.plot_step_regret(result, ax=ax), "per step j", True)],
+                f"f-step-ahead prediction, {label}, {runs}")
+    system = _core.paper_system_with_input()
+    L = lqr_feedback(system)
+    rho = float(max(abs(np.linalg.eigvals(system.A - system.B @ L))))
+    lines = [f"Prediction with inputs (Tsiamis & Pappas, Section VI): Section V system, B = [0; 0; 1], excitation "
+             f"{args.excitation:g}, {size}", f"Closed loop: u_k = -L x^_k + excitation xi_k, L = "
+             f"[{', '.join(f'{v:.4f}' for v in L[0])}] (LQR, Q_c = I, R_c = 1), rho(A - B L) = {rho:.4f}"]
+    for e, r in zip(experiments, results):
+        lines += [f"{e.title.capitalize()}, regret R_t (mean {_PM} std over runs):", r.format_table()]
+    return (lines, [(lambda ax, r=r: plotting.plot_regret(r, ax=ax), e.title, True) for e, r in zip(experiments, results)],
+            f"Prediction with inputs, Section V system with B = [0; 0; 1], {runs}")
+
+
+def _cmd_figure(args: argparse.Namespace) -> int:
+    """Run one of the figure commands: the experiments, the text, the figure."""
+    from ._experiments import figure_experiments, run_experiment
+    from .plotting import _pyplot
+
+    _check_figure_output(args.out)
+    options = {k: getattr(args, k) for k in ("beta", "horizon", "past_horizon", "system") if hasattr(args, k)}
+    experiments = figure_experiments(args.command, **options)
+    progress = args.progress if args.progress is not None else args.runs * args.n_steps >= _AUTO_PROGRESS_WORK
+    results = [run_experiment(e, args.n_steps, args.runs, seed=args.seed, threads=args.threads, progress=progress,
+                              excitation=getattr(args, "excitation", 1.0)) for e in experiments]
+    lines, panels, title = _report(args, experiments, results)
+    print("\n".join(lines), flush=True)
+    plt = _pyplot()
+    figure, axes = plt.subplots(1, len(panels), figsize=(6.4, 4.4) if len(panels) == 1 else (11.0, 4.4),
+                                layout="constrained", squeeze=False)
+    for ax, (draw, panel_title, log_y) in zip(axes[0], panels):
+        draw(ax)
+        ax.set_title(panel_title)
+        if log_y:
+            ax.set_yscale("log")  # the curves differ by orders of magnitude
+    if title:
+        figure.suptitle(title)
     try:
-        figure.savefig(path, dpi=150)
+        figure.savefig(args.out, dpi=150)
     except OSError as error:
-        raise _FigureError(f"cannot write {path!r}: {error}") from None
+        raise _FigureError(f"cannot write {args.out!r}: {error}") from None
     finally:
         plt.close(figure)
-    print(f"[onlinekf] wrote {path}", file=sys.stderr)
-
-
-def _run_experiment(
-    args: argparse.Namespace,
-    predictors: dict[str, dict[str, Any]],
-    system: Any = None,
-    **inputs: Any,
-) -> Any:
-    """Run ``monte_carlo`` (on the paper's system by default) with the common flags."""
-    from . import _core
-    from ._experiments import monte_carlo
-
-    progress = args.progress
-    if progress is None:
-        progress = args.runs * args.n_steps >= _AUTO_PROGRESS_WORK
-    return monte_carlo(
-        _core.paper_system() if system is None else system,
-        args.n_steps,
-        args.runs,
-        predictors,
-        seed=args.seed,
-        threads=args.threads,
-        progress=progress,
-        **inputs,
-    )
-
-
-def _describe(args: argparse.Namespace) -> str:
-    """Describe the experiment size for the table titles."""
-    return (
-        f"{args.runs} runs x {args.n_steps} steps, T_init = 20, lambda = 1, "
-        f"seed {args.seed}"
-    )
-
-
-def _cmd_figure1(args: argparse.Namespace) -> int:
-    """Run ``onlinekf figure1``."""
-    from .plotting import plot_regret
-
-    _check_figure_output(args.out)
-    result = _run_experiment(args, _fig1_predictors())
-    print(
-        "Fig. 1 (Tsiamis & Pappas, Section V): regret R_t of Algorithm 1 vs the "
-        f"Kalman filter, {_describe(args)}; mean {_PM} std over runs"
-    )
-    print(result.format_table())
-    sys.stdout.flush()
-    ax = plot_regret(result)
-    ax.set_title(f"Section V system, {args.runs} runs")
-    _save(ax, args.out)
-    return 0
-
-
-def _normalized_table(result: Any, name: str, powers: Sequence[int]) -> str:
-    """Return an aligned table of mean R_t and R_t / log^k t at checkpoints."""
-    from ._experiments import _align
-
-    lines = [["t", "R_t", *(f"R_t/log^{k} t" for k in powers)]]
-    for t, cells in result.table():
-        if name not in cells:
-            continue
-        mean = cells[name][0]
-        log_t = math.log(t)
-        line = [str(t), f"{mean:.1f}"]
-        line.extend(f"{mean / log_t**k:#.4g}" if log_t > 0 else "-" for k in powers)
-        lines.append(line)
-    return _align(lines)
-
-
-def _cmd_figure2(args: argparse.Namespace) -> int:
-    """Run ``onlinekf figure2``."""
-    from .plotting import plot_normalized_regret
-
-    _check_figure_output(args.out)
-    name = f"{_BETA}=2"
-    result = _run_experiment(args, {name: {"beta": 2.0, "lam": 1.0, "t_init": 20}})
-    powers = (1, 2, 3, 4)
-    print(
-        f"Fig. 2 (Tsiamis & Pappas, Section V): mean regret R_t of {name} "
-        f"normalized by log^k t (natural log), {_describe(args)}"
-    )
-    print(_normalized_table(result, name, powers))
-    sys.stdout.flush()
-    ax = plot_normalized_regret(result, name=name, powers=powers)
-    ax.set_title(f"Section V system, {args.runs} runs")
-    _save(ax, args.out)
-    return 0
-
-
-# --------------------------------------------------------------------------
-# figure-fstep / figure-inputs (Section VI)
-
-_STABLE_SYSTEM_TEXT = (
-    "A = [[0.8, 0.3, 0], [-0.2, 0.7, 0.1], [0, 0.1, 0.5]], C = [[1, 0, 0], [0, 1, 1]], "
-    "Q = 0.5 I, R = 0.3 I"
-)
-
-_FSTEP_HELP = f"""\
-Section VI of Tsiamis & Pappas, "f-steps ahead predictor": at each time k the
-predictor forecasts y_k ... y_(k+f) from y_0 ... y_(k-1) by regressing the
-future outputs on the past p ones.  Its regret is eq. (4) with
-Y_k = [y_k; ...; y_(k+f)] in place of y_k, against the Kalman forecast
-C A^j x^_k; it is shown per step j and summed over j, for the past horizons
-p = ceil(beta ln T) of Algorithm 1 and for a short constant past horizon.
-
-Systems: paper = the Section V system (A = [[1, 1, 0], [0, 1, 1], [0, 0, 0.9]],
-C = [1, 0, 0], Q = I, R = 1); stable = {_STABLE_SYSTEM_TEXT}.
-T_init = 20, lambda = 1.  Prints the summed regret (mean +- std over runs) and
-the mean regret of each step; writes the figure.
-"""
-
-_INPUTS_HELP = """\
-Section VI of Tsiamis & Pappas, "Prediction with inputs", on the Section V
-system driven through B = [0; 0; 1]:
-  x_(k+1) = A x_k + B u_k + w_k,  y_k = C x_k + v_k.
-The predictor with inputs regresses y_k on the past p outputs and inputs; the
-output-only predictor (Algorithm 1) sees the outputs alone.  Both are scored
-against the Kalman filter driven by the inputs, with
-  open loop:   white inputs u_k ~ N(0, excitation^2), and
-  closed loop: u_k = -L x^_k + excitation * xi_k, with L the LQR gain of
-               Q_c = I, R_c = 1 (onlinekf.solve_dare), which stabilises the
-               marginally stable plant.
-T_init = 20, lambda = 1.  Prints one regret table per experiment (mean +- std
-over runs); writes the figure (log-log axes, one panel per experiment).
-"""
-
-
-def _stable_two_output_system() -> Any:
-    """The stable two-output system of ``figure-fstep --system stable``."""
-    from . import _core
-
-    A = [[0.8, 0.3, 0.0], [-0.2, 0.7, 0.1], [0.0, 0.1, 0.5]]
-    C = [[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]]
-    return _core.LinearSystem(A, C, 0.5 * np.eye(3), 0.3 * np.eye(2))
-
-
-def _paper_system() -> Any:
-    """The Section V system."""
-    from . import _core
-
-    return _core.paper_system()
-
-
-#: figure-fstep --system choices: name -> (factory, description).
-_FSTEP_SYSTEMS: dict[str, tuple[Callable[[], Any], str]] = {
-    "paper": (_paper_system, "Section V system"),
-    "stable": (_stable_two_output_system, "stable two-output system"),
-}
-
-
-def _fstep_predictors(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
-    """The two f-step predictors of ``figure-fstep``."""
-    common = {"horizon": args.horizon, "lam": 1.0, "t_init": 20}
-    return {
-        f"{_BETA}={args.beta:g}": {"beta": args.beta, **common},
-        f"p={args.past_horizon}": {"past_horizon": args.past_horizon, **common},
-    }
-
-
-def _step_table(result: Any) -> str:
-    """Aligned table of the mean regret of each step j of each predictor."""
-    from ._experiments import _align
-
-    columns = [(name, j) for name in result.names for j in range(result.horizon[name] + 1)]
-    lines = [["t", *(f"{name} j={j}" for name, j in columns)]]
-    tables = {j: dict(result.table(step=j)) for j in {j for _, j in columns}}
-    for t, _ in result.table():
-        line = [str(t)]
-        for name, j in columns:
-            cell = tables[j][t].get(name)
-            line.append("-" if cell is None else f"{cell[0]:.1f}")
-        lines.append(line)
-    return _align(lines)
-
-
-def _cmd_figure_fstep(args: argparse.Namespace) -> int:
-    """Run ``onlinekf figure-fstep``."""
-    from .plotting import _pyplot, plot_regret, plot_step_regret
-
-    _check_figure_output(args.out)
-    factory, label = _FSTEP_SYSTEMS[args.system]
-    predictors = _fstep_predictors(args)
-    result = _run_experiment(args, predictors, system=factory())
-    print(
-        "f-step-ahead prediction (Tsiamis & Pappas, Section VI): regret of "
-        f"Y_k = [y_k ... y_k+{args.horizon}] vs the Kalman forecast C A^j x^_k, "
-        f"{label}, {_describe(args)}"
-    )
-    print(f"Summed over j = 0 .. {args.horizon} (mean {_PM} std over runs):")
-    print(result.format_table())
-    print("Per step j (mean over runs):")
-    print(_step_table(result))
-    sys.stdout.flush()
-    plt = _pyplot()
-    figure, (left, right) = plt.subplots(1, 2, figsize=(11.0, 4.4), layout="constrained")
-    plot_regret(result, ax=left)
-    left.set_title(f"summed over j = 0 .. {args.horizon}")
-    plot_step_regret(result, ax=right)
-    right.set_yscale("log")  # the steps differ by orders of magnitude
-    right.set_title("per step j")
-    figure.suptitle(f"f-step-ahead prediction, {label}, {args.runs} runs")
-    _save(left, args.out)
-    return 0
-
-
-def _inputs_experiments(args: argparse.Namespace, system: Any, L: np.ndarray) -> list[tuple[str, Any]]:
-    """Run the open-loop and closed-loop experiments of ``figure-inputs``."""
-    predictors = {
-        f"inputs {_BETA}={args.beta:g}": {"kind": "input", "beta": args.beta, "lam": 1.0, "t_init": 20},
-        f"outputs only {_BETA}={args.beta:g}": {"beta": args.beta, "lam": 1.0, "t_init": 20},
-    }
-    return [
-        ("open loop", _run_experiment(args, predictors, system, inputs="open_loop", excitation=args.excitation)),
-        (
-            "closed loop",
-            _run_experiment(args, predictors, system, inputs="closed_loop", excitation=args.excitation, feedback=L),
-        ),
-    ]
-
-
-def _inputs_system() -> tuple[Any, np.ndarray]:
-    """The Section V system with B = [0; 0; 1] and its LQR gain (Q_c = I, R_c = 1)."""
-    from . import _core
-
-    A = np.array([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0], [0.0, 0.0, 0.9]])
-    B = np.array([[0.0], [0.0], [1.0]])
-    C = np.array([[1.0, 0.0, 0.0]])
-    system = _core.LinearSystem(A, C, np.eye(3), np.eye(1), B=B)
-    X = _core.solve_dare(A, B, np.eye(3), np.eye(1))
-    L = np.linalg.solve(np.eye(1) + B.T @ X @ B, B.T @ X @ A)
-    return system, L
-
-
-def _cmd_figure_inputs(args: argparse.Namespace) -> int:
-    """Run ``onlinekf figure-inputs``."""
-    from .plotting import _pyplot, plot_regret
-
-    _check_figure_output(args.out)
-    system, L = _inputs_system()
-    rho = float(max(abs(np.linalg.eigvals(system.A - system.B @ L))))
-    print(
-        "Prediction with inputs (Tsiamis & Pappas, Section VI): Section V system, "
-        f"B = [0; 0; 1], excitation {args.excitation:g}, {_describe(args)}"
-    )
-    print(
-        f"Closed loop: u_k = -L x^_k + excitation xi_k, L = "
-        f"[{', '.join(f'{v:.4f}' for v in L[0])}] (LQR, Q_c = I, R_c = 1), "
-        f"rho(A - B L) = {rho:.4f}"
-    )
-    experiments = _inputs_experiments(args, system, L)
-    for label, result in experiments:
-        print(f"{label.capitalize()}, regret R_t (mean {_PM} std over runs):")
-        print(result.format_table())
-    sys.stdout.flush()
-    plt = _pyplot()
-    figure, axes = plt.subplots(1, 2, figsize=(11.0, 4.4), layout="constrained")
-    for ax, (label, result) in zip(axes, experiments):
-        plot_regret(result, ax=ax)
-        ax.set_yscale("log")
-        ax.set_title(label)
-    figure.suptitle(f"Prediction with inputs, Section V system with B = [0; 0; 1], {args.runs} runs")
-    _save(axes[0], args.out)
+    print(f"[onlinekf] wrote {args.out}", file=sys.stderr)
     return 0
 
 
@@ -645,7 +266,7 @@ def _cmd_figure_inputs(args: argparse.Namespace) -> int:
 
 
 def _is_number(text: str) -> bool:
-    """Return whether ``float`` accepts ``text`` (NaN and Inf included)."""
+    """Whether ``float`` accepts ``text`` (NaN and Inf included)."""
     try:
         float(text)
     except ValueError:
@@ -653,156 +274,79 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def _records(
-    stream: IO[str], label: str, delimiter: str
-) -> Iterator[tuple[int, list[str]]]:
-    """Yield ``(row number, fields)`` of a CSV stream, rows numbered from 1."""
-    reader = csv.reader(stream, delimiter=delimiter)
-    row = 0
-    while True:
-        try:
-            fields = next(reader)
-        except StopIteration:
-            return
-        except csv.Error as error:
-            raise InputError(f"{label}: row {row + 1}: {error}") from None
-        row += 1
-        yield row, fields
+def _load(lines: list[str], delimiter: str, **kwargs: Any) -> np.ndarray:
+    """np.loadtxt of CSV lines (quotes, no comments), warnings silenced."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return np.loadtxt(lines, delimiter=delimiter, quotechar='"', comments=None, encoding=None, **kwargs)
 
 
-def read_observations(
-    stream: IO[str], label: str, delimiter: str = ","
-) -> tuple[list[str] | None, np.ndarray]:
-    """Parse a numeric CSV of observations.
+def read_observations(stream: IO[str], label: str, delimiter: str = ",") -> tuple[list[str] | None, np.ndarray]:
+    """Parse a numeric CSV of observations with numpy.
 
-    Parameters
-    ----------
-    stream : text file
-        The CSV text.
-    label : str
-        The file name used in error messages.
-    delimiter : str, optional
-        The field separator (default ``,``).
-
-    Returns
-    -------
-    header : list of str or None
-        The header fields, when the first line is a header (none of its
-        fields is a number).
-    observations : ndarray
-        Shape ``(N, m)``, float64, all finite.
-
-    Raises
-    ------
-    InputError
-        For an empty file, a blank line before the end, ragged rows, empty or
-        non-numeric cells, or NaN/Inf; the message names the file and row.
+    Returns ``(header, observations)``: the header fields when the first line is a header
+    (none of its fields is a number), else None, and the ``(N, m)`` float64 observations,
+    all finite.  Raises InputError, naming ``label`` and the row, for an empty file, a blank
+    line before the end, ragged rows, empty or non-numeric cells, or NaN/Inf.
     """
-    header: list[str] | None = None
-    width = 0
-    values: list[float] = []
-    n_rows = 0
-    blank_row = 0  # first blank row not yet followed by data (0: none)
-    for row, fields in _records(stream, label, delimiter):
-        cells = [cell.strip() for cell in fields]
-        if row == 1 and cells:
-            cells[0] = cells[0].lstrip("\ufeff").strip()  # a byte order mark
-        if len(cells) <= 1 and not any(cells):
-            blank_row = blank_row or row
-            continue
-        if blank_row:
-            raise InputError(f"{label}: row {blank_row}: blank line inside the data")
-        if row == 1 and not any(_is_number(cell) for cell in cells):
-            header = cells
-            width = len(cells)
-            continue
-        if width == 0:
-            width = len(cells)
-        elif len(cells) != width:
-            raise InputError(
-                f"{label}: row {row}: {len(cells)} fields, expected {width} "
-                "(ragged rows)"
-            )
-        for column, cell in enumerate(cells, start=1):
-            if not cell:
-                raise InputError(f"{label}: row {row}, column {column}: empty cell")
-            try:
-                value = float(cell)
-            except ValueError:
-                raise InputError(
-                    f"{label}: row {row}, column {column}: {cell!r} is not a number"
-                ) from None
-            if not math.isfinite(value):
-                raise InputError(
-                    f"{label}: row {row}, column {column}: {cell!r} is not finite "
-                    "(NaN and Inf are not allowed)"
-                )
-            values.append(value)
-        n_rows += 1
-    if n_rows == 0:
-        what = "only a header" if header is not None else "no data (empty file)"
-        raise InputError(f"{label}: {what}: expected at least one row of numbers")
-    return header, np.asarray(values, dtype=np.float64).reshape(n_rows, width)
-
-
-def _open_input(path: str) -> tuple[IO[str], str, bool]:
-    """Open ``path`` (``-`` for stdin); return the stream, label, and ownership."""
-    if path == "-":
-        return sys.stdin, "<stdin>", False
+    lines = stream.read().lstrip("\ufeff").splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    blank = next((k for k, line in enumerate(lines) if not line.strip()), None)
+    if blank is not None:
+        raise InputError(f"{label}: row {blank + 1}: blank line inside the data")
+    first = 1  # the file row of the first data line
     try:
-        stream = open(path, encoding="utf-8-sig", newline="")  # noqa: SIM115
-    except OSError as error:
-        reason = error.strerror or str(error)
-        raise InputError(f"{path}: cannot open: {reason}") from None
-    return stream, path, True
+        cells = [cell.strip() for cell in _load(lines[:1], delimiter, dtype=str, ndmin=1)] if lines else []
+        header = cells if cells and not any(_is_number(cell) for cell in cells) else None
+        first += header is not None
+        if len(lines) < first:
+            what = "only a header" if header is not None else "no data (empty file)"
+            raise InputError(f"{label}: {what}: expected at least one row of numbers")
+        values = _load(lines[first - 1:], delimiter, dtype=np.float64, ndmin=2)
+    except (ValueError, TypeError) as error:  # numpy counts rows from 0 (conversions) or 1 (columns)
+        message = str(error)
+        cell = re.search(r"could not convert string (.*) to float64 at row (\d+), column (\d+)", message)
+        ragged = re.search(r"number of columns changed from (\d+) to (\d+) at row (\d+)", message)
+        if cell:
+            message = f"row {first + int(cell[2])}, column {cell[3]}: " + (
+                "empty cell" if cell[1] == "''" else f"{cell[1]} is not a number")
+        elif ragged:
+            message = f"row {first + int(ragged[3]) - 1}: {ragged[2]} fields, expected {ragged[1]} (ragged rows)"
+        raise InputError(f"{label}: {' '.join(message.split())}") from None
+    if header is not None and len(header) != values.shape[1]:
+        raise InputError(f"{label}: row 2: {values.shape[1]} fields, expected {len(header)} (ragged rows)")
+    bad = np.argwhere(~np.isfinite(values))
+    if len(bad):
+        row, column = bad[0]
+        raise InputError(f"{label}: row {first + row}, column {column + 1}: {values[row, column]} is not finite "
+                         "(NaN and Inf are not allowed)")
+    return header, values
 
 
 def _cmd_predict(args: argparse.Namespace) -> int:
     """Run ``onlinekf predict``."""
-    stream, label, owned = _open_input(args.observations)
+    label = "<stdin>" if args.observations == "-" else args.observations
     try:
-        header, observations = read_observations(stream, label, args.delimiter)
+        with contextlib.nullcontext(sys.stdin) if args.observations == "-" else open(
+                label, encoding="utf-8-sig", newline="") as stream:
+            header, observations = read_observations(stream, label, args.delimiter)
+    except OSError as error:
+        raise InputError(f"{label}: cannot open: {error.strerror or error}") from None
     except UnicodeDecodeError as error:
         raise InputError(f"{label}: not UTF-8 text ({error.reason})") from None
-    finally:
-        if owned:
-            stream.close()
-
     from . import _core
 
-    n_rows, m = observations.shape
-    predictor = _core.OnlinePredictor(
-        m,
-        beta=args.beta,
-        lam=args.lam,
-        t_init=args.t_init,
-        past_horizon=args.past_horizon,
-        method=args.method,
-    )
-    predictions = np.asarray(predictor.predict_sequence(observations), dtype=np.float64)
-    if predictions.shape != (n_rows, m):
-        raise RuntimeError(
-            f"predict_sequence returned shape {predictions.shape}, expected "
-            f"{(n_rows, m)}"
-        )
-    t_init = int(predictor.t_init)
-
-    out = sys.stdout
-    delimiter = args.delimiter
+    predictor = _core.OnlinePredictor(observations.shape[1], beta=args.beta, lam=args.lam, t_init=args.t_init,
+                                      past_horizon=args.past_horizon, method=args.method)
+    predictions = predictor.predict_sequence(observations)
+    d = args.delimiter
     if header is not None:
-        csv.writer(out, delimiter=delimiter, lineterminator="\n").writerow(header)
-    warm_up = delimiter * (m - 1) + "\n"
-    lines: list[str] = []
-    for k, row in enumerate(predictions.tolist()):
-        if k < t_init:
-            lines.append(warm_up)
-        else:
-            lines.append(delimiter.join(map(repr, row)) + "\n")
-        if len(lines) >= 4096:
-            out.write("".join(lines))
-            lines.clear()
-    out.write("".join(lines))
-    out.flush()
+        csv.writer(sys.stdout, delimiter=d, lineterminator="\n").writerow(header)
+    warm_up = min(predictor.t_init, len(predictions))
+    sys.stdout.writelines([d * (observations.shape[1] - 1) + "\n"] * warm_up)
+    sys.stdout.writelines(d.join(map(repr, row)) + "\n" for row in predictions[warm_up:].tolist())
+    sys.stdout.flush()
     return 0
 
 
@@ -810,67 +354,34 @@ def _cmd_predict(args: argparse.Namespace) -> int:
 # entry point
 
 
-def _tolerate_unencodable_output() -> None:
-    """Let stdout/stderr replace characters (β, ±) their encoding lacks."""
-    for stream in (sys.stdout, sys.stderr):
-        reconfigure = getattr(stream, "reconfigure", None)
-        encoding = getattr(stream, "encoding", None) or "ascii"
-        if reconfigure is None or getattr(stream, "errors", "strict") != "strict":
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``onlinekf`` command line on ``argv`` (default ``sys.argv[1:]``); returns the
+    exit status: 0 on success, 1 when matplotlib is missing or the figure cannot be written,
+    2 for invalid arguments or input (the message goes to stderr), 130 when interrupted."""
+    for stream in (sys.stdout, sys.stderr):  # let β and ± degrade where the encoding lacks them
+        if getattr(stream, "errors", "strict") != "strict" or not hasattr(stream, "reconfigure"):
             continue
         try:
-            (_BETA + _PM).encode(encoding)
+            "\u03b2\u00b1".encode(getattr(stream, "encoding", None) or "ascii")
         except (UnicodeEncodeError, LookupError):
             with contextlib.suppress(ValueError, OSError):
-                reconfigure(errors="replace")
-
-
-def _exit_code(code: object) -> int:
-    """Map a ``SystemExit.code`` to an int exit status."""
-    if code is None:
-        return 0
-    if isinstance(code, int):
-        return code
-    print(code, file=sys.stderr)
-    return 1
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``onlinekf`` command line.
-
-    Parameters
-    ----------
-    argv : sequence of str, optional
-        The arguments without the program name (default: ``sys.argv[1:]``).
-
-    Returns
-    -------
-    int
-        The exit status: 0 on success, 1 when matplotlib is missing or the
-        figure cannot be written, 2 for invalid arguments or input (the
-        message goes to stderr), 130 when interrupted.
-    """
-    _tolerate_unencodable_output()
-    parser = build_parser()
+                stream.reconfigure(errors="replace")
     try:
-        args = parser.parse_args(None if argv is None else list(argv))
+        args = build_parser().parse_args(None if argv is None else list(argv))
     except SystemExit as exit_:
-        return _exit_code(exit_.code)
+        if exit_.code is None or isinstance(exit_.code, int):
+            return exit_.code or 0
+        print(exit_.code, file=sys.stderr)
+        return 1
     where = f"{_PROG} {args.command}"
     try:
         return int(args.func(args))
-    except (InputError, ValueError) as error:
+    except (InputError, ValueError, _FigureError) as error:
         print(f"{where}: error: {error}", file=sys.stderr)
-        return 2
-    except _FigureError as error:
-        print(f"{where}: error: {error}", file=sys.stderr)
-        return 1
-    except BrokenPipeError:
-        # The reader went away (e.g. `| head`): stop quietly.
-        try:
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, sys.stdout.fileno())
-        except (OSError, ValueError, AttributeError):
-            pass
+        return 1 if isinstance(error, _FigureError) else 2
+    except BrokenPipeError:  # the reader went away (e.g. `| head`): stop quietly
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
     except KeyboardInterrupt:
         print(f"\n{where}: interrupted", file=sys.stderr)

@@ -1,19 +1,17 @@
 """Plots of Monte Carlo regret experiments in the style of the paper's figures.
 
-:func:`plot_regret` draws Fig. 1 (mean regret with a one standard deviation
-band on a logarithmic time axis), :func:`plot_normalized_regret` draws
-Fig. 2 (mean regret divided by powers of ``log t``) and
-:func:`plot_step_regret` the regret of each step j of the f-step-ahead
-predictors of Section VI.
+:func:`plot_regret` draws Fig. 1 (mean regret with a one standard deviation band),
+:func:`plot_normalized_regret` Fig. 2 (mean regret divided by powers of ``log t``) and
+:func:`plot_step_regret` the regret of each step j of the f-step-ahead predictors of
+Section VI, all on a logarithmic time axis.
 
-matplotlib is imported only when a plot is made, so ``import onlinekf`` does
-not need it.  On Linux without ``DISPLAY`` or ``WAYLAND_DISPLAY`` (and without
-``MPLBACKEND``), the non-interactive Agg backend is selected if matplotlib has
-not been imported yet.
+matplotlib is imported only when a plot is made, so ``import onlinekf`` does not need it.
+On Linux without ``DISPLAY`` or ``WAYLAND_DISPLAY`` (and without ``MPLBACKEND``), the
+non-interactive Agg backend is selected if matplotlib has not been imported yet.
 
-Time axis: column ``c`` of a predictor's arrays is the regret after the
-observations ``y_0 ... y_k`` with ``k = t_init + c``, which is the paper's
-``R_t`` at the 1-based time ``t = k + 1``; the plots use that ``t``.
+Time axis: column ``c`` of a predictor's arrays is the regret after the observations
+``y_0 ... y_k`` with ``k = t_init + c``, the paper's ``R_t`` at the 1-based time
+``t = k + 1``; the plots use that ``t``.
 """
 
 from __future__ import annotations
@@ -38,22 +36,10 @@ __all__ = ["plot_normalized_regret", "plot_regret", "plot_step_regret"]
 def _pyplot() -> Any:
     """Import and return ``matplotlib.pyplot``, choosing Agg when headless.
 
-    Returns
-    -------
-    module
-        ``matplotlib.pyplot``.
-
-    Raises
-    ------
-    ImportError
-        If matplotlib is not installed.
+    Raises ImportError if matplotlib is not installed.
     """
-    headless = (
-        sys.platform.startswith("linux")
-        and not os.environ.get("DISPLAY")
-        and not os.environ.get("WAYLAND_DISPLAY")
-        and not os.environ.get("MPLBACKEND")
-    )
+    headless = sys.platform.startswith("linux") and not any(
+        os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "MPLBACKEND"))
     try:
         if headless and "matplotlib" not in sys.modules:
             import matplotlib as mpl
@@ -61,42 +47,48 @@ def _pyplot() -> Any:
             mpl.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError as error:
-        raise ImportError(
-            "onlinekf.plotting needs matplotlib (pip install matplotlib)"
-        ) from error
+        raise ImportError("onlinekf.plotting needs matplotlib (pip install matplotlib)") from error
     return plt
 
 
-def _axes(ax: Axes | None) -> Axes:
-    """Return ``ax``, or the axes of a new figure when it is ``None``."""
-    if ax is not None:
-        return ax
-    plt = _pyplot()
-    _, new_ax = plt.subplots(figsize=(6.4, 4.4), layout="constrained")
-    return new_ax
+def _names(result: MonteCarloResult, names: Any, default: Sequence[str], empty: str) -> list[str]:
+    """The predictors to draw: ``names`` (a str or a sequence) or ``default``; ValueError
+    with ``empty`` when there are none, or for a name that is not a predictor of ``result``."""
+    selected = list(default) if names is None else [names] if isinstance(names, str) else list(names)
+    if not selected:
+        raise ValueError(empty)
+    for name in selected:
+        if not isinstance(name, str) or name not in result.names:
+            raise ValueError(f"unknown predictor name {name!r}; known names: " + ", ".join(map(repr, result.names)))
+    return selected
 
 
-def _check_name(result: MonteCarloResult, name: Any) -> str:
-    """Raise ``ValueError`` unless ``name`` is a predictor of ``result``."""
-    if not isinstance(name, str) or name not in result.names:
-        raise ValueError(
-            f"unknown predictor name {name!r}; known names: "
-            + ", ".join(repr(n) for n in result.names)
-        )
-    return name
+def _draw(ax: Axes | None, ylabel: str, lines: Iterable[tuple[np.ndarray, np.ndarray, dict[str, Any]]],
+          band: Any = None, **legend: Any) -> Axes:
+    """Draw ``lines`` (t, y, plot keywords) on ``ax`` (a new figure when None) with a log time
+    axis, ``ylabel``, a grid and a legend; ``band(t, line)`` may shade around each line."""
+    if ax is None:
+        _, ax = _pyplot().subplots(figsize=(6.4, 4.4), layout="constrained")
+    for t, y, style in lines:
+        (line,) = ax.plot(t, y, linewidth=1.5, **style)
+        if band is not None:
+            band(t, line)
+    ax.set_xscale("log")
+    ax.set_xlabel("time t")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, which="major", alpha=0.5)
+    ax.grid(True, which="minor", alpha=0.15)
+    ax.legend(**legend)
+    return ax
 
 
 def _time(result: MonteCarloResult, name: str) -> np.ndarray:
-    """Return the 1-based time ``t = k + 1`` of each column as floats."""
+    """The 1-based time ``t = k + 1`` of each column, as floats."""
     return result.times(name).astype(np.float64) + 1.0
 
 
-def plot_regret(
-    result: MonteCarloResult,
-    ax: Axes | None = None,
-    names: str | Sequence[str] | None = None,
-) -> Axes:
-    """Plot the mean regret with one standard deviation shaded (Fig. 1).
+def plot_regret(result: MonteCarloResult, ax: Axes | None = None, names: str | Sequence[str] | None = None) -> Axes:
+    """Plot the mean regret with one (sample) standard deviation shaded (Fig. 1).
 
     Parameters
     ----------
@@ -107,70 +99,23 @@ def plot_regret(
     names : str or sequence of str, optional
         Predictors to draw, in this order (default: all of them).
 
-    Returns
-    -------
-    matplotlib.axes.Axes
-        The axes drawn on: logarithmic time axis ``time t``, mean regret
-        ``regret R_t`` over the runs per predictor with a shaded band of one
-        (sample) standard deviation, a legend and a grid.
-
-    Raises
-    ------
-    ValueError
-        If a name is not a predictor of ``result`` or ``names`` is empty.
+    Returns the axes: logarithmic time axis ``time t``, mean ``regret R_t`` per predictor
+    with its band, a legend and a grid.  ValueError if a name is unknown or ``names`` empty.
     """
-    if names is None:
-        selected = list(result.names)
-    elif isinstance(names, str):
-        selected = [names]
-    else:
-        selected = list(names)
-    if not selected:
-        raise ValueError("names must not be empty")
+    selected = _names(result, names, result.names, "names must not be empty")
+    spread = {}
+
+    def band(t: np.ndarray, line: Any) -> None:
+        mean, std = spread[line.get_label()]
+        line.axes.fill_between(t, mean - std, mean + std, color=line.get_color(), alpha=0.25, linewidth=0)
+
     for name in selected:
-        _check_name(result, name)
-
-    ax = _axes(ax)
-    for name in selected:
-        t = _time(result, name)
-        mean = result.mean(name)
-        std = result.std(name)
-        (line,) = ax.plot(t, mean, label=name, linewidth=1.5)
-        ax.fill_between(
-            t, mean - std, mean + std, color=line.get_color(), alpha=0.25, linewidth=0
-        )
-    ax.set_xscale("log")
-    ax.set_xlabel("time t")
-    ax.set_ylabel("regret R_t")
-    ax.grid(True, which="major", alpha=0.5)
-    ax.grid(True, which="minor", alpha=0.15)
-    ax.legend()
-    return ax
+        spread[name] = (result.mean(name), result.std(name))
+    return _draw(ax, "regret R_t", ((_time(result, n), spread[n][0], {"label": n}) for n in selected), band)
 
 
-def _check_powers(powers: Iterable[float]) -> list[float]:
-    """Validate the powers of ``log t``: a non-empty list of finite numbers."""
-    if isinstance(powers, (str, bytes)) or not isinstance(powers, Iterable):
-        raise ValueError(f"powers must be a sequence of numbers, got {powers!r}")  # noqa: TRY004
-    values = list(powers)
-    if not values:
-        raise ValueError("powers must not be empty")
-    for k in values:
-        if (
-            isinstance(k, bool)
-            or not isinstance(k, numbers.Real)
-            or not math.isfinite(float(k))
-        ):
-            raise ValueError(f"powers must be finite numbers, got {k!r}")
-    return values
-
-
-def plot_normalized_regret(
-    result: MonteCarloResult,
-    name: str | None = None,
-    powers: Iterable[float] = (1, 2, 3, 4),
-    ax: Axes | None = None,
-) -> Axes:
+def plot_normalized_regret(result: MonteCarloResult, name: str | None = None, powers: Iterable[float] = (1, 2, 3, 4),
+                           ax: Axes | None = None) -> Axes:
     """Plot one predictor's mean regret divided by ``(ln t)^k`` (Fig. 2).
 
     Parameters
@@ -184,49 +129,34 @@ def plot_normalized_regret(
     ax : matplotlib.axes.Axes, optional
         Where to draw; a new figure is made when omitted.
 
-    Returns
-    -------
-    matplotlib.axes.Axes
-        The axes drawn on: logarithmic time axis, lines labelled
-        ``R_t / log^k t`` (natural logarithm; NaN where ``ln t <= 0``), the
-        predictor's name as the legend title, and a grid.
-
-    Raises
-    ------
-    ValueError
-        For an unknown name or invalid powers.
+    Returns the axes: logarithmic time axis, lines ``R_t / log^k t`` (natural logarithm;
+    NaN where ``ln t <= 0``), the predictor's name as the legend title, a grid.  ValueError
+    for an unknown name or invalid powers.
     """
     if name is None:
         name = "\u03b2=2" if "\u03b2=2" in result.names else result.names[0]
-    _check_name(result, name)
-    exponents = _check_powers(powers)
-
-    ax = _axes(ax)
-    t = _time(result, name)
-    mean = result.mean(name)
-    log_t = np.log(t)
-    positive = log_t > 0
+    (name,) = _names(result, [name], (), "")
+    if isinstance(powers, (str, bytes)) or not isinstance(powers, Iterable):
+        raise ValueError(f"powers must be a sequence of numbers, got {powers!r}")  # noqa: TRY004
+    exponents = list(powers)
+    if not exponents:
+        raise ValueError("powers must not be empty")
     for k in exponents:
-        normalized = np.full(mean.shape, np.nan)
-        normalized[positive] = mean[positive] / log_t[positive] ** float(k)
-        ax.plot(t, normalized, label=f"R_t / log^{float(k):g} t", linewidth=1.5)
-    ax.set_xscale("log")
-    ax.set_xlabel("time t")
-    ax.set_ylabel("normalized regret R_t / log^k t")
-    ax.grid(True, which="major", alpha=0.5)
-    ax.grid(True, which="minor", alpha=0.15)
-    ax.legend(title=name)
-    return ax
+        if isinstance(k, bool) or not isinstance(k, numbers.Real) or not math.isfinite(float(k)):
+            raise ValueError(f"powers must be finite numbers, got {k!r}")
+    t = _time(result, name)
+    log_t = np.log(t)
+    mean = np.where(log_t > 0, result.mean(name), np.nan)
+    safe = np.where(log_t > 0, log_t, 1.0)
+    lines = ((t, mean / safe ** float(k), {"label": f"R_t / log^{float(k):g} t"}) for k in exponents)
+    return _draw(ax, "normalized regret R_t / log^k t", lines, title=name)
 
 
 _LINESTYLES = ("-", "--", ":", "-.")
 
 
-def plot_step_regret(
-    result: MonteCarloResult,
-    ax: Axes | None = None,
-    names: str | Sequence[str] | None = None,
-) -> Axes:
+def plot_step_regret(result: MonteCarloResult, ax: Axes | None = None,
+                     names: str | Sequence[str] | None = None) -> Axes:
     """Plot the mean regret of each step ``j`` of f-step predictors (Section VI).
 
     Parameters
@@ -238,52 +168,18 @@ def plot_step_regret(
     names : str or sequence of str, optional
         Predictors to draw (default: every f-step predictor of ``result``).
 
-    Returns
-    -------
-    matplotlib.axes.Axes
-        The axes drawn on: logarithmic time axis ``time t`` (the target
-        time: column ``c`` sums the step-``j`` terms of ``y_{t_init + j}
-        ... y_k``, ``t = k + 1``), one line per predictor and step labelled
-        ``"name, j=…"``, the colour telling the step and the line style the
-        predictor; a legend and a grid.
-
-    Raises
-    ------
-    ValueError
-        If a name is unknown or not an f-step predictor, or nothing is left
-        to draw.
+    Returns the axes: logarithmic time axis ``time t`` (column ``c`` sums the step-``j``
+    terms of the targets ``y_{t_init + j} ... y_k``, ``t = k + 1``), a line per predictor and
+    step labelled ``"name, j=…"``, the colour telling the step, the line style the predictor.
+    ValueError if a name is unknown or not an f-step predictor, or nothing is left to draw.
     """
-    if names is None:
-        selected = [n for n in result.names if n in result.regret_by_step]
-    elif isinstance(names, str):
-        selected = [names]
-    else:
-        selected = list(names)
-    if not selected:
-        raise ValueError("no f-step predictor to draw (names is empty or result has none)")
+    selected = _names(result, names, [n for n in result.names if n in result.regret_by_step],
+                      "no f-step predictor to draw (names is empty or result has none)")
     for name in selected:
-        _check_name(result, name)
         if name not in result.regret_by_step:
             raise ValueError(f"{name!r} is not an f-step predictor (kind {result.kind[name]!r})")
-
-    ax = _axes(ax)
     colors = _pyplot().rcParams["axes.prop_cycle"].by_key().get("color", [None])
-    t_all = {name: _time(result, name) for name in selected}
-    for i, name in enumerate(selected):
-        style = _LINESTYLES[i % len(_LINESTYLES)]
-        for j in range(result.horizon[name] + 1):
-            ax.plot(
-                t_all[name],
-                result.mean(name, step=j),
-                linestyle=style,
-                color=colors[j % len(colors)],
-                label=f"{name}, j={j}",
-                linewidth=1.5,
-            )
-    ax.set_xscale("log")
-    ax.set_xlabel("time t")
-    ax.set_ylabel("regret of step j")
-    ax.grid(True, which="major", alpha=0.5)
-    ax.grid(True, which="minor", alpha=0.15)
-    ax.legend(fontsize="small", ncol=max(1, len(selected)))
-    return ax
+    lines = ((_time(result, name), result.mean(name, step=j),
+              {"linestyle": _LINESTYLES[i % len(_LINESTYLES)], "color": colors[j % len(colors)], "label": f"{name}, j={j}"})
+             for i, name in enumerate(selected) for j in range(result.horizon[name] + 1))
+    return _draw(ax, "regret of step j", lines, fontsize="small", ncol=max(1, len(selected)))

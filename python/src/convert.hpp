@@ -1,14 +1,17 @@
-// onlinekf Python bindings: conversion of array-likes to Eigen with clear
-// ValueErrors that name the argument.
+// onlinekf Python bindings: what the binding itself checks -- the conversion of Python arguments
+// to C++, with ValueErrors that name them.  The C++ library checks the rest: its
+// std::invalid_argument / std::domain_error surface as ValueError.
 #pragma once
 
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
-#include <Eigen/Dense>
+#include <onlinekf/monte_carlo.hpp>
 
-#include <cstdint>
+#include <cmath>
+#include <cstdio>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -20,49 +23,189 @@ namespace py = pybind11;
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 /// A C-contiguous float64 numpy array.
 using CArray = py::array_t<double, py::array::c_style>;
-
-/// np.asarray(obj) as a C-contiguous float64 array; ValueError naming `name`
-/// if obj is not a real numeric array-like (strings, objects, complex).
-CArray as_real_array(py::handle obj, const char* name);
-
-/// A 2-D array-like as an Eigen matrix.  Scalars become 1 x 1 and 1-D arrays
-/// become a row (as_row) or a column (!as_row).  Checks finiteness.
-Eigen::MatrixXd to_matrix(py::handle obj, const char* name, bool one_d_as_row = false);
-
-/// A 1-D array-like (or a scalar when size 1 is expected) of `size` finite
-/// entries.
-Eigen::VectorXd to_vector(py::handle obj, const char* name, Eigen::Index size);
-
-/// An (N, m) observation array (1-D accepted when m == 1), C-ordered float64
-/// with finite entries unless allow_nan; the returned array owns or
-/// references the data.
-CArray to_sequence(py::handle obj, const char* name, Eigen::Index m, bool allow_nan = false);
-
-/// What a whole-sequence method does with a row that holds a NaN (a missing
-/// observation): raise (the default) or leave the row out.  Inf is always an
-/// error.
-enum class MissingPolicy { Error, Skip };
-
-/// Parses the `missing` argument: "error" or "skip"; ValueError otherwise.
-MissingPolicy parse_missing(const std::string& text);
-
-/// Checks every row of the (N, width) C-ordered sequence `a` before any of
-/// it is consumed, so that a rejected sequence changes nothing.  Raises
-/// ValueError naming `name`, the row and the column for an infinite entry, an
-/// entry above `max_abs` in magnitude, or (policy Error) a NaN; with policy
-/// Skip a row holding a NaN is marked in `skip` (resized to N on first use,
-/// so several arrays of the same rows can share one mask).
-void scan_rows(const CArray& a, const char* name, MissingPolicy policy, double max_abs,
-               std::vector<unsigned char>& skip);
-
-/// Raises ValueError unless `other` has as many rows as `first` (named
-/// `first_name`).
-void check_same_rows(const CArray& first, const char* first_name, const CArray& other, const char* other_name);
-
-/// A seed: any Python integer in [0, 2^64); ValueError otherwise.
-std::uint64_t to_seed(py::handle obj);
+/// The largest std::size_t, as the bound of to_count().
+inline constexpr std::uint64_t kMaxSize = std::numeric_limits<std::size_t>::max();
 
 /// Raises ValueError(msg).
-[[noreturn]] void value_error(const std::string& msg);
+[[noreturn]] inline void value_error(const std::string& msg) { throw py::value_error(msg); }
+
+/// np.asarray(obj) as a C-contiguous float64 array; ValueError naming `name`
+/// if obj is not a real numeric array-like (None, strings, objects, complex).
+inline CArray as_real_array(py::handle obj, const char* name) {
+  if (obj.is_none()) value_error(std::string(name) + " must be a real numeric array, got None");
+  const py::module_ np = py::module_::import("numpy");
+  py::object a;
+  try {
+    a = np.attr("asarray")(obj);
+  } catch (py::error_already_set& e) {
+    value_error(std::string(name) + " must be a real numeric array: " + e.what());
+  }
+  const std::string kind = py::str(a.attr("dtype").attr("kind"));  // b, i, u, f: bool, integers, floats
+  if (kind != "b" && kind != "i" && kind != "u" && kind != "f")
+    value_error(std::string(name) + " must be a real numeric array, got dtype " + std::string(py::str(a.attr("dtype"))));
+  return np.attr("ascontiguousarray")(a, py::arg("dtype") = "float64").cast<CArray>();
+}
+
+/// ValueError naming `name` unless the n entries at p are finite.
+inline void check_finite(const double* p, py::ssize_t n, const char* name) {
+  if (!Eigen::Map<const Eigen::ArrayXd>(p, n).allFinite()) value_error(std::string(name) + " has a NaN or infinite entry");
+}
+
+/// A finite matrix: a scalar is 1 x 1, a 1-D array a row (one_d_as_row) or a column.
+inline Eigen::MatrixXd to_matrix(py::handle obj, const char* name, bool one_d_as_row = false) {
+  const CArray a = as_real_array(obj, name);
+  if (a.ndim() > 2) value_error(std::string(name) + " must be 2-D, got " + std::to_string(a.ndim()) + " dimensions");
+  const Eigen::Index n = a.ndim() == 0 ? 1 : a.shape(0), row = a.ndim() == 1 && one_d_as_row;
+  Eigen::MatrixXd M = Eigen::Map<const RowMatrix>(a.data(), row ? 1 : n, a.ndim() == 2 ? a.shape(1) : row ? n : 1);
+  check_finite(M.data(), M.size(), name);
+  return M;
+}
+
+/// A vector of `size` finite entries (1-D, a column, a row, or a scalar).
+inline Eigen::VectorXd to_vector(py::handle obj, const char* name, Eigen::Index size) {
+  const CArray a = as_real_array(obj, name);
+  const bool column = a.ndim() == 2 && a.size() == size && (a.shape(0) == 1 || a.shape(1) == 1);
+  if (!((a.ndim() == 1 && a.shape(0) == size) || (a.ndim() == 0 && size == 1) || column))
+    value_error(std::string(name) + " must have shape (" + std::to_string(size) + ",), got " + std::string(py::str(a.attr("shape"))));
+  check_finite(a.data(), size, name);
+  return Eigen::Map<const Eigen::VectorXd>(a.data(), size);
+}
+
+/// An (N, m) sequence, one row per time step (1-D when m == 1), finite unless allow_nan.
+inline CArray to_sequence(py::handle obj, const char* name, Eigen::Index m, bool allow_nan = false) {
+  CArray a = as_real_array(obj, name);
+  if (a.ndim() == 1 && m == 1)
+    a = a.reshape({a.shape(0), py::ssize_t(1)}).cast<CArray>();
+  else if (a.ndim() != 2 || a.shape(1) != m)
+    value_error(std::string(name) + " must have shape (N, " + std::to_string(m) + ")" + (m == 1 ? " or (N,)" : "") +
+                ", got " + std::string(py::str(a.attr("shape"))));
+  if (!allow_nan) check_finite(a.data(), a.size(), name);
+  return a;
+}
+
+/// An integer in [0, max] (an int, or a float with an integral value; bool
+/// refused); ValueError naming `name` otherwise.
+inline std::uint64_t to_count(py::handle obj, const char* name, std::uint64_t max = kMaxSize) {
+  const double d = PyFloat_Check(obj.ptr()) ? obj.cast<double>() : 0.5;
+  const bool integral = (std::isfinite(d) && d == std::floor(d)) ||
+                        (!PyBool_Check(obj.ptr()) && py::isinstance(obj, py::module_::import("numbers").attr("Integral")));
+  if (!integral || obj < py::int_(0))
+    value_error(std::string(name) + " must be a non-negative integer, got " + std::string(py::repr(obj)));
+  if (obj > py::int_(max))
+    value_error(std::string(name) + " must be at most " + std::to_string(max) + ", got " + std::string(py::repr(obj)));
+  return py::int_(py::reinterpret_borrow<py::object>(obj)).cast<std::uint64_t>();
+}
+
+/// A real number (bool refused); ValueError naming `name` otherwise.
+inline double to_real(py::handle obj, const char* name) {
+  if (PyBool_Check(obj.ptr()) || !py::isinstance(obj, py::module_::import("numbers").attr("Real")))
+    value_error(std::string(name) + " must be a real number, got " + std::string(py::repr(obj)));
+  return obj.cast<double>();
+}
+
+/// What predict_sequence does with a row holding a NaN (a missing observation).
+enum class MissingPolicy { Error, Skip };
+
+/// The Python names of an enum's values (`values`), and the argument that takes them (`arg`).
+template <class E>
+struct Names;
+#define ONLINEKF_PY_NAMES(E, ARG, ...)                                                                              \
+  template <>                                                                                                       \
+  struct Names<E> { static constexpr const char* arg = ARG; static constexpr std::pair<const char*, E> values[] = {__VA_ARGS__}; }
+ONLINEKF_PY_NAMES(onlinekf::UpdateMethod, "method", {"auto", onlinekf::UpdateMethod::Auto},
+                  {"square_root", onlinekf::UpdateMethod::SquareRoot},
+                  {"sherman_morrison", onlinekf::UpdateMethod::ShermanMorrison});
+ONLINEKF_PY_NAMES(onlinekf::PredictorKind, "kind", {"one_step", onlinekf::PredictorKind::OneStep},
+                  {"multi_step", onlinekf::PredictorKind::MultiStep}, {"input", onlinekf::PredictorKind::Input});
+ONLINEKF_PY_NAMES(onlinekf::InputMode, "inputs", {"none", onlinekf::InputMode::None},
+                  {"open_loop", onlinekf::InputMode::OpenLoop}, {"closed_loop", onlinekf::InputMode::ClosedLoop});
+ONLINEKF_PY_NAMES(MissingPolicy, "missing", {"error", MissingPolicy::Error}, {"skip", MissingPolicy::Skip});
+#undef ONLINEKF_PY_NAMES
+
+/// An enum value given by its Python name or as a bound enum member;
+/// ValueError listing the names otherwise.
+template <class E>
+E to_enum(py::handle obj) {
+  if (py::isinstance<py::str>(obj)) {
+    for (const auto& [name, value] : Names<E>::values)
+      if (obj.cast<std::string>() == name) return value;
+  } else {
+    try {
+      return obj.cast<E>();
+    } catch (const py::cast_error&) {
+    }
+  }
+  std::string names;  // 'a', 'b' or 'c'
+  for (const auto& [name, value] : Names<E>::values)
+    names += (names.empty() ? "'" : value == std::end(Names<E>::values)[-1].second ? " or '" : ", '") + std::string(name) + "'";
+  value_error(std::string(Names<E>::arg) + " must be " + names + ", got " + std::string(py::repr(obj)));
+}
+
+/// Binds E as a Python enum whose members are its Python names.
+template <class E>
+void bind_enum(py::module_& m, const char* name, const char* doc) {
+  py::enum_<E> e(m, name, doc);
+  for (const auto& [text, value] : Names<E>::values) e.value(text, value);
+}
+
+/// Calls f().  A std::invalid_argument whose message starts with one of the
+/// C++ prefixes of `renames` surfaces as a ValueError with the prefix
+/// replaced, so that the message starts with the Python argument it is about.
+template <class F>
+auto renaming_errors(std::initializer_list<std::pair<const char*, const char*>> renames, F&& f) -> decltype(f()) {
+  try {
+    return f();
+  } catch (const std::invalid_argument& e) {
+    const std::string what = e.what();
+    for (const auto& [cpp, python] : renames)
+      if (what.rfind(cpp, 0) == 0) value_error(python + what.substr(std::char_traits<char>::length(cpp)));
+    throw;
+  }
+}
+
+/// The whole input of a predict_sequence call -- Y (N x m) and, for objects
+/// driven by inputs, U (N x q, q > 0) -- checked before any row is consumed,
+/// so that a rejected call changes nothing: ValueError naming the array, the
+/// row and the column for an infinite entry, one above `max_abs`, or (policy
+/// Error) a NaN.  With policy Skip a row holding a NaN is marked in `skip`.
+struct Rows {
+  Rows(py::handle Yobj, Eigen::Index m_, py::handle Uobj, const char* u_name, Eigen::Index q_, py::handle missing,
+       double max_abs)
+      : m(m_), q(q_), Y(to_sequence(Yobj, "Y", m, true)), skip(static_cast<std::size_t>(Y.shape(0))) {
+    const MissingPolicy policy = to_enum<MissingPolicy>(missing);
+    if (q > 0) U = to_sequence(Uobj, u_name, q, true);
+    if (q > 0 && U.shape(0) != Y.shape(0))
+      value_error(std::string(u_name) + " must have " + std::to_string(Y.shape(0)) + " rows like Y, got " +
+                  std::to_string(U.shape(0)));
+    for (const auto& [a, name] : {std::pair<const CArray*, const char*>{&Y, "Y"}, {&U, u_name}}) {
+      for (py::ssize_t k = 0, cols = q > 0 || a == &Y ? a->shape(1) : 0; cols && k < a->shape(0); ++k) {
+        for (py::ssize_t i = 0; i < cols; ++i) {
+          const double v = a->data()[k * cols + i];
+          if (std::isfinite(v) && std::fabs(v) <= max_abs) continue;
+          if (std::isnan(v) && policy == MissingPolicy::Skip) {
+            skip[static_cast<std::size_t>(k)] = true;
+            continue;
+          }
+          char what[96];  // the problem, then where it is
+          std::snprintf(what, sizeof what, std::isnan(v) ? " has a NaN" : std::isinf(v) ? " has an infinite entry"
+                                                                         : " has an entry larger than %.3g in magnitude",
+                        max_abs);
+          value_error(name + std::string(what) + " at row " + std::to_string(k) +
+                      (cols > 1 ? ", column " + std::to_string(i) : "") +
+                      (std::isnan(v)   ? " (a missing observation); pass missing='skip' to leave such rows out"
+                       : std::isinf(v) ? ""
+                                       : "; rescale the data"));
+        }
+      }
+    }
+  }
+  /// Row k of Y (and of U).
+  Eigen::Map<const Eigen::VectorXd> y(py::ssize_t k) const { return {Y.data() + k * m, m}; }
+  Eigen::Map<const Eigen::VectorXd> u(py::ssize_t k) const { return {U.data() + k * q, q}; }
+
+  Eigen::Index m, q;
+  CArray Y, U;
+  std::vector<bool> skip;  ///< the rows to skip
+};
 
 }  // namespace onlinekf_py

@@ -1,178 +1,186 @@
-// onlinekf Python bindings: what the bound predictors (OnlinePredictor,
-// MultiStepPredictor, InputPredictor) and the Kalman filter share -- the
-// record of the rows that predict_sequence left out (missing="skip"), the
-// row loop with the GIL released, the options and the read-only properties
-// of the epoch schedule.
+// onlinekf Python bindings: bind_predictor<P>(), the one binding of onlinekf::Predictor<P>'s API
+// (init, predict, update, predict_sequence, coefficients, schedule, repr, persistence) for the
+// three predictors; the Kalman filter shares its sequence loop and persistence.
 #pragma once
 
-#include <pybind11/numpy.h>
-#include <pybind11/pybind11.h>
+#include <onlinekf/predictor.hpp>
 
-#include <onlinekf/input_predictor.hpp>
-#include <onlinekf/kalman_filter.hpp>
-#include <onlinekf/multi_step_predictor.hpp>
-#include <onlinekf/online_predictor.hpp>
-
-#include <cstdint>
-#include <initializer_list>
-#include <optional>
-#include <stdexcept>
-#include <string>
-#include <utility>
-#include <vector>
+#include <list>
 
 #include "convert.hpp"
 
 namespace onlinekf_py {
 
-/// A C++ predictor (or filter) as Python sees it: the object itself plus the
-/// row indices that its last predict_sequence call left out (`gaps`).
+/// A C++ predictor (or filter) plus the rows its last predict_sequence call skipped.
 template <class Base_>
 struct WithGaps : Base_ {
-  /// The C++ class.
-  using Base = Base_;
-  using Base_::Base_;
-  /// Takes over a constructed object (for the py::init factories).
+  using Base = Base_;  ///< the C++ class
   explicit WithGaps(Base_&& base) : Base_(std::move(base)) {}
-  /// Rows of the last predict_sequence input that were skipped (missing="skip").
-  std::vector<std::int64_t> gaps;
+  std::vector<std::int64_t> gaps;  ///< rows of the last predict_sequence input skipped (missing="skip")
 };
 
-/// The bound classes.
-using BoundOnlinePredictor = WithGaps<onlinekf::OnlinePredictor<double>>;
-using BoundMultiStepPredictor = WithGaps<onlinekf::MultiStepPredictor<double>>;
-using BoundInputPredictor = WithGaps<onlinekf::InputPredictor<double>>;
-using BoundKalmanFilter = WithGaps<onlinekf::SteadyStateKalmanFilter<double>>;
+/// A docstring joined from parts, kept alive for the module's lifetime.
+inline const char* docstring(std::initializer_list<const char*> parts) {
+  static std::list<std::string> store;
+  std::string text;
+  for (const char* part : parts) text += part;
+  return store.emplace_back(std::move(text)).c_str();
+}
 
-/// Parses `method` ("auto", "square_root", "sherman_morrison"); ValueError otherwise.
-onlinekf::UpdateMethod parse_method(const std::string& text);
+/// The options of the three predictors, converted from Python (the C++ constructors check them).
+inline onlinekf::OnlinePredictorOptions make_options(py::handle beta, py::handle lam, py::handle t_init,
+                                                     py::handle past_horizon, py::handle method) {
+  onlinekf::OnlinePredictorOptions o;
+  o.beta = to_real(beta, "beta");
+  o.lambda = to_real(lam, "lam");
+  if (!t_init.is_none()) o.t_init = to_count(t_init, "t_init");
+  if (!past_horizon.is_none()) o.past_horizon = to_count(past_horizon, "past_horizon");
+  o.method = to_enum<onlinekf::UpdateMethod>(method);
+  return o;
+}
 
-/// `value` as a count >= 1; ValueError naming `name` otherwise.
-std::size_t positive_count(const char* name, long long value);
+/// Docstring parts of every predict_sequence.
+inline constexpr const char* kMissingDoc = R"doc(missing : {"error", "skip"}, default "error"
+    A row holding a NaN (a missing observation): "error" raises ValueError naming the row (the
+    whole input is checked first, so nothing changes); "skip" does not consume it -- its output
+    row is the prediction from the rows before it, n_observed does not advance, and its index is
+    recorded in `gaps`.  An infinite entry is always an error.
+)doc";
+inline constexpr const char* kRaisesDoc = "ValueError for wrong shapes or lengths, an infinite or too large entry, "
+                                          "or a NaN (\"error\"),\nnaming the array and the row; nothing is consumed then.";
 
-/// The options shared by the three predictors (ValueError naming the bad one).
-onlinekf::OnlinePredictorOptions make_options(double beta, double lam, std::optional<long long> t_init,
-                                              std::optional<long long> past_horizon, const std::string& method);
-
-/// The row indices marked in `skip`.
-std::vector<std::int64_t> skipped_rows(const std::vector<unsigned char>& skip);
-
-/// `rows` as a fresh 1-D int64 array.
-py::array_t<std::int64_t> as_index_array(const std::vector<std::int64_t>& rows);
-
-/// The loop of every predict_sequence, run with the GIL released: for each
-/// row k, `predict(k)` writes output row k from the data before it, then
-/// `consume(k)` feeds row k unless `skip` marks it.  The rows were validated
-/// beforehand, so only a failed re-fit (std::domain_error: overflow) can
-/// throw here; its message then names the row (the rows before it have been
-/// consumed).
-template <class Predict, class Consume>
-void run_rows(py::ssize_t rows, const std::vector<unsigned char>& skip, const char* name, Predict&& predict,
-              Consume&& consume) {
-  py::gil_scoped_release release;
-  for (py::ssize_t k = 0; k < rows; ++k) {
-    predict(k);
-    if (skip[static_cast<std::size_t>(k)]) continue;
-    try {
-      consume(k);
-    } catch (const std::domain_error& e) {
-      throw std::domain_error(std::string(name) + " row " + std::to_string(k) + ": " + e.what() + " (rows 0 ... " +
-                              std::to_string(k - 1) + " were consumed)");
+/// The loop of every predict_sequence, with the GIL released: for each row k
+/// `predict(block)` writes the m x w output block k from the rows before it,
+/// then `consume(k)` feeds row k unless it is skipped.  The rows were checked,
+/// so only a failed re-fit (std::domain_error: overflow) can throw; its
+/// message then names the row.  Returns (N, m), or (N, w, m) when `stacked`.
+template <class Bound, class Predict, class Consume>
+CArray predict_rows(Bound& obj, const Rows& rows, Eigen::Index w, bool stacked, Predict&& predict, Consume&& consume) {
+  const py::ssize_t N = rows.Y.shape(0), m = rows.m;
+  CArray out = stacked ? CArray({N, py::ssize_t(w), m}) : CArray({N, m});
+  double* o = out.mutable_data();
+  {
+    py::gil_scoped_release release;
+    for (py::ssize_t k = 0; k < N; ++k) {
+      predict(Eigen::Map<Eigen::MatrixXd>(o + k * w * m, m, w));
+      try {
+        if (!rows.skip[static_cast<std::size_t>(k)]) consume(k);
+      } catch (const std::domain_error& e) {
+        throw std::domain_error("Y row " + std::to_string(k) + ": " + e.what() + " (rows 0 ... " +
+                                std::to_string(k - 1) + " were consumed)");
+      }
     }
   }
+  obj.gaps.clear();
+  for (py::ssize_t k = 0; k < N; ++k)
+    if (rows.skip[static_cast<std::size_t>(k)]) obj.gaps.push_back(k);
+  return out;
 }
 
-/// A docstring joined from parts and kept alive for the module's lifetime.
-const char* docstring(std::initializer_list<const char*> parts);
-
-/// Docstring fragment of the `missing` parameter, shared by every predict_sequence.
-inline constexpr const char* kMissingDoc = R"doc(missing : {"error", "skip"}, default "error"
-    What a row holding a NaN (a missing observation) means.  "error": raise
-    ValueError naming the row; the whole input is checked before any row is
-    consumed, so the object is exactly as it was before the call.  "skip": the
-    row is not consumed -- its output row is still the prediction made from the
-    rows before it, time (n_observed) does not advance, and its index is
-    recorded in `gaps`.  An infinite entry is always an error.)doc";
-
-/// Defines the read-only `gaps` property.
+/// Defines the read-only `gaps` and the persistence: to_bytes()/from_bytes(),
+/// save(path)/load(path) and pickling of the exact state (not `gaps`), so a
+/// restored object continues bit for bit.  A corrupted, truncated or foreign
+/// image raises ValueError; a file that cannot be read or written OSError.
 template <class Class>
-void def_gaps(Class& cls) {
+void def_gaps_and_persistence(Class& cls, const char* name) {
   using T = typename Class::type;
-  cls.def_property_readonly(
-      "gaps", [](const T& p) { return as_index_array(p.gaps); },
-      "Row indices (int64, ascending) of the input of the last predict_sequence call that were\n"
-      "skipped because they hold a NaN (missing='skip'); empty after a call that skipped none or\n"
-      "before any call.  A call that raises leaves it unchanged.");
-}
-
-/// Defines the read-only properties of the epoch schedule (Algorithm 1,
-/// Section III) shared by the three predictors, and `gaps`.
-template <class Class>
-void def_schedule_properties(Class& cls) {
-  using T = typename Class::type;
-  cls.def_property_readonly("m", [](const T& p) { return p.m(); }, "Number of outputs.")
-      .def_property_readonly("t_init", [](const T& p) { return p.t_init(); }, "Warm-up length T_init.")
-      .def_property_readonly("epoch", [](const T& p) { return p.epoch(); }, "Current epoch i (0 during the warm-up).")
-      .def_property_readonly("epoch_length", [](const T& p) { return p.epoch_length(); },
-                             "Length T_i of the current epoch.")
-      .def_property_readonly("past_horizon", [](const T& p) { return p.past_horizon(); },
-                             "Past horizon p_i (0 during the warm-up).")
-      .def_property_readonly("n_observed", [](const T& p) { return p.n_observed(); }, "Observations consumed so far.")
-      .def_property_readonly("beta", [](const T& p) { return p.options().beta; }, "beta.")
-      .def_property_readonly("lam", [](const T& p) { return p.options().lambda; }, "lambda.")
-      .def_property_readonly("method", [](const T& p) { return std::string(onlinekf::to_string(p.options().method)); },
-                             "The requested update method.")
-      .def_property_readonly("active_method",
-                             [](const T& p) { return std::string(onlinekf::to_string(p.active_method())); },
-                             "The update method of the current epoch.")
-      .def_property_readonly("condition_estimate", [](const T& p) { return p.condition_estimate(); },
-                             "Estimated cond(V_bar) at the last re-fit.")
-      .def_property_readonly("recoveries", [](const T& p) { return p.recoveries(); },
-                             "Sherman-Morrison breakdowns that were repaired by a re-fit.");
-  def_gaps(cls);
-}
-
-/// A str or os.PathLike as a file system path (TypeError otherwise).
-std::string fspath(py::handle path);
-
-/// Defines the state persistence of a bound class (serialization.hpp):
-/// to_bytes()/from_bytes(), save(path)/load(path) and pickling.  The image
-/// holds the exact state, so a restored object continues bit for bit; the
-/// `gaps` of the last predict_sequence call are not part of it.  A corrupted,
-/// truncated or foreign image raises ValueError; a file that cannot be read
-/// or written raises OSError.
-template <class Class>
-void def_persistence(Class& cls, const char* name) {
-  using T = typename Class::type;
-  using Base = typename T::Base;
-  auto from = [](const py::bytes& data) { return T(Base::deserialize(std::string(data))); };
-  auto io = [](auto&& f) {
-    try {
-      return f();
-    } catch (const onlinekf::StateFormatError&) {
-      throw;
-    } catch (const std::runtime_error& e) {
-      PyErr_SetString(PyExc_OSError, e.what());
-      throw py::error_already_set();
-    }
-  };
-  cls.def(
-         "to_bytes", [](const T& p) { return py::bytes(p.serialize()); },
-         docstring({"The exact state as a versioned binary image (bytes); ", name,
-                    ".from_bytes() of it continues bit for bit."}))
-      .def_static("from_bytes", from, py::arg("data"),
-                  docstring({"The ", name, " saved by to_bytes(); ValueError for a corrupted, truncated or foreign image."}))
-      .def(
-          "save", [io](const T& p, py::handle path) { io([&] { p.save(fspath(path)); return 0; }); },
-          py::arg("path"), "Write to_bytes() to the file `path` (atomically: a temporary file, then a rename).")
-      .def_static(
-          "load", [io](py::handle path) { return io([&] { return T(Base::load(fspath(path))); }); }, py::arg("path"),
-          docstring({"The ", name, " saved to `path` by save(); ValueError for a bad file, OSError if unreadable."}))
+  auto from = [](const py::bytes& data) { return T(T::Base::deserialize(std::string(data))); };
+  auto path = [](py::handle p) { return py::module_::import("os").attr("fspath")(p).cast<std::string>(); };
+  cls.def_property_readonly("gaps", [](const T& p) { return py::array_t<std::int64_t>(p.gaps.size(), p.gaps.data()); },
+                            "Row indices (int64) of the input of the last predict_sequence call that were skipped\n"
+                            "(missing='skip'); empty before any call.  A call that raises leaves it unchanged.")
+      .def("to_bytes", [](const T& p) { return py::bytes(p.serialize()); },
+           docstring({"The exact state as a versioned binary image; ", name, ".from_bytes() of it continues bit for bit."}))
+      .def_static("from_bytes", from, py::arg("data"), docstring({"The ", name, " saved by to_bytes()."}))
+      .def("save", [path](const T& p, py::handle file) { p.save(path(file)); }, py::arg("path"),
+           "Write to_bytes() to the file `path` (a temporary file, then a rename).")
+      .def_static("load", [path](py::handle file) { return T(T::Base::load(path(file))); }, py::arg("path"),
+                  docstring({"The ", name, " saved to `path` by save()."}))
       .def(py::pickle([](const T& p) { return py::make_tuple(py::bytes(p.serialize())); },
-                      [](const py::tuple& t) {
-                        if (t.size() != 1) throw std::invalid_argument("pickled state must be a 1-tuple of bytes");
-                        return T(Base::deserialize(std::string(t[0].cast<py::bytes>())));
-                      }));
+                      [from](const py::tuple& t) { return from(t[0].cast<py::bytes>()); }));
+}
+
+/// Binds P as Python class `PredictorTraits<P>::kName`.  `make(options, lead...)`
+/// builds it from the options and the leading constructor arguments `lead_args`
+/// (m, and horizon or q); `returns` documents predict_sequence's result.
+template <class P, class... Lead, class... LeadArgs>
+py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* doc, const char* returns,
+                                       P (*make)(const onlinekf::OnlinePredictorOptions&, Lead...), LeadArgs... lead_args) {
+  using Traits = onlinekf::PredictorTraits<P>;
+  using Bound = WithGaps<P>;
+  constexpr bool kStacked = Traits::kMatrixPrediction, kInputs = Traits::kInputs;
+  // A prediction is an m x w column-major block: row j of a C-ordered (w, m) array.
+  auto width = [](const P& p) -> Eigen::Index { if constexpr (kStacked) return p.horizon() + 1; else return 1; };
+  auto predict_into = [](const P& p, Eigen::Map<Eigen::MatrixXd> out) {
+    if constexpr (kStacked) return p.predict(out); else return p.predict(out.col(0));
+  };
+  auto sequence = [=](Bound& p, py::handle Y, py::handle U, py::handle missing) {
+    Eigen::Index q = 0;
+    if constexpr (kInputs) q = p.q();
+    const Rows rows(Y, p.m(), U, "U", q, missing, P::max_observation());
+    return predict_rows(p, rows, width(p), kStacked, [&](Eigen::Map<Eigen::MatrixXd> block) {
+      if (!predict_into(p, block)) block.setConstant(std::numeric_limits<double>::quiet_NaN());
+    }, [&](py::ssize_t k) {
+      if constexpr (kInputs) p.update(rows.y(k), rows.u(k)); else p.update(rows.y(k));
+    });
+  };
+  const char* sequence_doc = docstring({
+      "Predict each row of Y from the rows before it, consuming them (predict(), then update() per row).\n\n"
+      "Y : array_like, (N, m); (N,) when m = 1\n    Observations y_k, one row per time step, any real dtype.\n",
+      kInputs ? "U : array_like, (N, q); (N,) when q = 1\n    Inputs u_k, row k applied at time k; a row is missing "
+                "when Y or U has a NaN in it.\n" : "", kMissingDoc, returns, kRaisesDoc});
+  py::class_<Bound> cls(mod, Traits::kName, doc);
+  cls.def(py::init([make](Lead... lead, py::handle beta, py::handle lam, py::handle t_init, py::handle past_horizon,
+                          py::handle method) {
+            return Bound(make(make_options(beta, lam, t_init, past_horizon, method), lead...));
+          }), lead_args..., py::arg("beta") = 2.0, py::arg("lam") = 1.0, py::arg("t_init") = py::none(),
+          py::arg("past_horizon") = py::none(), py::arg("method") = "auto")
+      .def("predict", [=](const Bound& p) -> py::object {
+        CArray out = kStacked ? CArray({width(p), p.m()}) : CArray(py::ssize_t(p.m()));
+        if (!predict_into(p, Eigen::Map<Eigen::MatrixXd>(out.mutable_data(), p.m(), width(p)))) return py::none();
+        return std::move(out);
+      }, kStacked ? "Predictions of y_k ... y_{k+f}, (f + 1, m) (row j predicts y_{k+j}), or None in the warm-up."
+                  : "Prediction y~_k of the next observation (eq. 11), shape (m,), or None in the warm-up.")
+      .def_property_readonly("G", &P::coefficients, kStacked ? "Current estimate G~ (m (f + 1) x m p), block row j "
+                             "predicting y_{k+j}, columns oldest lag first." : kInputs ? "Current estimate [G~_p  "
+                             "G~_p^in] (m x p (m + q)): the p output lags, then the p input lags, each oldest first."
+                             : "Current estimate G~ (m x m p), oldest lag first.")
+      .def_property_readonly("m", &P::m, "Number of outputs.")
+      .def_property_readonly("t_init", &P::t_init, "Warm-up length T_init.")
+      .def_property_readonly("epoch", &P::epoch, "Current epoch i (0 during the warm-up).")
+      .def_property_readonly("epoch_length", &P::epoch_length, "Length T_i of the current epoch.")
+      .def_property_readonly("past_horizon", &P::past_horizon, "Past horizon p_i (0 during the warm-up).")
+      .def_property_readonly("n_observed", &P::n_observed, "Observations consumed so far.")
+      .def_property_readonly("beta", [](const Bound& p) { return p.options().beta; }, "beta.")
+      .def_property_readonly("lam", [](const Bound& p) { return p.options().lambda; }, "lambda.")
+      .def_property_readonly("method", [](const Bound& p) { return onlinekf::to_string(p.options().method); }, "The requested method.")
+      .def_property_readonly("active_method", [](const Bound& p) { return onlinekf::to_string(p.active_method()); },
+                             "The update method of the current epoch.")
+      .def_property_readonly("condition_estimate", &P::condition_estimate, "Estimated cond(V_bar) at the last re-fit.")
+      .def_property_readonly("recoveries", &P::recoveries, "Sherman-Morrison breakdowns repaired by a re-fit.")
+      .def("__repr__", [](const Bound& p) {
+        std::string extra;
+        if constexpr (kStacked) extra = ", horizon=" + std::to_string(p.horizon());
+        if constexpr (kInputs) extra = ", q=" + std::to_string(p.q());
+        return py::str("{}(m={}{}, beta={}, lam={}, t_init={}, method='{}', n_observed={}, epoch={})")
+            .format(Traits::kName, p.m(), extra, p.options().beta, p.options().lambda, p.t_init(),
+                    onlinekf::to_string(p.options().method), p.n_observed(), p.epoch());
+      });
+  if constexpr (kInputs) {
+    cls.def("update", [](Bound& p, py::handle y, py::handle u) {
+      const Eigen::VectorXd yv = to_vector(y, "y", p.m());  // y is checked first
+      p.update(yv, to_vector(u, "u", p.q()));
+    }, py::arg("y"), py::arg("u"), "Consume y_k and the input u_k; ValueError (changing nothing) for a bad one.")
+        .def("predict_sequence", sequence, py::arg("Y"), py::arg("U"), py::arg("missing") = "error", sequence_doc);
+  } else {
+    cls.def("update", [](Bound& p, py::handle y) { p.update(to_vector(y, "y", p.m())); }, py::arg("y"),
+            "Consume y_k; ValueError (changing nothing) for a wrong shape or a NaN/Inf.")
+        .def("predict_sequence", [sequence](Bound& p, py::handle Y, py::handle missing) {
+          return sequence(p, Y, py::none(), missing);
+        }, py::arg("Y"), py::arg("missing") = "error", sequence_doc);
+  }
+  def_gaps_and_persistence(cls, Traits::kName);
+  return cls;
 }
 
 }  // namespace onlinekf_py

@@ -2,7 +2,8 @@
 
 Everything here is written from the paper (Sections III and VI) or from
 closed forms with numpy / scipy; nothing calls onlinekf except to build the
-systems under test.
+systems under test (onlinekf's own definitions, checked against the matrices
+typed in here by test_models.py::test_example_systems_are_the_papers).
 """
 
 from __future__ import annotations
@@ -44,12 +45,13 @@ STABLE_B = np.array([[1.0], [0.0], [0.5]])
 
 def paper_with_input() -> onlinekf.LinearSystem:
     """The Section V system with B = [0; 0; 1]."""
-    return onlinekf.LinearSystem(PAPER_A, PAPER_C, np.eye(3), np.eye(1), B=PAPER_B)
+    return onlinekf.paper_system_with_input()
 
 
 def stable_two_output(with_input: bool = False) -> onlinekf.LinearSystem:
-    """A stable system with two outputs (and one input when asked)."""
-    return onlinekf.LinearSystem(STABLE_A, STABLE_C, STABLE_Q, STABLE_R, B=STABLE_B if with_input else None)
+    """A stable system with two outputs (and the input B = STABLE_B when asked)."""
+    s = onlinekf.stable_two_output_system()
+    return onlinekf.LinearSystem(s.A, s.C, s.Q, s.R, B=STABLE_B) if with_input else s
 
 
 def kalman_gain(A, C, Q, R):

@@ -364,6 +364,54 @@ MALFORMED = [
 ]
 
 
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("1,2\n3\n", "row 2: 1 fields, expected 2 (ragged rows)"),
+        ("a,b\n1,2\n3,4,5\n", "row 3: 3 fields, expected 2 (ragged rows)"),
+        ("a,b\n1,2,3\n", "row 2: 3 fields, expected 2 (ragged rows)"),
+        ("1,2\n3,x\n", "row 2, column 2: 'x' is not a number"),
+        ("a,b\nc,d\n", "row 2, column 1: 'c' is not a number"),
+        ("1,2\n,3\n", "row 2, column 1: empty cell"),
+        ("1,2\n3,nan\n", "row 2, column 2: nan is not finite"),
+        ("1\n\n2\n", "row 2: blank line inside the data"),
+        ("", "no data (empty file)"),
+        ("a,b\n", "only a header"),
+    ],
+)
+def test_read_observations_names_the_row_and_column(content, message):
+    with pytest.raises(cli.InputError, match="^obs.csv: " + re.escape(message)):
+        cli.read_observations(io.StringIO(content), "obs.csv")
+
+
+def test_read_observations_quotes_header_and_blank_tail():
+    header, Y = cli.read_observations(io.StringIO('"y 1";y2\r\n"1.5";2\r\n3;-4e1\r\n\r\n  \r\n'), "f", ";")
+    assert header == ["y 1", "y2"]
+    assert Y.dtype == np.float64 and np.array_equal(Y, [[1.5, 2.0], [3.0, -40.0]])
+
+
+def test_the_figure_commands_run_the_papers_experiments():
+    """The table behind the figure commands, against the settings typed in from the paper."""
+    from onlinekf._experiments import figure_experiments
+
+    common = {"lam": 1.0, "t_init": 20}
+    (fig1,) = figure_experiments("figure1")
+    assert fig1.system == "paper_system" and fig1.inputs is None
+    assert fig1.predictors == {**{f"{BETA}={b}": {"beta": float(b), **common} for b in (1, 2, 3)},
+                               "p=4": {"past_horizon": 4, **common}}
+    (fig2,) = figure_experiments("figure2")
+    assert fig2.predictors == {f"{BETA}=2": {"beta": 2.0, **common}}
+    (fstep,) = figure_experiments("figure-fstep", beta=1.5, horizon=1, past_horizon=2, system="stable")
+    assert fstep.system == "stable_two_output_system"
+    assert fstep.predictors == {f"{BETA}=1.5": {"beta": 1.5, "horizon": 1, **common},
+                                "p=2": {"past_horizon": 2, "horizon": 1, **common}}
+    open_loop, closed_loop = figure_experiments("figure-inputs")
+    assert (open_loop.inputs, closed_loop.inputs) == ("open_loop", "closed_loop")
+    assert open_loop.system == closed_loop.system == "paper_system_with_input"
+    assert closed_loop.predictors == {f"inputs {BETA}=2": {"kind": "input", "beta": 2.0, **common},
+                                      f"outputs only {BETA}=2": {"beta": 2.0, **common}}
+
+
 @pytest.mark.parametrize(("label", "content"), MALFORMED, ids=[m[0] for m in MALFORMED])
 def test_predict_malformed_csv_exits_2_with_one_line(tmp_path, capsys, label, content):
     path = tmp_path / f"{label}.csv"

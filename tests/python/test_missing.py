@@ -1,4 +1,4 @@
-"""What a missing observation (a NaN row) means in predict_sequence (issue 6).
+"""What a missing observation (a NaN row) means in predict_sequence.
 
 The policy under test, for OnlinePredictor, MultiStepPredictor,
 InputPredictor and SteadyStateKalmanFilter (with and without inputs and

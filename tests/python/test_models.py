@@ -310,6 +310,39 @@ def test_paper_system_is_section_v(paper):
     assert s.is_noise_controllable()
 
 
+def test_example_systems_are_the_papers(paper):
+    """paper_system_with_input() and stable_two_output_system(), the one definition of the
+    experiments' systems, against the matrices typed in from the paper and support.py."""
+    import support
+
+    A, C, Q, R = paper
+    s = onlinekf.paper_system_with_input()
+    for got, want in ((s.A, A), (s.B, support.PAPER_B), (s.C, C), (s.Q, Q), (s.R, R)):
+        assert np.array_equal(got, want)
+    s = onlinekf.stable_two_output_system()
+    for got, want in ((s.A, support.STABLE_A), (s.C, support.STABLE_C), (s.Q, support.STABLE_Q), (s.R, support.STABLE_R)):
+        assert np.array_equal(got, want)
+    assert s.q == 0 and s.spectral_radius < 1
+
+
+@pytest.mark.parametrize("system", ["paper", "stable"])
+def test_lqr_gain_matches_scipy(system):
+    import support
+
+    A, B = (support.PAPER_A, support.PAPER_B) if system == "paper" else (support.STABLE_A, support.STABLE_B)
+    Qc, Rc = np.diag([1.0, 2.0, 0.5]), np.array([[0.7]])
+    L = onlinekf.lqr_gain(A, B, Qc, Rc)
+    ref = support.lqr_gain(A, B, Qc, Rc)  # scipy's control DARE
+    assert L.shape == (1, 3)
+    np.testing.assert_allclose(L, ref, rtol=1e-9, atol=1e-12)
+    assert max(abs(np.linalg.eigvals(A - B @ L))) < 1
+    for args, name in (((A[:2], B, Qc, Rc), "A"), ((A, B, Qc, [[np.nan]]), "R"), ((A, B, "I", Rc), "Q")):
+        with pytest.raises(ValueError, match=rf"(^|: ){name}\b"):
+            onlinekf.lqr_gain(*args)
+    with pytest.raises(ValueError, match="stabilizable"):
+        onlinekf.lqr_gain(np.diag([2.0, 0.5]), [[0.0], [1.0]], np.eye(2), np.eye(1))
+
+
 def test_linear_system_properties_round_trip():
     rng = np.random.default_rng(5)
     A = rng.standard_normal((4, 4))

@@ -277,15 +277,78 @@ def test_monte_carlo_rejects_a_system_without_a_kalman_filter():
 
 @pytest.mark.parametrize("seed", [2**63 - 1, 2**63, 2**64 - 1])
 def test_monte_carlo_accepts_the_full_uint64_seed_range(seed):
-    """monte_carlo validates seed in [0, 2^64 - 1] (_experiments._MAX_UINT64)
-    and MonteCarloOptions.seed is a std::uint64_t, so every such seed must
-    run.  The per-run seeds derive_seed(seed, r) cover the whole uint64
+    """monte_carlo takes a seed in [0, 2^64 - 1] (MonteCarloOptions.seed is a
+    std::uint64_t), so every such seed must run.  The per-run seeds derive_seed(seed, r) cover the whole uint64
     range too, so simulate() must accept them to reproduce a run."""
     res = onlinekf.monte_carlo(onlinekf.paper_system(), 30, 2, {"a": {"t_init": 20}}, seed=seed, threads=1)
     assert res.regret["a"].shape == (2, 10)
     assert res.seed == seed
     Y = onlinekf.paper_system().simulate(5, seed=seed)
     assert Y.shape == (5, 1)
+
+
+# ---------------------------------------------------------------------------
+# the typed specification: PredictorSpec, MonteCarloOptions, MonteCarloInputs
+
+
+def test_monte_carlo_takes_predictor_specs_like_dicts():
+    system = onlinekf.paper_system()
+    specs = {
+        "beta=2": onlinekf.PredictorSpec(beta=2.0, t_init=20),
+        "p=4": onlinekf.PredictorSpec(past_horizon=4, t_init=20, method="square_root"),
+        "f=2": onlinekf.PredictorSpec(kind=onlinekf.PredictorKind.multi_step, horizon=2, t_init=20),
+    }
+    dicts = {"beta=2": PREDICTORS["beta=2"], "p=4": PREDICTORS["p=4"], "f=2": {"horizon": 2, "t_init": 20}}
+    a = onlinekf.monte_carlo(system, 120, 3, specs, seed=5, threads=1)
+    b = onlinekf.monte_carlo(system, 120, 3, dicts, seed=5, threads=1)
+    for name in specs:
+        assert np.array_equal(a.regret[name], b.regret[name]) and a.t_init[name] == b.t_init[name]
+    assert np.array_equal(a.regret_by_step["f=2"], b.regret_by_step["f=2"])
+    assert a.kind == b.kind == {"beta=2": "one_step", "p=4": "one_step", "f=2": "multi_step"}
+    assert a.settings["p=4"]["method"] == "square_root" and a.settings["f=2"]["horizon"] == 2
+    spec = specs["f=2"]
+    assert (spec.kind, spec.horizon, spec.t_init, spec.past_horizon, spec.method) == (
+        onlinekf.PredictorKind.multi_step, 2, 20, None, "auto")
+    assert "kind='multi_step'" in repr(spec) and "horizon=2" in repr(spec)
+
+
+def test_the_core_runner_returns_one_series_per_spec():
+    from onlinekf import _core
+
+    options = onlinekf.MonteCarloOptions(n_steps=60, runs=4, seed=9, threads=2)
+    assert (options.n_steps, options.runs, options.seed, options.first_run, options.threads) == (60, 4, 9, 0, 2)
+    assert options.inputs.mode == onlinekf.InputMode.none and onlinekf.MonteCarloOptions().threads == 0
+    series = _core.monte_carlo(onlinekf.paper_system(), [onlinekf.PredictorSpec(t_init=20)], options)
+    ref = onlinekf.monte_carlo(onlinekf.paper_system(), 60, 4, {"a": {"t_init": 20}}, seed=9)
+    assert len(series) == 1 and series[0].t_init == 20 and series[0].regret_by_step == []
+    assert np.array_equal(series[0].regret, ref.regret["a"])
+    assert np.array_equal(series[0].square_loss, ref.square_loss["a"])
+
+
+@pytest.mark.parametrize(
+    ("make", "pattern"),
+    [
+        (lambda: onlinekf.PredictorSpec(kind="two_step"), r"^kind must be 'one_step', 'multi_step' or 'input'"),
+        (lambda: onlinekf.PredictorSpec(method="qr"), r"^method must be"),
+        (lambda: onlinekf.PredictorSpec(beta="two"), r"^beta must be a real number"),
+        (lambda: onlinekf.PredictorSpec(t_init=-1), r"^t_init must be a non-negative integer"),
+        (lambda: onlinekf.PredictorSpec(horizon=1.5), r"^horizon\b"),
+        (lambda: onlinekf.MonteCarloOptions(runs=True), r"^runs\b"),
+        (lambda: onlinekf.MonteCarloOptions(threads=0), r"^threads must be >= 1"),
+        (lambda: onlinekf.MonteCarloOptions(seed=2**64), r"^seed must be at most"),
+        (lambda: onlinekf.MonteCarloInputs(mode="sideways"), r"^inputs must be"),
+        (lambda: onlinekf.MonteCarloInputs(excitation="a"), r"^excitation\b"),
+        (lambda: onlinekf.MonteCarloInputs(feedback=[[np.nan, 0.0, 0.0]]), r"^feedback\b"),
+    ],
+)
+def test_the_typed_specification_refuses_bad_values_naming_them(make, pattern):
+    with pytest.raises(ValueError, match=pattern):
+        make()
+
+
+def test_monte_carlo_names_a_system_of_the_wrong_type():
+    with pytest.raises(ValueError, match="^system must be an onlinekf.LinearSystem"):
+        onlinekf.monte_carlo(np.eye(3), 30, 2, {"a": {"t_init": 20}})
 
 
 # ---------------------------------------------------------------------------

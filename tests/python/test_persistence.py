@@ -13,13 +13,8 @@ import pytest
 
 import onlinekf
 
-PAPER_A = np.array([[1.0, 1.0, 0.0], [0.0, 1.0, 1.0], [0.0, 0.0, 0.9]])
-PAPER_C = np.array([[1.0, 0.0, 0.0]])
-PAPER_B = np.array([[0.0], [0.0], [1.0]])
-
-
 def _data(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    system = onlinekf.LinearSystem(PAPER_A, PAPER_C, np.eye(3), np.eye(1), B=PAPER_B)
+    system = onlinekf.paper_system_with_input()
     u = np.random.default_rng(seed).standard_normal((n, 1))
     return system.simulate(n, seed, u=u), u
 
@@ -69,7 +64,7 @@ def test_restored_predictor_continues_bit_for_bit(kind, method, how, tmp_path):
 
 def test_kalman_filter_pickles():
     Y, U = _data(80, 4)
-    system = onlinekf.LinearSystem(PAPER_A, PAPER_C, np.eye(3), np.eye(1), B=PAPER_B)
+    system = onlinekf.paper_system_with_input()
     a = onlinekf.SteadyStateKalmanFilter(system)
     for k in range(40):
         a.update(Y[k], U[k])

@@ -75,9 +75,7 @@ def ridge_predictions(Y: np.ndarray, t_init: int, beta: float, lam: float, past_
 
 
 def stable_two_output_system():
-    A = np.array([[0.8, 0.3, 0.0], [-0.2, 0.7, 0.1], [0.0, 0.1, 0.5]])  # rho ~ 0.8
-    C = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
-    return onlinekf.LinearSystem(A, C, 0.5 * np.eye(3), 0.3 * np.eye(2))
+    return onlinekf.stable_two_output_system()  # checked in test_models.py
 
 
 # ---------------------------------------------------------------------------
