@@ -1,7 +1,7 @@
 // Long-run numerical accuracy of OnlinePredictor (issue 6, part 1).
 //
 // On the paper's Section V system
-//   A = [[1,1,0],[0,1,1],[0,0,0.9]], C = [1,0,0], Q = I, R = 1
+//   A = [[1,1,0],[0,1,1],[0,0,0.9]], C = [1,0,0], Q = I, R = 1 (onlinekf::paper_system())
 // (rho(A) = 1, a Jordan block of size 2: |y_k| grows like k^{3/2}), runs
 // OnlinePredictor<double> and OnlinePredictor<float> with each update method
 // on the same simulated data and, at checkpoints k, compares the prediction
@@ -352,10 +352,7 @@ int main(int argc, char** argv) {
   const Settings settings = parse_settings(argc, argv);
   const auto clock_start = std::chrono::steady_clock::now();
 
-  Eigen::Matrix3d A;
-  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
-  const Eigen::RowVector3d C(1, 0, 0);
-  const onlinekf::LinearSystem<double> sys(A, C, Eigen::Matrix3d::Identity(), Eigen::Matrix<double, 1, 1>::Identity());
+  const onlinekf::LinearSystem<double> sys = onlinekf::paper_system<double>();
   const Eigen::Index m = sys.m();
 
   onlinekf::Simulator<double> sim(sys, settings.seed);

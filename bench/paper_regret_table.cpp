@@ -1,7 +1,7 @@
 // The paper's Section V experiment (Fig. 1) as a table: mean +- standard
 // deviation of the regret R_t (eq. 4) over Monte Carlo runs, for the
 // beta ln T horizons beta = 1, 2, 3 and the constant horizon p = 4, on
-//   A = [[1,1,0],[0,1,1],[0,0,0.9]], C = [1,0,0], Q = I, R = 1,
+//   A = [[1,1,0],[0,1,1],[0,0,0.9]], C = [1,0,0], Q = I, R = 1 (onlinekf::paper_system()),
 // T_init = 20, lambda = 1, errors of the warm-up not counted.
 //
 // Usage: paper_regret_table [--runs 1000] [--n-steps 1000] [--seed 0]
@@ -49,10 +49,7 @@ int main(int argc, char** argv) {
     }
   }
 
-  Eigen::Matrix3d A;
-  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
-  const Eigen::RowVector3d C(1, 0, 0);
-  const onlinekf::LinearSystem<double> sys(A, C, Eigen::Matrix3d::Identity(), Eigen::Matrix<double, 1, 1>::Identity());
+  const onlinekf::LinearSystem<double> sys = onlinekf::paper_system<double>();
 
   std::vector<Config> configs;
   for (double beta : {1.0, 2.0, 3.0}) {

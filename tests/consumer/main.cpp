@@ -4,17 +4,8 @@
 #include <iostream>
 
 int main() {
-  Eigen::MatrixXd A(3, 3);
-  A << 1, 1, 0,
-       0, 1, 1,
-       0, 0, 0.9;
-  Eigen::MatrixXd C(1, 3);
-  C << 1, 0, 0;
-  Eigen::MatrixXd Q = Eigen::MatrixXd::Identity(3, 3);
-  Eigen::MatrixXd R(1, 1);
-  R << 1;
-
-  onlinekf::LinearSystem<double> sys(A, C, Q, R);
+  // The paper's Section V system.
+  const onlinekf::LinearSystem<double> sys = onlinekf::paper_system<double>();
   onlinekf::SteadyStateKalmanFilter<double> kf(sys);
   const double rho = kf.closed_loop_spectral_radius();
   if (!(rho < 1)) {

@@ -1,4 +1,5 @@
-// Tests of SteadyStateKalmanFilter (onlinekf/kalman_filter.hpp).
+// Tests of SteadyStateKalmanFilter (onlinekf/kalman_filter.hpp), including
+// predict_ahead() (the f-step oracle of Section VI) and its state files.
 //
 // Expected values come from scipy (the one-line commands are quoted next to
 // each literal), from identities of the paper (eq. 6, eq. 23), from a Riccati
@@ -8,7 +9,11 @@
 
 #include <catch2/catch.hpp>
 
-#include "support.hpp"
+#include <onlinekf/example_systems.hpp>
+#include <onlinekf/kalman_filter.hpp>
+#include <onlinekf/online_predictor.hpp>
+#include <onlinekf/serialization.hpp>
+#include <onlinekf/simulator.hpp>
 
 #include <Eigen/Dense>
 
@@ -17,9 +22,20 @@
 #include <limits>
 #include <random>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
-#include "onlinekf/onlinekf.hpp"
+#include "support.hpp"
+
+// Every member compiles for float, double and fixed sizes (n = 3, m = 1,
+// q = 1: the paper's system with an input; n = 2, m = 2, no inputs; fixed n
+// with dynamic m and q).
+template class onlinekf::SteadyStateKalmanFilter<float>;
+template class onlinekf::SteadyStateKalmanFilter<double>;
+template class onlinekf::SteadyStateKalmanFilter<double, 3, 1, 1>;
+template class onlinekf::SteadyStateKalmanFilter<float, 3, 1, 1>;
+template class onlinekf::SteadyStateKalmanFilter<double, 2, 2, 0>;
+template class onlinekf::SteadyStateKalmanFilter<double, 3, Eigen::Dynamic, Eigen::Dynamic>;
 
 namespace {
 
@@ -27,100 +43,37 @@ using Mat = Eigen::MatrixXd;
 using Vec = Eigen::VectorXd;
 using Filter = onlinekf::SteadyStateKalmanFilter<double>;
 using System = onlinekf::LinearSystem<double>;
+using onlinekf_test::close_entries;
+using onlinekf_test::lyapunov_iterate;
+using onlinekf_test::spectral_radius_of;
 
-// ---------------------------------------------------------------------------
-// System 1 (the paper's example): A = [[1,1,0],[0,1,1],[0,0,0.9]], C = [1,0,0],
-// Q = I, R = 1.  Literals from
-//   python3 -c "import numpy as np, scipy.linalg as sl; np.set_printoptions(precision=17); A=np.array([[1,1,0],[0,1,1],[0,0,0.9]]); C=np.array([[1.,0,0]]); Q=np.eye(3); R=np.eye(1); P=sl.solve_discrete_are(A.T,C.T,Q,R); Rb=C@P@C.T+R; K=A@P@C.T@np.linalg.inv(Rb); print(repr(P), repr(K), repr(Rb), repr(max(abs(np.linalg.eigvals(A-K@C)))))"
-// ---------------------------------------------------------------------------
-Mat kf_paper_P() {
-  Mat P(3, 3);
-  P << 9.562414408610648, 9.360029651241188, 2.330193378131572,  //
-      9.360029651241188, 14.179281827925, 4.433425040327061,       //
-      2.330193378131572, 4.433425040327061, 3.071604063416267;
-  return P;
-}
-Mat kf_paper_K() {
-  Mat K(3, 1);
-  K << 1.7914885108489929, 1.1067756459018219, 0.19855063048925303;
-  return K;
-}
-Mat kf_paper_Rbar() {
-  Mat Rb(1, 1);
-  Rb << 10.562414408610648;
-  return Rb;
-}
-const double kf_paper_rho = 0.47836965159422074;
+// The two systems of this file: the paper's (Section V,
+// onlinekf/example_systems.hpp) and a stable two-output one with correlated
+// noises (support.hpp); their scipy DARE solutions are in support.hpp.
+System paper() { return onlinekf::paper_system<double>(); }
+System two_output() { return onlinekf_test::correlated_two_output_system(); }
 
-// ---------------------------------------------------------------------------
-// System 2: a stable two-output system (n = 3, m = 2), non-diagonal Q and R.
-//   A = [[0.8,0.2,0],[-0.1,0.7,0.3],[0,0.1,0.5]], C = [[1,0,0],[0,1,1]],
-//   Q = [[1,0.2,0],[0.2,0.5,0.1],[0,0.1,0.3]], R = [[1,0.3],[0.3,0.5]].
-// Literals from
-//   python3 -c "import numpy as np, scipy.linalg as sl; np.set_printoptions(precision=17); A=np.array([[0.8,0.2,0],[-0.1,0.7,0.3],[0,0.1,0.5]]); C=np.array([[1.,0,0],[0,1,1]]); Q=np.array([[1,0.2,0],[0.2,0.5,0.1],[0,0.1,0.3]]); R=np.array([[1,0.3],[0.3,0.5]]); P=sl.solve_discrete_are(A.T,C.T,Q,R); Rb=C@P@C.T+R; K=A@P@C.T@np.linalg.inv(Rb); print(repr(P), repr(K), repr(Rb), repr(max(abs(np.linalg.eigvals(A-K@C)))))"
-// ---------------------------------------------------------------------------
-Mat kf_two_P() {
-  Mat P(3, 3);
-  P << 1.4307001640432306, 0.2692676353681102, 0.01861847841877782,  //
-      0.2692676353681102, 0.6163152814393319, 0.11885119326004691,     //
-      0.01861847841877782, 0.11885119326004691, 0.347456312158236;
-  return P;
-}
-Mat kf_two_K() {
-  Mat K(3, 2);
-  K << 0.47946102208419306, 0.05611235323000255,  //
-      -0.07415832542073718, 0.39337470340076347,  //
-      -0.03130014565725993, 0.1910527724602699;
-  return K;
-}
-Mat kf_two_Rbar() {
-  Mat Rb(2, 2);
-  Rb << 2.4307001640432304, 0.587886113786888, 0.587886113786888, 1.7014739801176617;
-  return Rb;
-}
-const double kf_two_rho = 0.3668767751271897;
+// scipy's P, K, R_bar and rho(A - K C) of the two systems.
+const onlinekf_test::ScipyFilter paper_lit = onlinekf_test::paper_scipy();
+const onlinekf_test::ScipyFilter two_lit = onlinekf_test::two_output_scipy();
 
 // Input matrix for the tests with inputs (any full-rank B; it does not enter the DARE).
-Mat kf_two_B() {
+Mat two_output_B() {
   Mat B(3, 2);
   B << 1, 0, 0.5, 1, 0, -1;
   return B;
 }
 
-// |a_ij - b_ij| <= tol * max(1, |b_ij|) for every entry.
-template <typename DA, typename DB>
-bool kf_close(const Eigen::MatrixBase<DA>& a, const Eigen::MatrixBase<DB>& b, double tol) {
-  if (a.rows() != b.rows() || a.cols() != b.cols()) return false;
-  for (Eigen::Index i = 0; i < a.rows(); ++i)
-    for (Eigen::Index j = 0; j < a.cols(); ++j) {
-      const double ai = static_cast<double>(a(i, j));
-      const double bi = static_cast<double>(b(i, j));
-      if (!(std::abs(ai - bi) <= tol * std::max(1.0, std::abs(bi)))) return false;
-    }
-  return true;
-}
-
-// Spectral radius via Eigen's general eigensolver (not the library's routine).
-double kf_rho(const Mat& F) { return Eigen::EigenSolver<Mat>(F, false).eigenvalues().cwiseAbs().maxCoeff(); }
-
-// Fixed point of X = F X F^T + W by plain iteration (F stable).  Converges
-// linearly with rate rho(F)^2; stops when the update is at rounding level.
-Mat kf_lyapunov_iterate(const Mat& F, const Mat& W) {
-  Mat X = W;
-  for (int it = 0; it < 100000; ++it) {
-    Mat Xn = F * X * F.transpose() + W;
-    const double change = (Xn - X).norm();
-    X = Xn;
-    if (change <= 1e-14 * X.norm()) return X;
-  }
-  FAIL("kf_lyapunov_iterate did not converge");
-  return X;
+// two_output() driven through two_output_B().
+System two_output_with_inputs() {
+  const System s = two_output();
+  return System(s.A(), two_output_B(), s.C(), s.Q(), s.R());
 }
 
 // Riccati iteration P <- A P A^T + Q - A P C^T (C P C^T + R)^{-1} C P A^T from
 // P = 0 (the time-varying Kalman filter); converges to the stabilizing DARE
 // solution for a detectable / stabilizable model.
-Mat kf_riccati_iterate(const Mat& A, const Mat& C, const Mat& Q, const Mat& R) {
+Mat riccati_iterate(const Mat& A, const Mat& C, const Mat& Q, const Mat& R) {
   Mat P = Mat::Zero(A.rows(), A.cols());
   for (int it = 0; it < 100000; ++it) {
     const Mat S = C * P * C.transpose() + R;
@@ -131,22 +84,22 @@ Mat kf_riccati_iterate(const Mat& A, const Mat& C, const Mat& Q, const Mat& R) {
     P = Pn;
     if (change <= 1e-14 * P.norm()) return P;
   }
-  FAIL("kf_riccati_iterate did not converge");
+  FAIL("riccati_iterate did not converge");
   return P;
 }
 
 // The checks of P, K, R_bar, rho and eq. (6) shared by both systems.
-void kf_check_solution(const Filter& f, const Mat& A, const Mat& C, const Mat& Q, const Mat& R, const Mat& P_lit,
+void check_solution(const Filter& f, const Mat& A, const Mat& C, const Mat& Q, const Mat& R, const Mat& P_lit,
                        const Mat& K_lit, const Mat& Rb_lit, double rho_lit) {
   // scipy's solve_discrete_are is accurate to ~1e-14 relative here; 1e-10
   // leaves room for both solvers' rounding without hiding a real error.
-  CHECK(kf_close(f.error_covariance(), P_lit, 1e-10));
-  CHECK(kf_close(f.gain(), K_lit, 1e-10));
-  CHECK(kf_close(f.innovation_covariance(), Rb_lit, 1e-10));
+  CHECK(close_entries(f.error_covariance(), P_lit, 1e-10));
+  CHECK(close_entries(f.gain(), K_lit, 1e-10));
+  CHECK(close_entries(f.innovation_covariance(), Rb_lit, 1e-10));
   CHECK(f.closed_loop_spectral_radius() == Approx(rho_lit).epsilon(1e-9));
-  CHECK(kf_close(f.closed_loop_matrix(), Mat(A - K_lit * C), 1e-10));
+  CHECK(close_entries(f.closed_loop_matrix(), Mat(A - K_lit * C), 1e-10));
   // Second algorithm: the Riccati recursion of the time-varying filter.
-  CHECK(kf_close(f.error_covariance(), kf_riccati_iterate(A, C, Q, R), 1e-9));
+  CHECK(close_entries(f.error_covariance(), riccati_iterate(A, C, Q, R), 1e-9));
   // Eq. (6): P = (A - K C) P (A - K C)^T + Q + K R K^T, with the library's P
   // and K (an identity independent of how P was computed).
   const Mat& P = f.error_covariance();
@@ -155,12 +108,12 @@ void kf_check_solution(const Filter& f, const Mat& A, const Mat& C, const Mat& Q
   const Mat res = P - (F * P * F.transpose() + Q + K * R * K.transpose());
   CHECK(res.norm() <= 1e-11 * P.norm());
   // Eq. (23) with the library's P, and K = A P C^T R_bar^{-1}.
-  CHECK(kf_close(f.innovation_covariance(), Mat(C * P * C.transpose() + R), 1e-12));
-  CHECK(kf_close(K, Mat(A * P * C.transpose() * f.innovation_covariance().inverse()), 1e-12));
+  CHECK(close_entries(f.innovation_covariance(), Mat(C * P * C.transpose() + R), 1e-12));
+  CHECK(close_entries(K, Mat(A * P * C.transpose() * f.innovation_covariance().inverse()), 1e-12));
   // P is symmetric.
   CHECK((P - P.transpose()).norm() <= 1e-14 * P.norm());
   // An independent spectral radius of the library's closed loop.
-  CHECK(kf_rho(F) == Approx(rho_lit).epsilon(1e-9));
+  CHECK(spectral_radius_of(F) == Approx(rho_lit).epsilon(1e-9));
 }
 
 // ---------------------------------------------------------------------------
@@ -177,7 +130,7 @@ void kf_check_solution(const Filter& f, const Mat& A, const Mat& C, const Mat& Q
 // Every check uses a 5 sigma band: two-sided Gaussian tail 5.7e-7 each; with
 // at most 2 + 3 + 5*4 = 25 checks per system the family-wise false-alarm
 // probability is below 1.5e-5 (union bound), and the seed is fixed anyway.
-void kf_check_innovations(const System& sys, const Mat& Rb_lit, std::uint64_t seed, long N) {
+void check_innovations(const System& sys, const Mat& Rb_lit, std::uint64_t seed, long N) {
   const Eigen::Index m = sys.m();
   Filter f(sys);
   onlinekf::Simulator<double> sim(sys, seed);
@@ -232,13 +185,13 @@ void kf_check_innovations(const System& sys, const Mat& Rb_lit, std::uint64_t se
 // over N steps has variance ~ (1/N) [c(0) + 2 sum_{l>=1} c(l)] (error O(1/N^2)).
 // D = diag(-I, I) gives the difference of squared errors, whose mean is the
 // excess tr(C (Sigma' - P) C^T); D = diag(I, 0) and diag(0, I) give each MSE.
-struct KfGainTheory {
+struct GainTheory {
   double mse_kalman, sd_kalman;  // tr(C P C^T + R), sd of its sample mean
   double mse_other, sd_other;    // tr(C Sigma' C^T + R), sd of its sample mean
   double excess, sd_excess;      // tr(C (Sigma' - P) C^T), sd of the sample mean difference
 };
 
-KfGainTheory kf_gain_theory(const Mat& A, const Mat& C, const Mat& Q, const Mat& R, const Mat& K, const Mat& Kp,
+GainTheory gain_theory(const Mat& A, const Mat& C, const Mat& Q, const Mat& R, const Mat& K, const Mat& Kp,
                             long N) {
   const Eigen::Index n = A.rows(), m = C.rows();
   Mat FF = Mat::Zero(2 * n, 2 * n);
@@ -253,7 +206,7 @@ KfGainTheory kf_gain_theory(const Mat& A, const Mat& C, const Mat& Q, const Mat&
   Mat CC = Mat::Zero(2 * m, 2 * n);
   CC.topLeftCorner(m, n) = C;
   CC.bottomRightCorner(m, n) = C;
-  const Mat X = kf_lyapunov_iterate(FF, II * Q * II.transpose() + KK * R * KK.transpose());
+  const Mat X = lyapunov_iterate(FF, II * Q * II.transpose() + KK * R * KK.transpose());
   const Mat G0 = CC * X * CC.transpose() + Im * R * Im.transpose();
   const Mat M = FF * X * CC.transpose() - KK * R * Im.transpose();
   Mat Da = Mat::Zero(2 * m, 2 * m), Db = Mat::Zero(2 * m, 2 * m), Dd = Mat::Zero(2 * m, 2 * m);
@@ -271,7 +224,7 @@ KfGainTheory kf_gain_theory(const Mat& A, const Mat& C, const Mat& Q, const Mat&
     Fl = Fl * FF;
   }
   const double dN = static_cast<double>(N);
-  KfGainTheory t;
+  GainTheory t;
   t.mse_kalman = (Da * G0).trace();
   t.mse_other = (Db * G0).trace();
   t.excess = (Dd * G0).trace();
@@ -283,19 +236,19 @@ KfGainTheory kf_gain_theory(const Mat& A, const Mat& C, const Mat& Q, const Mat&
 
 // Simulates N_burn + N steps; the Kalman prediction comes from the library,
 // the K' prediction from a loop written here; scores the last N steps.
-void kf_check_perturbed_gain(const System& sys, const Mat& K_lit, const Mat& P_lit, const Mat& Kp, std::uint64_t seed,
+void check_perturbed_gain(const System& sys, const Mat& K_lit, const Mat& P_lit, const Mat& Kp, std::uint64_t seed,
                              long N) {
   const Mat& A = sys.A();
   const Mat& C = sys.C();
-  const double rho_p = kf_rho(A - Kp * C);
+  const double rho_p = spectral_radius_of(A - Kp * C);
   INFO("rho(A - K'C) = " << rho_p);
   REQUIRE(rho_p < 1.0);
-  const KfGainTheory t = kf_gain_theory(A, C, sys.Q(), sys.R(), K_lit, Kp, N);
+  const GainTheory t = gain_theory(A, C, sys.Q(), sys.R(), K_lit, Kp, N);
   // Sanity of the theory: the Kalman block of the joint Lyapunov solution is
   // P (eq. 6), and the K' MSE equals tr(C Sigma' C^T + R) with Sigma' from the
   // single-block Lyapunov iteration.
   const Mat Fp = A - Kp * C;
-  const Mat Sigma_p = kf_lyapunov_iterate(Fp, sys.Q() + Kp * sys.R() * Kp.transpose());
+  const Mat Sigma_p = lyapunov_iterate(Fp, sys.Q() + Kp * sys.R() * Kp.transpose());
   CHECK(t.mse_kalman == Approx((C * P_lit * C.transpose() + sys.R()).trace()).epsilon(1e-9));
   CHECK(t.mse_other == Approx((C * Sigma_p * C.transpose() + sys.R()).trace()).epsilon(1e-9));
   INFO("theory: Kalman MSE " << t.mse_kalman << " (sd " << t.sd_kalman << "), K' MSE " << t.mse_other << " (sd "
@@ -334,7 +287,7 @@ void kf_check_perturbed_gain(const System& sys, const Mat& K_lit, const Mat& P_l
 
 // Deterministic perturbation: entries uniform in [-a, a], from mt19937_64
 // (whose output the standard fixes) mapped by hand to [0, 1).
-Mat kf_random_perturbation(Eigen::Index rows, Eigen::Index cols, double a, std::uint64_t seed) {
+Mat random_perturbation(Eigen::Index rows, Eigen::Index cols, double a, std::uint64_t seed) {
   std::mt19937_64 eng(seed);
   Mat D(rows, cols);
   for (Eigen::Index i = 0; i < rows; ++i)
@@ -350,74 +303,72 @@ Mat kf_random_perturbation(Eigen::Index rows, Eigen::Index cols, double a, std::
 // ===========================================================================
 
 TEST_CASE("kalman_filter: paper system P, K, R_bar, rho(A-KC) match scipy and eq. (6)", "[kalman_filter]") {
-  const System sys(onlinekf_test::paper_A(), onlinekf_test::paper_C(), onlinekf_test::paper_Q(), onlinekf_test::paper_R());
+  const System sys = paper();
   const Filter f(sys);
-  kf_check_solution(f, onlinekf_test::paper_A(), onlinekf_test::paper_C(), onlinekf_test::paper_Q(), onlinekf_test::paper_R(), kf_paper_P(), kf_paper_K(),
-                    kf_paper_Rbar(), kf_paper_rho);
+  check_solution(f, sys.A(), sys.C(), sys.Q(), sys.R(), paper_lit.P, paper_lit.K, paper_lit.Rbar, paper_lit.rho);
   CHECK(f.n_observed() == 0);
   CHECK(f.state().size() == 3);
   CHECK(f.state().isZero(0.0));
-  CHECK(f.system().A() == onlinekf_test::paper_A());
+  CHECK(f.system().A() == paper().A());
 }
 
 TEST_CASE("kalman_filter: two-output stable system P, K, R_bar, rho(A-KC) match scipy and eq. (6)",
           "[kalman_filter]") {
-  const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
+  const System sys = two_output();
   const Filter f(sys);
-  kf_check_solution(f, onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R(), kf_two_P(), kf_two_K(), kf_two_Rbar(),
-                    kf_two_rho);
+  check_solution(f, sys.A(), sys.C(), sys.Q(), sys.R(), two_lit.P, two_lit.K, two_lit.Rbar, two_lit.rho);
   // B does not enter the DARE: the same filter with inputs.
-  const System sysB(onlinekf_test::two_output_A(), kf_two_B(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
+  const System sysB = two_output_with_inputs();
   const Filter fB(sysB);
-  CHECK(kf_close(fB.error_covariance(), kf_two_P(), 1e-10));
-  CHECK(kf_close(fB.gain(), kf_two_K(), 1e-10));
+  CHECK(close_entries(fB.error_covariance(), two_lit.P, 1e-10));
+  CHECK(close_entries(fB.gain(), two_lit.K, 1e-10));
 }
 
 TEST_CASE("kalman_filter: innovations of the paper system are white with covariance R_bar", "[kalman_filter][stat]") {
-  const System sys(onlinekf_test::paper_A(), onlinekf_test::paper_C(), onlinekf_test::paper_Q(), onlinekf_test::paper_R());
-  kf_check_innovations(sys, kf_paper_Rbar(), 20240611u, 200000);
+  const System sys = paper();
+  check_innovations(sys, paper_lit.Rbar, 20240611u, 200000);
 }
 
 TEST_CASE("kalman_filter: innovations of the two-output system are white with covariance R_bar",
           "[kalman_filter][stat]") {
-  const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
-  kf_check_innovations(sys, kf_two_Rbar(), 777u, 200000);
+  const System sys = two_output();
+  check_innovations(sys, two_lit.Rbar, 777u, 200000);
 }
 
 TEST_CASE("kalman_filter: Kalman gain beats K' = 1.2 K and K' = K + random perturbation", "[kalman_filter][stat]") {
   const long N = 200000;
   SECTION("paper system, K' = 1.2 K") {
-    const System sys(onlinekf_test::paper_A(), onlinekf_test::paper_C(), onlinekf_test::paper_Q(), onlinekf_test::paper_R());
-    kf_check_perturbed_gain(sys, kf_paper_K(), kf_paper_P(), 1.2 * kf_paper_K(), 11u, N);
+    const System sys = paper();
+    check_perturbed_gain(sys, paper_lit.K, paper_lit.P, 1.2 * paper_lit.K, 11u, N);
   }
   SECTION("paper system, K' = K + uniform[-0.15, 0.15] perturbation") {
-    const System sys(onlinekf_test::paper_A(), onlinekf_test::paper_C(), onlinekf_test::paper_Q(), onlinekf_test::paper_R());
-    const Mat Kp = kf_paper_K() + kf_random_perturbation(3, 1, 0.15, 5u);
-    kf_check_perturbed_gain(sys, kf_paper_K(), kf_paper_P(), Kp, 12u, N);
+    const System sys = paper();
+    const Mat Kp = paper_lit.K + random_perturbation(3, 1, 0.15, 5u);
+    check_perturbed_gain(sys, paper_lit.K, paper_lit.P, Kp, 12u, N);
   }
   SECTION("two-output system, K' = 1.2 K") {
-    const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
-    kf_check_perturbed_gain(sys, kf_two_K(), kf_two_P(), 1.2 * kf_two_K(), 13u, N);
+    const System sys = two_output();
+    check_perturbed_gain(sys, two_lit.K, two_lit.P, 1.2 * two_lit.K, 13u, N);
   }
   SECTION("two-output system, K' = K + uniform[-0.1, 0.1] perturbation") {
-    const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
-    const Mat Kp = kf_two_K() + kf_random_perturbation(3, 2, 0.1, 6u);
-    kf_check_perturbed_gain(sys, kf_two_K(), kf_two_P(), Kp, 14u, N);
+    const System sys = two_output();
+    const Mat Kp = two_lit.K + random_perturbation(3, 2, 0.1, 6u);
+    check_perturbed_gain(sys, two_lit.K, two_lit.P, Kp, 14u, N);
   }
 }
 
 TEST_CASE("kalman_filter: update follows x^_{k+1} = A x^_k + K (y_k - C x^_k)", "[kalman_filter]") {
-  const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
+  const System sys = two_output();
   Filter f(sys);
   onlinekf::Simulator<double> sim(sys, 3u);
-  const Mat A = onlinekf_test::two_output_A(), C = onlinekf_test::two_output_C(), K = kf_two_K();
+  const Mat A = sys.A(), C = sys.C(), K = two_lit.K;
   Vec x = Vec::Zero(3);
   for (int k = 0; k < 200; ++k) {
     const Vec y = sim.step();
-    CHECK(kf_close(f.predict(), Vec(C * x), 1e-10));
+    CHECK(close_entries(f.predict(), Vec(C * x), 1e-10));
     f.update(y);
     x = A * x + K * (y - C * x);
-    CHECK(kf_close(f.state(), x, 1e-10));
+    CHECK(close_entries(f.state(), x, 1e-10));
     CHECK(f.n_observed() == static_cast<std::size_t>(k + 1));
   }
   f.reset();
@@ -426,25 +377,25 @@ TEST_CASE("kalman_filter: update follows x^_{k+1} = A x^_k + K (y_k - C x^_k)", 
 }
 
 TEST_CASE("kalman_filter: update(y, u) follows x^_{k+1} = A x^ + B u + K e", "[kalman_filter]") {
-  const System sys(onlinekf_test::two_output_A(), kf_two_B(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
+  const System sys = two_output_with_inputs();
   Filter f(sys);
   Filter f0(sys);  // update(y) must equal update(y, 0)
   Filter fz(sys);
   onlinekf::Simulator<double> sim(sys, 4u);
-  const Mat A = onlinekf_test::two_output_A(), B = kf_two_B(), C = onlinekf_test::two_output_C(), K = kf_two_K();
+  const Mat A = sys.A(), B = sys.B(), C = sys.C(), K = two_lit.K;
   Vec x = Vec::Zero(3);
   for (int k = 0; k < 300; ++k) {
     Vec u(2);
     u << std::sin(0.1 * k), 2.0 * std::cos(0.07 * k);
     const Vec y = sim.step(u);
     const Vec e = y - C * x;
-    CHECK(kf_close(f.predict(), Vec(C * x), 1e-10));
+    CHECK(close_entries(f.predict(), Vec(C * x), 1e-10));
     f.update(y, u);
     x = A * x + B * u + K * e;
-    CHECK(kf_close(f.state(), x, 1e-10));
+    CHECK(close_entries(f.state(), x, 1e-10));
     f0.update(y);
     fz.update(y, Vec::Zero(2));
-    CHECK(kf_close(f0.state(), fz.state(), 1e-13));
+    CHECK(close_entries(f0.state(), fz.state(), 1e-13));
   }
   CHECK(f.n_observed() == 300);
   // A filter that ignores the inputs ends elsewhere (B u is O(1) per step),
@@ -453,7 +404,7 @@ TEST_CASE("kalman_filter: update(y, u) follows x^_{k+1} = A x^ + B u + K e", "[k
 }
 
 TEST_CASE("kalman_filter: invalid y or u throws std::invalid_argument and changes nothing", "[kalman_filter]") {
-  const System sys(onlinekf_test::two_output_A(), kf_two_B(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
+  const System sys = two_output_with_inputs();
   Filter f(sys);
   onlinekf::Simulator<double> sim(sys, 9u);
   for (int k = 0; k < 10; ++k) f.update(sim.step());
@@ -503,12 +454,12 @@ TEST_CASE("kalman_filter: invalid y or u throws std::invalid_argument and change
   // A valid update still works afterwards.
   f.update(good_y, good_u);
   CHECK(f.n_observed() == k_before + 1);
-  const Vec expect = onlinekf_test::two_output_A() * x_before + kf_two_B() * good_u + kf_two_K() * (good_y - onlinekf_test::two_output_C() * x_before);
-  CHECK(kf_close(f.state(), expect, 1e-10));
+  const Vec expect = sys.A() * x_before + sys.B() * good_u + two_lit.K * (good_y - sys.C() * x_before);
+  CHECK(close_entries(f.state(), expect, 1e-10));
 }
 
 TEST_CASE("kalman_filter: predict(out) equals predict()", "[kalman_filter]") {
-  const System sys(onlinekf_test::two_output_A(), onlinekf_test::two_output_C(), onlinekf_test::two_output_Q(), onlinekf_test::two_output_R());
+  const System sys = two_output();
   Filter f(sys);
   onlinekf::Simulator<double> sim(sys, 21u);
   Vec out(2);
@@ -521,95 +472,150 @@ TEST_CASE("kalman_filter: predict(out) equals predict()", "[kalman_filter]") {
     CHECK(Vec(buf.col(1)) == f.predict());
     CHECK(buf.col(0).isZero(0.0));
     CHECK(buf.col(2).isZero(0.0));
-    CHECK(kf_close(out, Vec(onlinekf_test::two_output_C() * f.state()), 1e-14));
+    CHECK(close_entries(out, Vec(sys.C() * f.state()), 1e-14));
   }
 }
 
 TEST_CASE("kalman_filter: float instantiation matches the scipy solution", "[kalman_filter]") {
-  using Mf = Eigen::MatrixXf;
   using Vf = Eigen::VectorXf;
-  const onlinekf::LinearSystem<float> sys(Mf(onlinekf_test::two_output_A().cast<float>()), Mf(onlinekf_test::two_output_C().cast<float>()),
-                                          Mf(onlinekf_test::two_output_Q().cast<float>()), Mf(onlinekf_test::two_output_R().cast<float>()));
+  // The float systems hold the float roundings of the same literals.
+  const onlinekf::LinearSystem<float> sys = onlinekf_test::correlated_two_output_system<float>();
+  const System two = two_output();
   onlinekf::SteadyStateKalmanFilter<float> f(sys);
   // float eps = 1.2e-7; the DARE here is well conditioned (rho(A-KC) = 0.37),
   // so 1e-5 (~100 eps) bounds the rounding of the float solve.
-  CHECK(kf_close(f.error_covariance(), kf_two_P(), 1e-5));
-  CHECK(kf_close(f.gain(), kf_two_K(), 1e-5));
-  CHECK(kf_close(f.innovation_covariance(), kf_two_Rbar(), 1e-5));
-  CHECK(static_cast<double>(f.closed_loop_spectral_radius()) == Approx(kf_two_rho).epsilon(1e-5));
+  CHECK(close_entries(f.error_covariance(), two_lit.P, 1e-5));
+  CHECK(close_entries(f.gain(), two_lit.K, 1e-5));
+  CHECK(close_entries(f.innovation_covariance(), two_lit.Rbar, 1e-5));
+  CHECK(static_cast<double>(f.closed_loop_spectral_radius()) == Approx(two_lit.rho).epsilon(1e-5));
   // Paper system (marginally stable) in float: P has entries up to 14 and the
   // DARE is less well conditioned; 1e-4 is ~1000 float eps.
-  const onlinekf::LinearSystem<float> sysp(Mf(onlinekf_test::paper_A().cast<float>()), Mf(onlinekf_test::paper_C().cast<float>()),
-                                           Mf(onlinekf_test::paper_Q().cast<float>()), Mf(onlinekf_test::paper_R().cast<float>()));
+  const onlinekf::LinearSystem<float> sysp = onlinekf::paper_system<float>();
   onlinekf::SteadyStateKalmanFilter<float> fp(sysp);
-  CHECK(kf_close(fp.error_covariance(), kf_paper_P(), 1e-4));
-  CHECK(kf_close(fp.gain(), kf_paper_K(), 1e-4));
+  CHECK(close_entries(fp.error_covariance(), paper_lit.P, 1e-4));
+  CHECK(close_entries(fp.gain(), paper_lit.K, 1e-4));
   // The float update follows the recursion computed in double with the float gain.
   Vf y(2);
   Vec x = Vec::Zero(3);
   const Mat Kd = f.gain().cast<double>();
   for (int k = 0; k < 20; ++k) {
     y << static_cast<float>(std::sin(0.3 * k)), static_cast<float>(std::cos(0.2 * k));
-    CHECK(kf_close(f.predict().cast<double>(), Vec(onlinekf_test::two_output_C() * x), 1e-5));
+    CHECK(close_entries(f.predict().cast<double>(), Vec(two.C() * x), 1e-5));
     f.update(y);
-    x = onlinekf_test::two_output_A() * x + Kd * (y.cast<double>() - onlinekf_test::two_output_C() * x);
-    CHECK(kf_close(f.state().cast<double>(), x, 1e-5));
+    x = two.A() * x + Kd * (y.cast<double>() - two.C() * x);
+    CHECK(close_entries(f.state().cast<double>(), x, 1e-5));
   }
 }
 
 TEST_CASE("kalman_filter: fixed-size instantiations match the dynamic filter", "[kalman_filter]") {
   using M3 = Eigen::Matrix3d;
   SECTION("SteadyStateKalmanFilter<double, 3, 1> (U defaulted)") {
-    const M3 A = onlinekf_test::paper_A();
-    const Eigen::Matrix<double, 1, 3> C = onlinekf_test::paper_C();
-    const Eigen::Matrix<double, 1, 1> R = onlinekf_test::paper_R();
-    const M3 Q = onlinekf_test::paper_Q();
+    const M3 A = paper().A();
+    const Eigen::Matrix<double, 1, 3> C = paper().C();
+    const Eigen::Matrix<double, 1, 1> R = paper().R();
+    const M3 Q = paper().Q();
     const onlinekf::LinearSystem<double, 3, 1> sys(A, C, Q, R);
     onlinekf::SteadyStateKalmanFilter<double, 3, 1> f(sys);
-    CHECK(kf_close(f.error_covariance(), kf_paper_P(), 1e-10));
-    CHECK(kf_close(f.gain(), kf_paper_K(), 1e-10));
-    CHECK(kf_close(f.innovation_covariance(), kf_paper_Rbar(), 1e-10));
-    CHECK(f.closed_loop_spectral_radius() == Approx(kf_paper_rho).epsilon(1e-9));
+    CHECK(close_entries(f.error_covariance(), paper_lit.P, 1e-10));
+    CHECK(close_entries(f.gain(), paper_lit.K, 1e-10));
+    CHECK(close_entries(f.innovation_covariance(), paper_lit.Rbar, 1e-10));
+    CHECK(f.closed_loop_spectral_radius() == Approx(paper_lit.rho).epsilon(1e-9));
     onlinekf::Simulator<double, 3, 1> sim(sys, 5u);
     Eigen::Vector3d x = Eigen::Vector3d::Zero();
     Eigen::Matrix<double, 1, 1> out;
     for (int k = 0; k < 100; ++k) {
       const Eigen::Matrix<double, 1, 1> y = sim.step();
       f.predict(out);
-      CHECK(kf_close(out, C * x, 1e-10));
+      CHECK(close_entries(out, C * x, 1e-10));
       f.update(y);
-      x = A * x + kf_paper_K() * (y - C * x);
-      CHECK(kf_close(f.state(), x, 1e-9));
+      x = A * x + paper_lit.K * (y - C * x);
+      CHECK(close_entries(f.state(), x, 1e-9));
     }
   }
   SECTION("SteadyStateKalmanFilter<double, 3, 1, 0> (no inputs)") {
-    const M3 A = onlinekf_test::paper_A(), Q = onlinekf_test::paper_Q();
-    const Eigen::Matrix<double, 1, 3> C = onlinekf_test::paper_C();
-    const Eigen::Matrix<double, 1, 1> R = onlinekf_test::paper_R();
+    const M3 A = paper().A(), Q = paper().Q();
+    const Eigen::Matrix<double, 1, 3> C = paper().C();
+    const Eigen::Matrix<double, 1, 1> R = paper().R();
     const onlinekf::LinearSystem<double, 3, 1, 0> sys(A, C, Q, R);
     onlinekf::SteadyStateKalmanFilter<double, 3, 1, 0> f(sys);
     CHECK(sys.q() == 0);
-    CHECK(kf_close(f.error_covariance(), kf_paper_P(), 1e-10));
-    CHECK(kf_close(f.gain(), kf_paper_K(), 1e-10));
+    CHECK(close_entries(f.error_covariance(), paper_lit.P, 1e-10));
+    CHECK(close_entries(f.gain(), paper_lit.K, 1e-10));
   }
   SECTION("SteadyStateKalmanFilter<double, 3, 2, 2> (with inputs)") {
-    const M3 A = onlinekf_test::two_output_A(), Q = onlinekf_test::two_output_Q();
-    const Eigen::Matrix<double, 3, 2> B = kf_two_B();
-    const Eigen::Matrix<double, 2, 3> C = onlinekf_test::two_output_C();
-    const Eigen::Matrix2d R = onlinekf_test::two_output_R();
+    const M3 A = two_output().A(), Q = two_output().Q();
+    const Eigen::Matrix<double, 3, 2> B = two_output_B();
+    const Eigen::Matrix<double, 2, 3> C = two_output().C();
+    const Eigen::Matrix2d R = two_output().R();
     const onlinekf::LinearSystem<double, 3, 2, 2> sys(A, B, C, Q, R);
     onlinekf::SteadyStateKalmanFilter<double, 3, 2, 2> f(sys);
-    CHECK(kf_close(f.error_covariance(), kf_two_P(), 1e-10));
-    CHECK(kf_close(f.gain(), kf_two_K(), 1e-10));
+    CHECK(close_entries(f.error_covariance(), two_lit.P, 1e-10));
+    CHECK(close_entries(f.gain(), two_lit.K, 1e-10));
     Eigen::Vector3d x = Eigen::Vector3d::Zero();
     for (int k = 0; k < 50; ++k) {
       const Eigen::Vector2d y(std::sin(0.5 * k), std::cos(0.3 * k));
       const Eigen::Vector2d u(1.0, -0.5 * k / 50.0);
       f.update(y, u);
-      x = onlinekf_test::two_output_A() * x + kf_two_B() * u + kf_two_K() * (y - onlinekf_test::two_output_C() * x);
-      CHECK(kf_close(f.state(), x, 1e-10));
+      x = A * x + B * u + two_lit.K * (y - C * x);
+      CHECK(close_entries(f.state(), x, 1e-10));
     }
     CHECK_THROWS_AS(f.update(Eigen::Vector2d(std::numeric_limits<double>::quiet_NaN(), 0.0), Eigen::Vector2d(0, 0)),
                     std::invalid_argument);
   }
+}
+
+TEST_CASE("kalman_filter: float / double / fixed-size filters of the paper system agree with scipy",
+          "[kalman_filter][float]") {
+  // python3 -c "import numpy as np, scipy.linalg as sl; A=np.array([[1,1,0],[0,1,1],[0,0,0.9]]);
+  //   C=np.array([[1.,0,0]]); P=sl.solve_discrete_are(A.T,C.T,np.eye(3),np.eye(1)); Rb=C@P@C.T+1;
+  //   print(A@P@C.T/Rb, Rb)"
+  // -> K = [1.79148851, 1.10677565, 0.19855063], R_bar = 10.56241441
+  const Eigen::Vector3d K_scipy(1.79148851, 1.10677565, 0.19855063);
+  const onlinekf::SteadyStateKalmanFilter<double> d(onlinekf::paper_system<double>());
+  const onlinekf::SteadyStateKalmanFilter<float> f(onlinekf::paper_system<float>());
+  const onlinekf::SteadyStateKalmanFilter<double, 3, 1, 1> x(onlinekf_test::paper_system_sized<double, 3, 1, 1>());
+  // scipy's literals carry 9 significant digits.
+  REQUIRE((d.gain() - K_scipy).norm() <= 1e-7);
+  REQUIRE((x.gain() - K_scipy).norm() <= 1e-7);
+  REQUIRE((f.gain().cast<double>() - K_scipy).norm() <= 1e-3);
+  REQUIRE(std::abs(d.innovation_covariance()(0, 0) - 10.56241441) <= 1e-7);
+  REQUIRE(std::abs(double(f.innovation_covariance()(0, 0)) - 10.56241441) <= 1e-2);
+}
+
+TEST_CASE("kalman_filter: predict_ahead is C A^j x^_k", "[kalman_filter]") {
+  const System sys = paper();
+  onlinekf::SteadyStateKalmanFilter<double> kf(sys);
+  const Mat Y = onlinekf_test::simulate_outputs(sys, 5, 20);
+  for (Eigen::Index k = 0; k < Y.cols(); ++k) kf.update(Y.col(k));
+  const Mat got = kf.predict_ahead(4);
+  REQUIRE(got.cols() == 5);
+  Mat Aj = Mat::Identity(3, 3);
+  Mat out(1, 5);
+  for (int j = 0; j <= 4; ++j) {
+    const Vec expected = sys.C() * Aj * kf.state();
+    CHECK((got.col(j) - expected).norm() <= 1e-12 * (1.0 + expected.norm()));
+    Aj = sys.A() * Aj;
+  }
+  kf.predict_ahead(out);
+  REQUIRE(out == got);  // the allocation-free form computes the same
+  CHECK((got.col(0) - kf.predict()).norm() == 0.0);
+}
+
+TEST_CASE("kalman_filter: serialize() round-trips and bad files are rejected", "[kalman_filter][persistence]") {
+  const System sys = onlinekf::paper_system_with_input<double>();
+  const Mat Y = onlinekf_test::simulate_outputs(sys, 4, 60);
+  Filter a(sys);
+  for (Eigen::Index k = 0; k < 30; ++k) a.update(Y.col(k), Vec::Constant(1, 0.1 * double(k)));
+  auto b = Filter::deserialize(a.serialize());
+  REQUIRE(b.n_observed() == 30);
+  REQUIRE(b.gain() == a.gain());
+  for (Eigen::Index k = 30; k < Y.cols(); ++k) {
+    REQUIRE(b.predict() == a.predict());
+    a.update(Y.col(k));
+    b.update(Y.col(k));
+  }
+  const std::string image = a.serialize();
+  for (std::size_t n = 0; n < image.size(); n += 5)
+    REQUIRE_THROWS_AS(Filter::deserialize(image.substr(0, n)), onlinekf::StateFormatError);
+  CHECK_THROWS_AS(onlinekf::OnlinePredictor<double>::deserialize(image), onlinekf::StateFormatError);
 }

@@ -6,7 +6,8 @@
 
 #include <catch2/catch.hpp>
 
-#include "support.hpp"
+#include <onlinekf/example_systems.hpp>
+#include <onlinekf/linear_system.hpp>
 
 #include <Eigen/Dense>
 
@@ -16,7 +17,17 @@
 #include <string>
 #include <type_traits>
 
-#include "onlinekf/linear_system.hpp"
+#include "support.hpp"
+
+// Every member compiles for float, double and fixed sizes (n = 3, m = 1,
+// q = 1: the paper's system with an input; n = 2, m = 2, no inputs; fixed n
+// with dynamic m and q).
+template class onlinekf::LinearSystem<float>;
+template class onlinekf::LinearSystem<double>;
+template class onlinekf::LinearSystem<double, 3, 1, 1>;
+template class onlinekf::LinearSystem<float, 3, 1, 1>;
+template class onlinekf::LinearSystem<double, 2, 2, 0>;
+template class onlinekf::LinearSystem<double, 3, Eigen::Dynamic, Eigen::Dynamic>;
 
 namespace {
 
@@ -39,8 +50,10 @@ struct Base {
 };
 
 using onlinekf_test::invalid_argument_message;
-using onlinekf_test::paper_A;
-using onlinekf_test::paper_C;
+
+// A and C of the paper's system (onlinekf/example_systems.hpp).
+MatrixXd paper_A() { return onlinekf::paper_system<double>().A(); }
+MatrixXd paper_C() { return onlinekf::paper_system<double>().C(); }
 
 }  // namespace
 
@@ -349,4 +362,21 @@ TEST_CASE("linear_system: dynamic inputs of the wrong size for a fixed-size syst
   // a complaint about the B the constructor made up itself).
   CHECK_THAT(invalid_argument_message([&] { LinearSystem<double, 3, 1>(A2, C2, Q2, R1); }),
              Contains("LinearSystem: A "));
+}
+
+TEST_CASE("linear_system: float / double / fixed-size paper systems agree", "[linear_system][instantiation]") {
+  const auto d = onlinekf_test::paper_system_sized<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::Dynamic>();
+  const auto f = onlinekf_test::paper_system_sized<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::Dynamic>();
+  const auto x = onlinekf_test::paper_system_sized<double, 3, 1, 1>();
+  REQUIRE(d.n() == 3);
+  REQUIRE(f.n() == 3);
+  REQUIRE(x.n() == 3);
+  REQUIRE(d.q() == 0);
+  REQUIRE(x.q() == 1);  // fixed U = 1: the autonomous constructor gives B = 0 (3 x 1)
+  REQUIRE(x.B().isZero(0.0));
+  // rho(A) = 1 (Jordan block at 1); the float value is within float rounding.
+  REQUIRE(std::abs(d.spectral_radius() - 1.0) <= 1e-6);
+  REQUIRE(std::abs(f.spectral_radius() - 1.0f) <= 1e-3f);
+  REQUIRE(d.is_observable() == f.is_observable());
+  REQUIRE(x.is_observable());
 }

@@ -1,20 +1,28 @@
-// monte_carlo(): thread-count independence and agreement with a single run
-// reproduced by hand from derive_seed (an independent loop over the public
-// Simulator, SteadyStateKalmanFilter and OnlinePredictor).
+// monte_carlo() (onlinekf/monte_carlo.hpp): thread-count independence, and
+// agreement with single runs reproduced by hand from derive_seed (independent
+// loops over the public Simulator, SteadyStateKalmanFilter and predictors),
+// for one-step, f-step and input predictors, open and closed loop.
 #include <catch2/catch.hpp>
 
-#include <onlinekf/onlinekf.hpp>
+#include <onlinekf/example_systems.hpp>
+#include <onlinekf/kalman_filter.hpp>
+#include <onlinekf/monte_carlo.hpp>
+#include <onlinekf/multi_step_predictor.hpp>
+#include <onlinekf/online_predictor.hpp>
+#include <onlinekf/simulator.hpp>
+
+#include <Eigen/Dense>
+
+#include <cstddef>
+#include <vector>
+
+#include "support.hpp"
 
 namespace {
 
-onlinekf::LinearSystem<double> mc_paper_system() {
-  Eigen::Matrix3d A;
-  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
-  return onlinekf::LinearSystem<double>(A, Eigen::RowVector3d(1, 0, 0), Eigen::Matrix3d::Identity(),
-                                        Eigen::Matrix<double, 1, 1>::Identity());
-}
-
-std::vector<onlinekf::OnlinePredictorOptions> mc_predictors() {
+// Two predictors: beta ln T horizons with T_init = 20, and the constant p = 4
+// with T_init = 30.
+std::vector<onlinekf::OnlinePredictorOptions> two_predictors() {
   onlinekf::OnlinePredictorOptions a, b;
   a.beta = 2;
   a.t_init = 20;
@@ -26,24 +34,24 @@ std::vector<onlinekf::OnlinePredictorOptions> mc_predictors() {
 }  // namespace
 
 TEST_CASE("monte_carlo: bit-identical for 1, 2 and 3 threads and for chunked runs", "[monte_carlo]") {
-  const auto sys = mc_paper_system();
+  const auto sys = onlinekf::paper_system<double>();
   onlinekf::MonteCarloOptions o;
   o.n_steps = 300;
   o.runs = 7;
   o.seed = 11;
   o.threads = 1;
-  const auto one = onlinekf::monte_carlo(sys, mc_predictors(), o);
+  const auto one = onlinekf::monte_carlo(sys, two_predictors(), o);
   o.threads = 2;
-  const auto two = onlinekf::monte_carlo(sys, mc_predictors(), o);
+  const auto two = onlinekf::monte_carlo(sys, two_predictors(), o);
   o.threads = 3;
-  const auto three = onlinekf::monte_carlo(sys, mc_predictors(), o);
+  const auto three = onlinekf::monte_carlo(sys, two_predictors(), o);
   // Runs 0-3 and 4-6 as two chunks.
   o.threads = 2;
   o.runs = 4;
-  const auto first = onlinekf::monte_carlo(sys, mc_predictors(), o);
+  const auto first = onlinekf::monte_carlo(sys, two_predictors(), o);
   o.first_run = 4;
   o.runs = 3;
-  const auto second = onlinekf::monte_carlo(sys, mc_predictors(), o);
+  const auto second = onlinekf::monte_carlo(sys, two_predictors(), o);
   REQUIRE(one.size() == 2);
   for (std::size_t j = 0; j < 2; ++j) {
     CHECK(one[j].regret == two[j].regret);
@@ -61,13 +69,13 @@ TEST_CASE("monte_carlo: bit-identical for 1, 2 and 3 threads and for chunked run
 }
 
 TEST_CASE("monte_carlo: a run equals the same run reproduced by hand", "[monte_carlo]") {
-  const auto sys = mc_paper_system();
+  const auto sys = onlinekf::paper_system<double>();
   onlinekf::MonteCarloOptions o;
   o.n_steps = 200;
   o.runs = 3;
   o.seed = 5;
   o.threads = 2;
-  const auto preds = mc_predictors();
+  const auto preds = two_predictors();
   const auto res = onlinekf::monte_carlo(sys, preds, o);
   const std::size_t r = 2;
   onlinekf::Simulator<double> sim(sys, onlinekf::derive_seed(o.seed, r));
@@ -93,16 +101,97 @@ TEST_CASE("monte_carlo: a run equals the same run reproduced by hand", "[monte_c
 }
 
 TEST_CASE("monte_carlo: invalid arguments", "[monte_carlo]") {
-  const auto sys = mc_paper_system();
+  const auto sys = onlinekf::paper_system<double>();
   onlinekf::MonteCarloOptions o;
   CHECK_THROWS_AS(onlinekf::monte_carlo(sys, {}, o), std::invalid_argument);
   o.runs = 0;
-  CHECK_THROWS_AS(onlinekf::monte_carlo(sys, mc_predictors(), o), std::invalid_argument);
+  CHECK_THROWS_AS(onlinekf::monte_carlo(sys, two_predictors(), o), std::invalid_argument);
   o.runs = 1;
   o.n_steps = 0;
-  CHECK_THROWS_AS(onlinekf::monte_carlo(sys, mc_predictors(), o), std::invalid_argument);
+  CHECK_THROWS_AS(onlinekf::monte_carlo(sys, two_predictors(), o), std::invalid_argument);
   o.n_steps = 10;
   onlinekf::OnlinePredictorOptions bad;
   bad.beta = -1;
   CHECK_THROWS_AS(onlinekf::monte_carlo(sys, {bad}, o), std::invalid_argument);
+}
+
+TEST_CASE("monte_carlo: f-step predictions are scored per step and in sum", "[monte_carlo][section6]") {
+  const auto sys = onlinekf_test::correlated_two_output_system();
+  onlinekf::MonteCarloOptions mo;
+  mo.n_steps = 400;
+  mo.runs = 2;
+  mo.threads = 1;
+  mo.seed = 4;
+  const std::size_t f = 2;
+  std::vector<onlinekf::PredictorSpec> specs{{onlinekf::PredictorKind::MultiStep, {}, f},
+                                             {onlinekf::PredictorKind::OneStep, {}, 0}};
+  const auto res = onlinekf::monte_carlo(sys, specs, mo);
+  REQUIRE(res[0].regret_by_step.size() == f + 1);
+  REQUIRE(res[1].regret_by_step.empty());
+  // Recompute run 0 by hand: the same seed, predictor and oracle.
+  onlinekf::Simulator<double> sim(sys, onlinekf::derive_seed(mo.seed, 0),
+                                  onlinekf::SteadyStateKalmanFilter<double>(sys).error_covariance());
+  onlinekf::SteadyStateKalmanFilter<double> kf(sys);
+  onlinekf::MultiStepPredictor<double> pred(2, f);
+  const std::size_t t0 = pred.t_init();
+  REQUIRE(res[0].t_init == t0);
+  std::vector<Eigen::MatrixXd> made(mo.n_steps), oracle(mo.n_steps);
+  Eigen::VectorXd y(2);
+  std::vector<double> per(f + 1, 0.0);
+  for (std::size_t k = 0; k < mo.n_steps; ++k) {
+    sim.step_into(y);
+    oracle[k] = kf.predict_ahead(f);
+    if (auto p = pred.predict()) made[k] = *p;
+    for (std::size_t j = 0; j <= f && j <= k; ++j) {
+      const std::size_t at = k - j;
+      if (at >= t0)
+        per[j] += (y - made[at].col(static_cast<Eigen::Index>(j))).squaredNorm() -
+                  (y - oracle[at].col(static_cast<Eigen::Index>(j))).squaredNorm();
+    }
+    if (k >= t0) {
+      const Eigen::Index col = static_cast<Eigen::Index>(k - t0);
+      double total = 0;
+      for (std::size_t j = 0; j <= f; ++j) {
+        CHECK(res[0].regret_by_step[j](0, col) == Approx(per[j]).epsilon(1e-12).margin(1e-9));
+        total += per[j];
+      }
+      CHECK(res[0].regret(0, col) == Approx(total).epsilon(1e-12).margin(1e-9));
+    }
+    pred.update(y);
+    kf.update(y);
+  }
+}
+
+TEST_CASE("monte_carlo: with inputs, the input predictor beats the output-only one, open and closed loop",
+          "[monte_carlo][section6]") {
+  const auto sys = onlinekf_test::correlated_input_system();
+  onlinekf::MonteCarloOptions mo;
+  mo.n_steps = 3000;
+  mo.runs = 8;
+  mo.seed = 12;
+  mo.inputs.mode = onlinekf::InputMode::OpenLoop;
+  mo.inputs.excitation = 3.0;
+  std::vector<onlinekf::PredictorSpec> specs{{onlinekf::PredictorKind::Input, {}, 0},
+                                             {onlinekf::PredictorKind::OneStep, {}, 0}};
+  const Eigen::MatrixXd L = onlinekf_test::lqr_gain(sys);
+  for (auto mode : {onlinekf::InputMode::OpenLoop, onlinekf::InputMode::ClosedLoop}) {
+    mo.inputs.mode = mode;
+    mo.inputs.feedback = L;
+    const auto res = onlinekf::monte_carlo(sys, specs, mo);
+    const double with_inputs = res[0].regret.col(res[0].regret.cols() - 1).mean();
+    const double without = res[1].regret.col(res[1].regret.cols() - 1).mean();
+    // The output-only predictor cannot see u_{k-1}: it loses about
+    // ||C B||^2 sigma^2 per step (C B = [0; 1.5]: 2.25 times 9 here), i.e.
+    // ~6e4 over 3000 steps, while the input predictor's regret is
+    // polylogarithmic (a few hundred).  10% leaves a wide margin.
+    INFO("mode " << int(mode) << ": input " << with_inputs << ", output-only " << without);
+    CHECK(without > 1e4);
+    CHECK(with_inputs < 0.1 * without);
+  }
+  mo.inputs.mode = onlinekf::InputMode::None;
+  CHECK_THAT(onlinekf_test::invalid_argument_message([&] { onlinekf::monte_carlo(sys, specs, mo); }),
+             Catch::Contains("predictors[0]") && Catch::Contains("Input"));
+  mo.inputs.mode = onlinekf::InputMode::ClosedLoop;
+  mo.inputs.feedback = Eigen::MatrixXd::Zero(2, 3);
+  CHECK_THROWS_AS(onlinekf::monte_carlo(sys, specs, mo), std::invalid_argument);
 }

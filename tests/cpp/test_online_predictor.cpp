@@ -1,5 +1,8 @@
-// Tests of onlinekf::OnlinePredictor (Algorithm 1 of Tsiamis & Pappas 2023)
-// and of its rank-one update kernels (recursive_least_squares.hpp).
+// Tests of onlinekf::OnlinePredictor (Algorithm 1 of Tsiamis & Pappas 2023,
+// onlinekf/online_predictor.hpp): what is specific to the one-step
+// predictor.  The contract it shares with the Section VI predictors (warm-up,
+// rejected input, predict(out), persistence, float/double) is tested for all
+// three in test_predictor.cpp.
 //
 // Independent sources of expected values used here:
 //   * the schedule of Section III (T_i = 2^{i-1} T_init, p_i = max(1,
@@ -8,49 +11,52 @@
 //   * a batch ridge solve (eq. 10) redone from scratch at every step, on the
 //     normal equations with Eigen's LDLT (expected_ridge below);
 //   * an exact least-squares solve in long double: a Householder QR written
-//     out in this file (exact_ridge below) of the stacked data
+//     out in this file (exact_ridge_prediction below) of the stacked data
 //     [sqrt(lambda) I, 0; Z_t^T, y_t^T].
 #include <catch2/catch.hpp>
 
-#include <onlinekf/onlinekf.hpp>
+#include <onlinekf/example_systems.hpp>
+#include <onlinekf/kalman_filter.hpp>
+#include <onlinekf/online_predictor.hpp>
+#include <onlinekf/regret.hpp>
+#include <onlinekf/simulator.hpp>
 
 #include <Eigen/Dense>
 
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
-#include <cstring>
-#include <functional>
 #include <limits>
-#include <optional>
 #include <string>
 #include <vector>
+
+#include "support.hpp"
 
 namespace {
 
 using onlinekf::OnlinePredictor;
 using onlinekf::UpdateMethod;
-using OpOpts = onlinekf::OnlinePredictorOptions;
-using OpSystem = onlinekf::LinearSystem<double>;
+using Options = onlinekf::OnlinePredictorOptions;
+using System = onlinekf::LinearSystem<double>;
 
 // ---------------------------------------------------------------------------
 // Independent schedule (Section III).
 // ---------------------------------------------------------------------------
 
 // p = max(1, ceil(beta ln T)), natural log, rounded up.
-std::size_t op_horizon(double beta, std::size_t T) {
+std::size_t schedule_horizon(double beta, std::size_t T) {
   const double p = std::ceil(beta * std::log(static_cast<double>(T)));
   return p < 1.0 ? std::size_t(1) : static_cast<std::size_t>(p);
 }
 
-struct OpStage {
+struct Stage {
   std::size_t epoch;   // 0 during warm-up
   std::size_t T;       // T_i (T_init during warm-up)
 };
 
 // Epoch i with T_i <= k < 2 T_i, T_i = 2^{i-1} T_init (k = number of
 // observations consumed).
-OpStage op_stage(std::size_t t_init, std::size_t k) {
+Stage schedule_stage(std::size_t t_init, std::size_t k) {
   if (k < t_init) return {0, t_init};
   std::size_t T = t_init, i = 1;
   while (2 * T <= k) {
@@ -61,56 +67,11 @@ OpStage op_stage(std::size_t t_init, std::size_t k) {
 }
 
 // ---------------------------------------------------------------------------
-// Systems and data.
+// Data.
 // ---------------------------------------------------------------------------
 
-// A stable SISO system: rho(A) = 0.5.
-OpSystem op_stable_siso() {
-  Eigen::Matrix2d A;
-  A << 0.5, 0.2, 0.0, -0.3;
-  Eigen::RowVector2d C(1.0, 0.0);
-  // Dynamic 1 x 1 R: assigning a fixed 1 x 1 matrix to LinearSystem<double>'s
-  // dynamic R trips a GCC 12 -O3 -Warray-bounds false positive inside Eigen.
-  const Eigen::MatrixXd R = Eigen::MatrixXd::Identity(1, 1);
-  return OpSystem(A, C, Eigen::Matrix2d::Identity(), R);
-}
-
-// A stable system with m = 2 outputs.
-OpSystem op_stable_mimo() {
-  Eigen::Matrix2d A;
-  A << 0.5, 0.2, 0.0, -0.3;
-  Eigen::Matrix2d C;
-  C << 1.0, 0.0, 0.5, 1.0;
-  Eigen::Matrix2d R;
-  R << 1.0, 0.0, 0.0, 0.5;
-  return OpSystem(A, C, Eigen::Matrix2d::Identity(), R);
-}
-
-// The system of Section V: nonexplosive, a Jordan block at 1.
-OpSystem op_paper_system() {
-  Eigen::Matrix3d A;
-  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
-  Eigen::RowVector3d C(1, 0, 0);
-  // Dynamic 1 x 1 R: assigning a fixed 1 x 1 matrix to LinearSystem<double>'s
-  // dynamic R trips a GCC 12 -O3 -Warray-bounds false positive inside Eigen.
-  const Eigen::MatrixXd R = Eigen::MatrixXd::Identity(1, 1);
-  return OpSystem(A, C, Eigen::Matrix3d::Identity(), R);
-}
-
-// y_0 ... y_{N-1} as the columns of an m x N matrix.
-Eigen::MatrixXd op_simulate_outputs(const OpSystem& sys, std::uint64_t seed, std::size_t N) {
-  onlinekf::Simulator<double> sim(sys, seed);
-  Eigen::MatrixXd Y(sys.m(), static_cast<Eigen::Index>(N));
-  Eigen::VectorXd y(sys.m());
-  for (std::size_t k = 0; k < N; ++k) {
-    sim.step_into(y);
-    Y.col(static_cast<Eigen::Index>(k)) = y;
-  }
-  return Y;
-}
-
 // Z_t = [y_{t-p}; ...; y_{t-1}], oldest first (eq. 7).
-Eigen::VectorXd op_regressor(const Eigen::MatrixXd& Y, std::size_t t, std::size_t p) {
+Eigen::VectorXd regressor(const Eigen::MatrixXd& Y, std::size_t t, std::size_t p) {
   const Eigen::Index m = Y.rows();
   Eigen::VectorXd z(m * static_cast<Eigen::Index>(p));
   for (std::size_t j = 0; j < p; ++j)
@@ -123,13 +84,13 @@ Eigen::VectorXd op_regressor(const Eigen::MatrixXd& Y, std::size_t t, std::size_
 // scratch:  G = (sum y_t Z_t^T)(lambda I + sum Z_t Z_t^T)^{-1}, solved with
 // LDLT on the normal equations (fine for a well-conditioned stable system).
 // ---------------------------------------------------------------------------
-Eigen::MatrixXd op_expected_ridge(const Eigen::MatrixXd& Y, std::size_t p, std::size_t k, double lambda) {
+Eigen::MatrixXd expected_ridge(const Eigen::MatrixXd& Y, std::size_t p, std::size_t k, double lambda) {
   const Eigen::Index m = Y.rows();
   const Eigen::Index d = m * static_cast<Eigen::Index>(p);
   Eigen::MatrixXd V = lambda * Eigen::MatrixXd::Identity(d, d);
   Eigen::MatrixXd B = Eigen::MatrixXd::Zero(m, d);
   for (std::size_t t = p; t < k; ++t) {
-    const Eigen::VectorXd z = op_regressor(Y, t, p);
+    const Eigen::VectorXd z = regressor(Y, t, p);
     V += z * z.transpose();
     B += Y.col(static_cast<Eigen::Index>(t)) * z.transpose();
   }
@@ -146,7 +107,7 @@ Eigen::MatrixXd op_expected_ridge(const Eigen::MatrixXd& Y, std::size_t p, std::
 // G^T = R^{-1} S by back substitution.  Returns the prediction G Z_k.
 // ---------------------------------------------------------------------------
 template <typename Real>
-Eigen::VectorXd op_exact_ridge_prediction(const Eigen::MatrixXd& Y, std::size_t p, std::size_t k, double lambda) {
+Eigen::VectorXd exact_ridge_prediction(const Eigen::MatrixXd& Y, std::size_t p, std::size_t k, double lambda) {
   const std::size_t m = static_cast<std::size_t>(Y.rows());
   const std::size_t d = m * p;
   const std::size_t w = d + m;
@@ -203,32 +164,6 @@ Eigen::VectorXd op_exact_ridge_prediction(const Eigen::MatrixXd& Y, std::size_t 
   return out;
 }
 
-OpOpts op_options(UpdateMethod method, std::size_t t_init = 20, double beta = 2.0) {
-  OpOpts o;
-  o.beta = beta;
-  o.lambda = 1.0;
-  o.t_init = t_init;
-  o.method = method;
-  return o;
-}
-
-// Message of the std::invalid_argument thrown by f, or a marker otherwise.
-std::string op_invalid_argument_message(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::invalid_argument& e) {
-    return e.what();
-  } catch (...) {
-    return "<an exception other than std::invalid_argument>";
-  }
-  return "<no exception>";
-}
-
-bool op_bit_identical(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
-  return a.rows() == b.rows() && a.cols() == b.cols() &&
-         (a.size() == 0 || std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0);
-}
-
 }  // namespace
 
 // ===========================================================================
@@ -239,18 +174,18 @@ TEST_CASE("online_predictor: epoch schedule T_i = 2^{i-1} T_init, p_i = max(1, c
           "[online_predictor][schedule]") {
   const std::size_t t_init = 20;
   const double beta = 2.0;
-  const Eigen::MatrixXd Y = op_simulate_outputs(op_stable_siso(), 1, 700);
-  OnlinePredictor<double> pred(1, op_options(UpdateMethod::Auto, t_init, beta));
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 1, 700);
+  OnlinePredictor<double> pred(1, onlinekf_test::predictor_options(UpdateMethod::Auto, t_init, beta));
   REQUIRE(pred.t_init() == t_init);
   REQUIRE(pred.m() == 1);
 
   for (std::size_t k = 0; k < 700; ++k) {
     INFO("k = " << k);
-    const OpStage s = op_stage(t_init, k);
+    const Stage s = schedule_stage(t_init, k);
     REQUIRE(pred.n_observed() == k);
     REQUIRE(pred.epoch() == s.epoch);
     REQUIRE(pred.epoch_length() == s.T);
-    const std::size_t p = s.epoch == 0 ? 0 : op_horizon(beta, s.T);
+    const std::size_t p = s.epoch == 0 ? 0 : schedule_horizon(beta, s.T);
     REQUIRE(pred.past_horizon() == p);
     REQUIRE(pred.dimension() == static_cast<Eigen::Index>(p));
     REQUIRE(pred.ready() == (k >= t_init));
@@ -265,8 +200,8 @@ TEST_CASE("online_predictor: epoch schedule T_i = 2^{i-1} T_init, p_i = max(1, c
 TEST_CASE("online_predictor: schedule hand literals for T_init = 20, beta = 2", "[online_predictor][schedule]") {
   // python3 -c "import math; print([(T, math.ceil(2*math.log(T))) for T in (20,40,80,160,320,640)])"
   // -> [(20, 6), (40, 8), (80, 9), (160, 11), (320, 12), (640, 13)]
-  const Eigen::MatrixXd Y = op_simulate_outputs(op_stable_siso(), 2, 700);
-  OnlinePredictor<double> pred(1, op_options(UpdateMethod::Auto, 20, 2.0));
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 2, 700);
+  OnlinePredictor<double> pred(1, onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0));
   REQUIRE(pred.horizon_for(20) == 6);
   REQUIRE(pred.horizon_for(40) == 8);
   REQUIRE(pred.horizon_for(80) == 9);
@@ -298,32 +233,13 @@ TEST_CASE("online_predictor: schedule hand literals for T_init = 20, beta = 2", 
   REQUIRE(next == points.size());
 }
 
-TEST_CASE("online_predictor: warm-up gives no prediction until k = T_init", "[online_predictor][schedule]") {
-  const Eigen::MatrixXd Y = op_simulate_outputs(op_stable_siso(), 3, 30);
-  OnlinePredictor<double> pred(1, op_options(UpdateMethod::ShermanMorrison, 20, 2.0));
-  Eigen::VectorXd out(1);
-  for (std::size_t k = 0; k < 20; ++k) {
-    REQUIRE_FALSE(pred.predict().has_value());
-    out(0) = 12345.0;
-    REQUIRE_FALSE(pred.predict(out));
-    REQUIRE(out(0) == 12345.0);  // untouched
-    REQUIRE(pred.coefficients().size() == 0);
-    pred.update(Y.col(static_cast<Eigen::Index>(k)));
-  }
-  REQUIRE(pred.n_observed() == 20);
-  const auto y = pred.predict();
-  REQUIRE(y.has_value());
-  REQUIRE(pred.predict(out));
-  REQUIRE(out(0) == (*y)(0));
-}
-
 TEST_CASE("online_predictor: multi-output schedule has dimension m p", "[online_predictor][schedule]") {
-  const Eigen::MatrixXd Y = op_simulate_outputs(op_stable_mimo(), 4, 170);
-  OnlinePredictor<double> pred(2, op_options(UpdateMethod::Auto, 20, 2.0));
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_mimo_system(), 4, 170);
+  OnlinePredictor<double> pred(2, onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0));
   for (std::size_t k = 0; k < 170; ++k) {
     INFO("k = " << k);
-    const OpStage s = op_stage(20, k);
-    const std::size_t p = s.epoch == 0 ? 0 : op_horizon(2.0, s.T);
+    const Stage s = schedule_stage(20, k);
+    const std::size_t p = s.epoch == 0 ? 0 : schedule_horizon(2.0, s.T);
     REQUIRE(pred.epoch() == s.epoch);
     REQUIRE(pred.past_horizon() == p);
     REQUIRE(pred.dimension() == static_cast<Eigen::Index>(2 * p));
@@ -339,15 +255,15 @@ TEST_CASE("online_predictor: multi-output schedule has dimension m p", "[online_
 
 TEST_CASE("online_predictor: constant past_horizon option keeps p fixed across epochs",
           "[online_predictor][schedule]") {
-  const Eigen::MatrixXd Y = op_simulate_outputs(op_stable_siso(), 5, 330);
-  OpOpts o = op_options(UpdateMethod::Auto, 20, 2.0);
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 5, 330);
+  Options o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
   o.past_horizon = 4;  // the paper's p = 4 baseline
   OnlinePredictor<double> pred(1, o);
   REQUIRE(pred.horizon_for(20) == 4);
   REQUIRE(pred.horizon_for(1u << 20) == 4);
   for (std::size_t k = 0; k < 330; ++k) {
     INFO("k = " << k);
-    const OpStage s = op_stage(20, k);
+    const Stage s = schedule_stage(20, k);
     REQUIRE(pred.epoch() == s.epoch);
     REQUIRE(pred.epoch_length() == s.T);
     REQUIRE(pred.past_horizon() == (s.epoch == 0 ? 0u : 4u));
@@ -373,7 +289,7 @@ TEST_CASE("online_predictor: default T_init = ceil(2 beta ln 2 beta) raised unti
   };
   for (const Case c : {Case{1.0, 2}, Case{2.0, 6}, Case{3.0, 11}, Case{0.5, 2}, Case{10.0, 60}}) {
     INFO("beta = " << c.beta);
-    OpOpts o;
+    Options o;
     o.beta = c.beta;
     OnlinePredictor<double> pred(1, o);
     REQUIRE(pred.t_init() == c.t_init);
@@ -386,12 +302,24 @@ TEST_CASE("online_predictor: default T_init = ceil(2 beta ln 2 beta) raised unti
     const double b2 = 2.0 * beta;
     std::size_t T = b2 > 1.0 ? static_cast<std::size_t>(std::ceil(b2 * std::log(b2))) : 1;
     if (T < 1) T = 1;
-    while (op_horizon(beta, T) >= T) ++T;
-    OpOpts o;
+    while (schedule_horizon(beta, T) >= T) ++T;
+    Options o;
     o.beta = beta;
     INFO("beta = " << beta);
     REQUIRE(OnlinePredictor<double>(1, o).t_init() == T);
   }
+}
+
+TEST_CASE("online_predictor: float and double have the documented default T_init and horizons",
+          "[online_predictor][schedule][float]") {
+  Options o;  // beta = 2, default T_init
+  const OnlinePredictor<float> f(1, o);
+  const OnlinePredictor<double> d(1, o);
+  // Default T_init for beta = 2: ceil(4 ln 4) = ceil(5.545) = 6, p_1 = ceil(2 ln 6) = 4 < 6.
+  REQUIRE(f.t_init() == 6);
+  REQUIRE(d.t_init() == 6);
+  // python3 -c "import math; print(math.ceil(2*math.log(6*2**10)))"  -> 18
+  REQUIRE(f.horizon_for(6 << 10) == 18);
 }
 
 // ===========================================================================
@@ -401,16 +329,16 @@ TEST_CASE("online_predictor: default T_init = ceil(2 beta ln 2 beta) raised unti
 TEST_CASE("online_predictor: invalid options throw std::invalid_argument naming the option",
           "[online_predictor][options]") {
   using Catch::Matchers::Contains;
-  const auto msg = [](Eigen::Index m, const OpOpts& o) {
-    return op_invalid_argument_message([&] { OnlinePredictor<double> p(m, o); });
+  const auto msg = [](Eigen::Index m, const Options& o) {
+    return onlinekf_test::invalid_argument_message([&] { OnlinePredictor<double> p(m, o); });
   };
-  OpOpts base;
+  Options base;
   base.t_init = 20;
   base.beta = 2.0;
 
   SECTION("beta") {
     for (double b : {0.0, -1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
-      OpOpts o = base;
+      Options o = base;
       o.beta = b;
       INFO("beta = " << b);
       CHECK_THAT(msg(1, o), Contains("beta"));
@@ -418,7 +346,7 @@ TEST_CASE("online_predictor: invalid options throw std::invalid_argument naming 
   }
   SECTION("lambda") {
     for (double l : {0.0, -1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
-      OpOpts o = base;
+      Options o = base;
       o.lambda = l;
       INFO("lambda = " << l);
       CHECK_THAT(msg(1, o), Contains("lambda"));
@@ -429,7 +357,7 @@ TEST_CASE("online_predictor: invalid options throw std::invalid_argument naming 
     CHECK_THAT(msg(-1, base), Contains("m must"));
   }
   SECTION("t_init = 0") {
-    OpOpts o = base;
+    Options o = base;
     o.t_init = 0;
     CHECK_THAT(msg(1, o), Contains("t_init"));
   }
@@ -437,17 +365,17 @@ TEST_CASE("online_predictor: invalid options throw std::invalid_argument naming 
     // beta = 2: p(1) = 1, p(2) = ceil(1.386) = 2, p(3) = ceil(2.197) = 3 -- all p >= T;
     // p(4) = ceil(2.773) = 3 < 4 is the smallest valid T_init.
     for (std::size_t t : {1u, 2u, 3u}) {
-      OpOpts o = base;
+      Options o = base;
       o.t_init = t;
       INFO("t_init = " << t);
       CHECK_THAT(msg(1, o), Contains("t_init"));
     }
-    OpOpts ok = base;
+    Options ok = base;
     ok.t_init = 4;
     CHECK_NOTHROW(OnlinePredictor<double>(1, ok));
   }
   SECTION("past_horizon") {
-    OpOpts o = base;
+    Options o = base;
     o.past_horizon = 0;
     CHECK_THAT(msg(1, o), Contains("past_horizon"));
     // p >= T_init: the message names t_init (too small for this horizon).
@@ -459,7 +387,7 @@ TEST_CASE("online_predictor: invalid options throw std::invalid_argument naming 
   }
   SECTION("auto_condition_threshold") {
     for (double c : {-1.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
-      OpOpts o = base;
+      Options o = base;
       o.auto_condition_threshold = c;
       INFO("threshold = " << c);
       CHECK_THAT(msg(1, o), Contains("auto_condition_threshold"));
@@ -479,20 +407,20 @@ namespace {
 // Tolerance: relative 1e-9.  The prediction is a matrix-vector product, so
 // its error is measured against the scale ||G|| ||Z_k|| (>= ||G Z_k||),
 // which is the relative accuracy of a backward-stable evaluation.
-void op_check_against_batch_ridge(const Eigen::MatrixXd& Y, UpdateMethod method) {
+void check_against_batch_ridge(const Eigen::MatrixXd& Y, UpdateMethod method) {
   const std::size_t t_init = 20;
   const double beta = 2.0, lambda = 1.0;
   const Eigen::Index m = Y.rows();
-  OnlinePredictor<double> pred(m, op_options(method, t_init, beta));
+  OnlinePredictor<double> pred(m, onlinekf_test::predictor_options(method, t_init, beta));
   const std::size_t N = static_cast<std::size_t>(Y.cols());
   std::size_t compared = 0;
   for (std::size_t k = 0; k < N; ++k) {
-    const OpStage s = op_stage(t_init, k);
+    const Stage s = schedule_stage(t_init, k);
     if (s.epoch > 0) {
       INFO("k = " << k << ", method " << onlinekf::to_string(method) << ", m = " << m);
-      const std::size_t p = op_horizon(beta, s.T);
-      const Eigen::MatrixXd G = op_expected_ridge(Y, p, k, lambda);
-      const Eigen::VectorXd z = op_regressor(Y, k, p);
+      const std::size_t p = schedule_horizon(beta, s.T);
+      const Eigen::MatrixXd G = expected_ridge(Y, p, k, lambda);
+      const Eigen::VectorXd z = regressor(Y, k, p);
       const Eigen::VectorXd expected = G * z;
       const auto got = pred.predict();
       REQUIRE(got.has_value());
@@ -516,34 +444,34 @@ TEST_CASE("online_predictor: in-epoch recursion equals a batch ridge solve at ev
           "[online_predictor][ridge]") {
   // k = 0 ... 329: warm-up and epochs 1-5 (T = 20, 40, 80, 160, 320), four
   // re-fits at the boundaries in between.
-  const Eigen::MatrixXd Y = op_simulate_outputs(op_stable_siso(), 11, 330);
-  SECTION("ShermanMorrison") { op_check_against_batch_ridge(Y, UpdateMethod::ShermanMorrison); }
-  SECTION("SquareRoot") { op_check_against_batch_ridge(Y, UpdateMethod::SquareRoot); }
-  SECTION("Auto") { op_check_against_batch_ridge(Y, UpdateMethod::Auto); }
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 11, 330);
+  SECTION("ShermanMorrison") { check_against_batch_ridge(Y, UpdateMethod::ShermanMorrison); }
+  SECTION("SquareRoot") { check_against_batch_ridge(Y, UpdateMethod::SquareRoot); }
+  SECTION("Auto") { check_against_batch_ridge(Y, UpdateMethod::Auto); }
 }
 
 TEST_CASE("online_predictor: in-epoch recursion equals a batch ridge solve at every step (m = 2)",
           "[online_predictor][ridge]") {
-  const Eigen::MatrixXd Y = op_simulate_outputs(op_stable_mimo(), 12, 330);
-  SECTION("ShermanMorrison") { op_check_against_batch_ridge(Y, UpdateMethod::ShermanMorrison); }
-  SECTION("SquareRoot") { op_check_against_batch_ridge(Y, UpdateMethod::SquareRoot); }
-  SECTION("Auto") { op_check_against_batch_ridge(Y, UpdateMethod::Auto); }
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_mimo_system(), 12, 330);
+  SECTION("ShermanMorrison") { check_against_batch_ridge(Y, UpdateMethod::ShermanMorrison); }
+  SECTION("SquareRoot") { check_against_batch_ridge(Y, UpdateMethod::SquareRoot); }
+  SECTION("Auto") { check_against_batch_ridge(Y, UpdateMethod::Auto); }
 }
 
 TEST_CASE("online_predictor: ridge lambda enters as lambda I (lambda = 10, constant p = 3)",
           "[online_predictor][ridge]") {
   // Same comparison with a non-default lambda and a constant past horizon.
-  const Eigen::MatrixXd Y = op_simulate_outputs(op_stable_siso(), 13, 100);
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 13, 100);
   for (UpdateMethod method : {UpdateMethod::ShermanMorrison, UpdateMethod::SquareRoot}) {
-    OpOpts o = op_options(method, 20, 2.0);
+    Options o = onlinekf_test::predictor_options(method, 20, 2.0);
     o.lambda = 10.0;
     o.past_horizon = 3;
     OnlinePredictor<double> pred(1, o);
     for (std::size_t k = 0; k < 100; ++k) {
       if (k >= 20) {
         INFO("k = " << k << ", method " << onlinekf::to_string(method));
-        const Eigen::MatrixXd G = op_expected_ridge(Y, 3, k, 10.0);
-        const Eigen::VectorXd z = op_regressor(Y, k, 3);
+        const Eigen::MatrixXd G = expected_ridge(Y, 3, k, 10.0);
+        const Eigen::VectorXd z = regressor(Y, k, 3);
         REQUIRE((*pred.predict() - G * z).norm() <= 1e-9 * G.norm() * z.norm());
         REQUIRE((pred.coefficients() - G).norm() <= 1e-9 * G.norm());
       }
@@ -560,12 +488,12 @@ TEST_CASE("online_predictor: all update methods agree on a stable system and mat
           "[online_predictor][ridge]") {
   const std::size_t t_init = 20, N = 10000;
   const double beta = 2.0;
-  for (const OpSystem& sys : {op_stable_siso(), op_stable_mimo()}) {
+  for (const System& sys : {onlinekf_test::stable_siso_system(), onlinekf_test::stable_mimo_system()}) {
     const Eigen::Index m = sys.m();
-    const Eigen::MatrixXd Y = op_simulate_outputs(sys, 21, N + 1);
-    OnlinePredictor<double> sm(m, op_options(UpdateMethod::ShermanMorrison, t_init, beta));
-    OnlinePredictor<double> sr(m, op_options(UpdateMethod::SquareRoot, t_init, beta));
-    OnlinePredictor<double> au(m, op_options(UpdateMethod::Auto, t_init, beta));
+    const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(sys, 21, N + 1);
+    OnlinePredictor<double> sm(m, onlinekf_test::predictor_options(UpdateMethod::ShermanMorrison, t_init, beta));
+    OnlinePredictor<double> sr(m, onlinekf_test::predictor_options(UpdateMethod::SquareRoot, t_init, beta));
+    OnlinePredictor<double> au(m, onlinekf_test::predictor_options(UpdateMethod::Auto, t_init, beta));
     const std::vector<std::size_t> checkpoints = {20, 100, 1000, 5119, 5120, 10000};
     std::size_t next = 0;
     for (std::size_t k = 0; k <= N; ++k) {
@@ -577,8 +505,8 @@ TEST_CASE("online_predictor: all update methods agree on a stable system and mat
         REQUIRE((a - b).norm() <= 1e-9 * scale);
         REQUIRE((a - c).norm() <= 1e-9 * scale);
         if (next < checkpoints.size() && checkpoints[next] == k) {
-          const std::size_t p = op_horizon(beta, op_stage(t_init, k).T);
-          const Eigen::VectorXd exact = op_exact_ridge_prediction<long double>(Y, p, k, 1.0);
+          const std::size_t p = schedule_horizon(beta, schedule_stage(t_init, k).T);
+          const Eigen::VectorXd exact = exact_ridge_prediction<long double>(Y, p, k, 1.0);
           REQUIRE((a - exact).norm() <= 1e-9 * scale);
           REQUIRE((b - exact).norm() <= 1e-9 * scale);
           REQUIRE((c - exact).norm() <= 1e-9 * scale);
@@ -603,23 +531,23 @@ TEST_CASE("online_predictor: paper system to N = 1e5, square-root form tracks th
           "[online_predictor][paper][slow]") {
   const std::size_t t_init = 20, N = 100000;
   const double beta = 2.0;
-  const OpSystem sys = op_paper_system();
-  const Eigen::MatrixXd Y = op_simulate_outputs(sys, 31, N + 1);
+  const System sys = onlinekf::paper_system<double>();
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(sys, 31, N + 1);
   // Tolerance scale: the innovation standard deviation sqrt(R_bar), the
   // size of the irreducible prediction error.
   const double rbar = onlinekf::SteadyStateKalmanFilter<double>(sys).innovation_covariance()(0, 0);
   REQUIRE(rbar >= 1.0);  // R_bar = C P C^T + R >= R = 1
   const double tol = 0.01 * std::sqrt(rbar);
 
-  OnlinePredictor<double> sr(1, op_options(UpdateMethod::SquareRoot, t_init, beta));
-  OnlinePredictor<double> au(1, op_options(UpdateMethod::Auto, t_init, beta));
+  OnlinePredictor<double> sr(1, onlinekf_test::predictor_options(UpdateMethod::SquareRoot, t_init, beta));
+  OnlinePredictor<double> au(1, onlinekf_test::predictor_options(UpdateMethod::Auto, t_init, beta));
   const std::vector<std::size_t> checkpoints = {1000, 10000, 100000};
   std::size_t next = 0;
   for (std::size_t k = 0; k <= N; ++k) {
     if (next < checkpoints.size() && checkpoints[next] == k) {
       INFO("k = " << k);
-      const std::size_t p = op_horizon(beta, op_stage(t_init, k).T);
-      const Eigen::VectorXd exact = op_exact_ridge_prediction<long double>(Y, p, k, 1.0);
+      const std::size_t p = schedule_horizon(beta, schedule_stage(t_init, k).T);
+      const Eigen::VectorXd exact = exact_ridge_prediction<long double>(Y, p, k, 1.0);
       REQUIRE(std::abs((*sr.predict())(0) - exact(0)) <= tol);
       // Auto exists to pick an accurate form: it must be as good.
       REQUIRE(std::abs((*au.predict())(0) - exact(0)) <= tol);
@@ -656,9 +584,9 @@ TEST_CASE("online_predictor: paper system to N = 1e5, square-root form tracks th
 TEST_CASE("online_predictor: Auto stays Sherman-Morrison on a stable system to N = 1e5",
           "[online_predictor][auto]") {
   const std::size_t t_init = 20, N = 100000;
-  const OpSystem sys = op_stable_siso();
+  const System sys = onlinekf_test::stable_siso_system();
   onlinekf::Simulator<double> sim(sys, 41);
-  OnlinePredictor<double> au(1, op_options(UpdateMethod::Auto, t_init, 2.0));
+  OnlinePredictor<double> au(1, onlinekf_test::predictor_options(UpdateMethod::Auto, t_init, 2.0));
   Eigen::VectorXd y(1);
   std::size_t last_epoch = 0;
   for (std::size_t k = 0; k < N; ++k) {
@@ -677,93 +605,8 @@ TEST_CASE("online_predictor: Auto stays Sherman-Morrison on a stable system to N
 }
 
 // ===========================================================================
-// Strong exception guarantee
+// Observations near max_observation()
 // ===========================================================================
-
-namespace {
-
-struct OpSnapshot {
-  std::size_t n, epoch, p;
-  bool has_prediction;
-  Eigen::MatrixXd prediction, coefficients;
-  std::vector<double> history;
-};
-
-OpSnapshot op_snapshot(const OnlinePredictor<double>& pred) {
-  OpSnapshot s;
-  s.n = pred.n_observed();
-  s.epoch = pred.epoch();
-  s.p = pred.past_horizon();
-  const auto y = pred.predict();
-  s.has_prediction = y.has_value();
-  s.prediction = y ? Eigen::MatrixXd(*y) : Eigen::MatrixXd();
-  s.coefficients = pred.coefficients();
-  s.history = pred.history();
-  return s;
-}
-
-void op_require_same(const OpSnapshot& a, const OpSnapshot& b) {
-  REQUIRE(a.n == b.n);
-  REQUIRE(a.epoch == b.epoch);
-  REQUIRE(a.p == b.p);
-  REQUIRE(a.has_prediction == b.has_prediction);
-  REQUIRE(op_bit_identical(a.prediction, b.prediction));
-  REQUIRE(op_bit_identical(a.coefficients, b.coefficients));
-  REQUIRE(a.history.size() == b.history.size());
-  REQUIRE((a.history.empty() || std::memcmp(a.history.data(), b.history.data(), sizeof(double) * a.history.size()) == 0));
-}
-
-}  // namespace
-
-TEST_CASE("online_predictor: failed update() leaves the state bit-identical (strong guarantee)",
-          "[online_predictor][exceptions]") {
-  const double nan = std::numeric_limits<double>::quiet_NaN();
-  const double inf = std::numeric_limits<double>::infinity();
-  for (const OpSystem& sys : {op_stable_siso(), op_stable_mimo()}) {
-    const Eigen::Index m = sys.m();
-    const Eigen::MatrixXd Y = op_simulate_outputs(sys, 51, 170);
-    for (UpdateMethod method : {UpdateMethod::ShermanMorrison, UpdateMethod::SquareRoot, UpdateMethod::Auto}) {
-      OnlinePredictor<double> pred(m, op_options(method, 20, 2.0));
-      OnlinePredictor<double> twin(m, op_options(method, 20, 2.0));  // never sees bad input
-      // 5: warm-up; 19, 39, 79: k + 1 == T_i (the update would start an
-      // epoch); 25, 100: inside an epoch.
-      const std::vector<std::size_t> probes = {0, 5, 19, 25, 39, 79, 100};
-      std::size_t next = 0;
-      for (std::size_t k = 0; k < 170; ++k) {
-        if (next < probes.size() && probes[next] == k) {
-          INFO("m = " << m << ", method " << onlinekf::to_string(method) << ", k = " << k);
-          const OpSnapshot before = op_snapshot(pred);
-          std::vector<Eigen::VectorXd> bad;
-          bad.push_back(Eigen::VectorXd::Zero(m + 1));
-          bad.push_back(Eigen::VectorXd(0));
-          // NaN, infinities, and finite values beyond max_observation() =
-          // sqrt(DBL_MAX) * 1e-6 = 1.34e148.
-          for (double v : {nan, inf, -inf, 1e300, -1.5e148}) {
-            Eigen::VectorXd y = Y.col(static_cast<Eigen::Index>(k));
-            y(m - 1) = v;
-            bad.push_back(y);
-          }
-          for (const Eigen::VectorXd& y : bad) {
-            REQUIRE_THROWS_AS(pred.update(y), std::invalid_argument);
-            op_require_same(before, op_snapshot(pred));
-          }
-          // predict(out) with a wrong-sized out throws too (also in warm-up).
-          Eigen::VectorXd wrong(m + 1), empty(0);
-          REQUIRE_THROWS_AS(pred.predict(wrong), std::invalid_argument);
-          REQUIRE_THROWS_AS(pred.predict(empty), std::invalid_argument);
-          op_require_same(before, op_snapshot(pred));
-          ++next;
-        }
-        const auto y = Y.col(static_cast<Eigen::Index>(k));
-        pred.update(y);
-        twin.update(y);
-        // After the rejected inputs the run is exactly the undisturbed one.
-        op_require_same(op_snapshot(twin), op_snapshot(pred));
-      }
-      REQUIRE(next == probes.size());
-    }
-  }
-}
 
 TEST_CASE("online_predictor: observations up to max_observation() keep every state finite and accurate",
           "[online_predictor][exceptions]") {
@@ -783,19 +626,19 @@ TEST_CASE("online_predictor: observations up to max_observation() keep every sta
   // 1.3e148^2) ridge solve.  Tolerance: a normwise backward-stable solve is
   // accurate relative to the size of its data, so the error is measured
   // against |exact| + max_t |y_t| (t < k), with the usual factor 1e-9.
-  const Eigen::MatrixXd base = op_simulate_outputs(op_stable_siso(), 53, 101);
+  const Eigen::MatrixXd base = onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 53, 101);
   for (double big : {1.3e148, -1.3e148}) {
     for (std::size_t at : {10u, 19u, 25u}) {
       Eigen::MatrixXd Y = base;
       Y(0, static_cast<Eigen::Index>(at)) = big;
       for (UpdateMethod method : {UpdateMethod::ShermanMorrison, UpdateMethod::SquareRoot, UpdateMethod::Auto}) {
-        OnlinePredictor<double> pred(1, op_options(method, 20, 2.0));
+        OnlinePredictor<double> pred(1, onlinekf_test::predictor_options(method, 20, 2.0));
         double max_abs_y = 0.0;
         for (std::size_t k = 0; k <= 100; ++k) {
           INFO("method " << onlinekf::to_string(method) << ", outlier " << big << " at " << at << ", k = " << k);
           if (k >= 20) {
-            const std::size_t p = op_horizon(2.0, op_stage(20, k).T);
-            const double exact = op_exact_ridge_prediction<long double>(Y, p, k, 1.0)(0);
+            const std::size_t p = schedule_horizon(2.0, schedule_stage(20, k).T);
+            const double exact = exact_ridge_prediction<long double>(Y, p, k, 1.0)(0);
             const double got = (*pred.predict())(0);
             REQUIRE(std::isfinite(got));
             REQUIRE(pred.coefficients().allFinite());
@@ -832,24 +675,6 @@ TEST_CASE("online_predictor: float predictor rejects |y| > max_observation() unc
 }
 
 // ===========================================================================
-// Allocation-free predict(out) agrees with predict()
-// ===========================================================================
-
-TEST_CASE("online_predictor: predict(out) writes the same values as predict()", "[online_predictor][api]") {
-  const Eigen::MatrixXd Y = op_simulate_outputs(op_stable_mimo(), 61, 100);
-  for (UpdateMethod method : {UpdateMethod::ShermanMorrison, UpdateMethod::SquareRoot}) {
-    OnlinePredictor<double> pred(2, op_options(method, 20, 2.0));
-    Eigen::VectorXd out(2);
-    for (std::size_t k = 0; k < 100; ++k) {
-      const auto y = pred.predict();
-      REQUIRE(pred.predict(out) == y.has_value());
-      if (y) REQUIRE(op_bit_identical(out, *y));
-      pred.update(Y.col(static_cast<Eigen::Index>(k)));
-    }
-  }
-}
-
-// ===========================================================================
 // float instantiation
 // ===========================================================================
 
@@ -862,15 +687,15 @@ TEST_CASE("online_predictor: float predictor on the paper system to N = 1e4", "[
   // (N = 1280) only: on this nonexplosive system |y_k| grows like k^{3/2}
   // and cond(V_bar) reaches ~2e11 at N = 1280 and ~2e13 at N = 1e4, so the
   // float fit's relative error sqrt(cond) * eps_f (the square-root form's
-  // error model, recursive_least_squares.hpp) grows from ~0.03 to ~0.3: an
+  // error model, detail/rank_one.hpp) grows from ~0.03 to ~0.3: an
   // O(1) error in G that no float QR-based fit can avoid.  Over 20 seeds the
   // float/double regret ratio at N = 1280 was 0.97 ... 1.11.
   const std::size_t t_init = 20, N = 10000, compare_at = 1280;
-  const OpSystem sys = op_paper_system();
+  const System sys = onlinekf::paper_system<double>();
   onlinekf::Simulator<double> sim(sys, 71);
   onlinekf::SteadyStateKalmanFilter<double> kf(sys);
-  OnlinePredictor<double> pd(1, op_options(UpdateMethod::Auto, t_init, 2.0));
-  OnlinePredictor<float> pf(1, op_options(UpdateMethod::Auto, t_init, 2.0));
+  OnlinePredictor<double> pd(1, onlinekf_test::predictor_options(UpdateMethod::Auto, t_init, 2.0));
+  OnlinePredictor<float> pf(1, onlinekf_test::predictor_options(UpdateMethod::Auto, t_init, 2.0));
   onlinekf::RegretTrackerOptions ro;
   ro.start = t_init;
   onlinekf::RegretTracker<double> rd(1, ro), rf(1, ro);

@@ -6,8 +6,6 @@
 
 #include <catch2/catch.hpp>
 
-#include "support.hpp"
-
 #include <Eigen/Dense>
 
 #include <cmath>
@@ -19,7 +17,9 @@
 #include <type_traits>
 
 #include "onlinekf/error.hpp"
+#include "onlinekf/example_systems.hpp"
 #include "onlinekf/riccati.hpp"
+#include "support.hpp"
 
 namespace {
 
@@ -29,6 +29,7 @@ using onlinekf::DareError;
 using onlinekf::DareFailure;
 using onlinekf::DareOptions;
 using onlinekf::solve_dare;
+using onlinekf_test::spectral_radius_of;
 
 // ---------------------------------------------------------------------------
 // Test-only helpers (independent of the library's detail:: helpers).
@@ -61,11 +62,6 @@ class TestRng {
  private:
   std::mt19937_64 eng_;
 };
-
-double spectral_radius_of(const MatrixXd& M) {
-  Eigen::EigenSolver<MatrixXd> es(M, false);
-  return es.eigenvalues().cwiseAbs().maxCoeff();
-}
 
 // Right-hand side of the control-form DARE, A^T X A - A^T X B (R + B^T X B)^{-1} B^T X A + Q.
 MatrixXd riccati_map(const MatrixXd& A, const MatrixXd& B, const MatrixXd& Q, const MatrixXd& R, const MatrixXd& X) {
@@ -120,20 +116,11 @@ double scalar_dare_root(double a, double b, double q, double r) {
   return c > 0 ? 2.0 * q * r / (c + d) : (-c + d) / (2.0 * b * b);
 }
 
-// The paper's system (Section V): A = [[1,1,0],[0,1,1],[0,0,0.9]], C = [1,0,0], Q = I, R = 1.
-using onlinekf_test::paper_A;
-using onlinekf_test::paper_C;
-
-// python3 -c "import numpy as np, scipy.linalg as s; A=np.array([[1,1,0],[0,1,1],[0,0,0.9]]);
-//   C=np.array([[1.,0,0]]); print([repr(float(v)) for v in
-//   s.solve_discrete_are(A.T,C.T,np.eye(3),np.eye(1)).ravel()])"      (scipy 1.17.1)
-MatrixXd paper_P_scipy() {
-  MatrixXd P(3, 3);
-  P << 9.562414408610648, 9.360029651241188, 2.330193378131572,  //
-      9.360029651241188, 14.179281827925, 4.433425040327061,     //
-      2.330193378131572, 4.433425040327061, 3.071604063416267;
-  return P;
-}
+// A and C of the paper's system (onlinekf/example_systems.hpp) and scipy's
+// solution of its filter DARE (support.hpp).
+MatrixXd paper_A() { return onlinekf::paper_system<double>().A(); }
+MatrixXd paper_C() { return onlinekf::paper_system<double>().C(); }
+MatrixXd paper_P_scipy() { return onlinekf_test::paper_scipy().P; }
 
 // Runs f, expects a DareError (a std::domain_error, see the static_assert below)
 // and returns it (by value) so the caller can inspect reason() and what().

@@ -18,41 +18,39 @@
 #include <string>
 #include <vector>
 
-// Everything, the test cases included, is inside this namespace: the test
-// files are compiled as a unity build, so nothing here may leak into the others.
-namespace onlinekf_test_serialization {
+namespace {
 
 using onlinekf::StateFormatError;
 using onlinekf::StateReader;
 using onlinekf::StateWriter;
 
 /// Bits of a double, to compare NaN payloads and signed zeros exactly.
-inline std::uint64_t ser_bits(double x) {
+inline std::uint64_t bits_of(double x) {
   std::uint64_t u;
   std::memcpy(&u, &x, sizeof u);
   return u;
 }
 /// Bits of a float.
-inline std::uint32_t ser_bits(float x) {
+inline std::uint32_t bits_of(float x) {
   std::uint32_t u;
   std::memcpy(&u, &x, sizeof u);
   return u;
 }
 /// The double with the given bits.
-inline double ser_f64(std::uint64_t u) {
+inline double f64_from_bits(std::uint64_t u) {
   double x;
   std::memcpy(&x, &u, sizeof x);
   return x;
 }
 /// The float with the given bits.
-inline float ser_f32(std::uint32_t u) {
+inline float f32_from_bits(std::uint32_t u) {
   float x;
   std::memcpy(&x, &u, sizeof x);
   return x;
 }
 
 /// Doubles whose bits a naive text or arithmetic round trip would change.
-inline std::vector<double> ser_special_doubles() {
+inline std::vector<double> special_doubles() {
   using L = std::numeric_limits<double>;
   return {0.0,
           -0.0,
@@ -64,22 +62,22 @@ inline std::vector<double> ser_special_doubles() {
           -L::max(),
           L::infinity(),
           -L::infinity(),
-          ser_f64(0x7FF8000000001234ull),  // quiet NaN with a payload
-          ser_f64(0xFFF800000000ABCDull),  // negative quiet NaN with a payload
-          ser_f64(0x7FF0000000000001ull),  // signalling NaN
+          f64_from_bits(0x7FF8000000001234ull),  // quiet NaN with a payload
+          f64_from_bits(0xFFF800000000ABCDull),  // negative quiet NaN with a payload
+          f64_from_bits(0x7FF0000000000001ull),  // signalling NaN
           0.1,
           -1.0 / 3.0};
 }
 
-/// Floats like ser_special_doubles().
-inline std::vector<float> ser_special_floats() {
+/// Floats like special_doubles().
+inline std::vector<float> special_floats() {
   using L = std::numeric_limits<float>;
   return {0.0f,        -0.0f,        L::denorm_min(), L::min() / 3.0f, L::max(), L::infinity(), -L::infinity(),
-          ser_f32(0x7FC01234u), ser_f32(0xFFC0ABCDu), ser_f32(0x7F800001u), 0.1f};
+          f32_from_bits(0x7FC01234u), f32_from_bits(0xFFC0ABCDu), f32_from_bits(0x7F800001u), 0.1f};
 }
 
 /// A file with one record of every type, including special values and empty arrays.
-inline std::string ser_sample_file() {
+inline std::string sample_file() {
   StateWriter w("OnlinePredictor", 3);
   w.put("k", std::uint64_t(123456789012345ull));
   w.put("i", std::int64_t(-42));
@@ -101,30 +99,30 @@ inline std::string ser_sample_file() {
 }
 
 /// Little-endian u64 at offset `at` of s.
-inline std::uint64_t ser_read_u64(const std::string& s, std::size_t at) {
+inline std::uint64_t read_u64(const std::string& s, std::size_t at) {
   std::uint64_t v = 0;
   for (int i = 0; i < 8; ++i) v |= std::uint64_t(static_cast<unsigned char>(s[at + std::size_t(i)])) << (8 * i);
   return v;
 }
 
 /// Overwrites n little-endian bytes of s at `at` with value.
-inline void ser_write_le(std::string& s, std::size_t at, std::uint64_t value, int n) {
+inline void write_le(std::string& s, std::size_t at, std::uint64_t value, int n) {
   for (int i = 0; i < n; ++i) s[at + std::size_t(i)] = static_cast<char>((value >> (8 * i)) & 0xFFu);
 }
 
 /// Makes the header's length and the CRC consistent with `body`, the file
 /// without its CRC (so that a crafted change reaches the record parser).
-inline std::string ser_reseal(std::string body) {
-  ser_write_le(body, 12, body.size() + 4, 8);
+inline std::string reseal(std::string body) {
+  write_le(body, 12, body.size() + 4, 8);
   const std::uint32_t crc = onlinekf::detail::crc32(body);
   body.resize(body.size() + 4);
-  ser_write_le(body, body.size() - 4, crc, 4);
+  write_le(body, body.size() - 4, crc, 4);
   return body;
 }
 
 /// Offset of the first byte after the (unique) occurrence of the record name
 /// `name` with its length byte in front, i.e. the record's type tag.
-inline std::size_t ser_tag_offset(const std::string& file, const std::string& name) {
+inline std::size_t tag_offset(const std::string& file, const std::string& name) {
   const std::string key = std::string(1, static_cast<char>(name.size())) + name;
   const std::size_t at = file.find(key);
   REQUIRE(at != std::string::npos);
@@ -133,7 +131,7 @@ inline std::size_t ser_tag_offset(const std::string& file, const std::string& na
 }
 
 /// The message of the StateFormatError that reading `file` throws ("" if none).
-inline std::string ser_error_of(const std::string& file, const std::string& kind = "OnlinePredictor",
+inline std::string error_of(const std::string& file, const std::string& kind = "OnlinePredictor",
                                 std::uint32_t max_version = 3) {
   try {
     StateReader r(file, kind, max_version);
@@ -144,13 +142,14 @@ inline std::string ser_error_of(const std::string& file, const std::string& kind
 }
 
 /// A temporary file name unique to this test process and `tag`.
-inline std::string ser_temp_path(const std::string& tag) {
+inline std::string temp_path(const std::string& tag) {
   std::random_device rd;
   return (std::filesystem::temp_directory_path() /
           ("onlinekf_test_serialization_" + tag + "_" + std::to_string(rd()) + ".state"))
       .string();
 }
 
+}  // namespace
 
 TEST_CASE("serialization: crc32 matches the standard check values", "[serialization]") {
   CHECK(onlinekf::detail::crc32("") == 0u);
@@ -179,8 +178,8 @@ TEST_CASE("serialization: the byte layout of a one-record file is as documented"
 }
 
 TEST_CASE("serialization: scalars round trip bit-exactly", "[serialization]") {
-  const std::vector<double> doubles = ser_special_doubles();
-  const std::vector<float> floats = ser_special_floats();
+  const std::vector<double> doubles = special_doubles();
+  const std::vector<float> floats = special_floats();
   StateWriter w("KalmanFilter", 1);
   for (std::size_t i = 0; i < doubles.size(); ++i) w.put("d" + std::to_string(i), doubles[i]);
   for (std::size_t i = 0; i < floats.size(); ++i) w.put("f" + std::to_string(i), floats[i]);
@@ -198,11 +197,11 @@ TEST_CASE("serialization: scalars round trip bit-exactly", "[serialization]") {
   const StateReader r(w.bytes(), "KalmanFilter", 1);
   for (std::size_t i = 0; i < doubles.size(); ++i) {
     INFO("double " << i);
-    CHECK(ser_bits(r.get_f64("d" + std::to_string(i))) == ser_bits(doubles[i]));
+    CHECK(bits_of(r.get_f64("d" + std::to_string(i))) == bits_of(doubles[i]));
   }
   for (std::size_t i = 0; i < floats.size(); ++i) {
     INFO("float " << i);
-    CHECK(ser_bits(r.get_f32("f" + std::to_string(i))) == ser_bits(floats[i]));
+    CHECK(bits_of(r.get_f32("f" + std::to_string(i))) == bits_of(floats[i]));
   }
   CHECK(r.get_u64("u0") == 0u);
   CHECK(r.get_u64("umax") == std::numeric_limits<std::uint64_t>::max());
@@ -221,8 +220,8 @@ TEST_CASE("serialization: scalars round trip bit-exactly", "[serialization]") {
 }
 
 TEST_CASE("serialization: arrays round trip bit-exactly with their shape", "[serialization]") {
-  const std::vector<double> doubles = ser_special_doubles();
-  const std::vector<float> floats = ser_special_floats();
+  const std::vector<double> doubles = special_doubles();
+  const std::vector<float> floats = special_floats();
   Eigen::MatrixXd D(3, 5);
   for (Eigen::Index k = 0; k < D.size(); ++k) D(k) = doubles[std::size_t(k) % doubles.size()];
   Eigen::MatrixXf F(static_cast<Eigen::Index>(floats.size()), 1);
@@ -242,11 +241,11 @@ TEST_CASE("serialization: arrays round trip bit-exactly with their shape", "[ser
   const Eigen::MatrixXd D2 = r.get_array<double>("D", 3, 5);
   REQUIRE(D2.rows() == 3);
   REQUIRE(D2.cols() == 5);
-  for (Eigen::Index k = 0; k < D.size(); ++k) CHECK(ser_bits(D2(k)) == ser_bits(D(k)));
+  for (Eigen::Index k = 0; k < D.size(); ++k) CHECK(bits_of(D2(k)) == bits_of(D(k)));
   const Eigen::MatrixXf F2 = r.get_array<float>("F");
   REQUIRE(F2.rows() == F.rows());
   REQUIRE(F2.cols() == 1);
-  for (Eigen::Index k = 0; k < F.size(); ++k) CHECK(ser_bits(F2(k)) == ser_bits(F(k)));
+  for (Eigen::Index k = 0; k < F.size(); ++k) CHECK(bits_of(F2(k)) == bits_of(F(k)));
   CHECK(r.get_array<std::uint64_t>("U") == U);
 
   const Eigen::MatrixXd e0x4 = r.get_array<double>("e0x4", 0, 4);
@@ -281,14 +280,14 @@ TEST_CASE("serialization: arrays are stored column-major whatever the input layo
   CHECK(r.get_array<double>("expression") == (2.0 * expected.transpose()).eval());
   CHECK(r.shape("null_empty") == std::make_pair(Eigen::Index(0), Eigen::Index(7)));
   // In the file, "raw" is followed by its shape and the elements 1, 2, ..., 6 in order.
-  const std::size_t at = ser_tag_offset(b, "raw") + 1;
-  CHECK(ser_read_u64(b, at) == 2u);
-  CHECK(ser_read_u64(b, at + 8) == 3u);
-  for (int k = 0; k < 6; ++k) CHECK(ser_read_u64(b, at + 16 + 8 * std::size_t(k)) == ser_bits(double(k + 1)));
+  const std::size_t at = tag_offset(b, "raw") + 1;
+  CHECK(read_u64(b, at) == 2u);
+  CHECK(read_u64(b, at + 8) == 3u);
+  for (int k = 0; k < 6; ++k) CHECK(read_u64(b, at + 16 + 8 * std::size_t(k)) == bits_of(double(k + 1)));
 }
 
 TEST_CASE("serialization: names lists the records in file order", "[serialization]") {
-  const StateReader r(ser_sample_file(), "OnlinePredictor", 3);
+  const StateReader r(sample_file(), "OnlinePredictor", 3);
   CHECK(r.names() == std::vector<std::string>{"k", "i", "x", "f", "flag", "name", "P", "empty", "v", "u"});
   CHECK(r.has("P"));
   CHECK_FALSE(r.has("Q"));
@@ -296,13 +295,13 @@ TEST_CASE("serialization: names lists the records in file order", "[serializatio
 }
 
 TEST_CASE("serialization: every truncation of a valid file is rejected", "[serialization]") {
-  const std::string file = ser_sample_file();
-  REQUIRE(ser_error_of(file).empty());
+  const std::string file = sample_file();
+  REQUIRE(error_of(file).empty());
   for (std::size_t n = 0; n < file.size(); ++n) {
     INFO("truncated to " << n << " of " << file.size() << " bytes");
     CHECK_THROWS_AS(StateReader(file.substr(0, n), "OnlinePredictor", 3), StateFormatError);
   }
-  CHECK(ser_error_of(file.substr(0, file.size() - 1)) ==
+  CHECK(error_of(file.substr(0, file.size() - 1)) ==
         "state file: truncated: " + std::to_string(file.size() - 1) + " bytes, the header declares " +
             std::to_string(file.size()));
 }
@@ -310,20 +309,20 @@ TEST_CASE("serialization: every truncation of a valid file is rejected", "[seria
 TEST_CASE("serialization: truncated records are rejected even with a valid length and CRC", "[serialization]") {
   // The record parser's own bounds checks, without help from the header
   // length or the CRC: every prefix of the records, resealed.
-  const std::string file = ser_sample_file();
+  const std::string file = sample_file();
   const std::size_t records_start = 21 + std::string("OnlinePredictor").size() + 8;
   for (std::size_t n = records_start; n < file.size() - 4; ++n) {
     INFO("records cut after " << n << " bytes");
-    CHECK_THROWS_AS(StateReader(ser_reseal(file.substr(0, n)), "OnlinePredictor", 3), StateFormatError);
+    CHECK_THROWS_AS(StateReader(reseal(file.substr(0, n)), "OnlinePredictor", 3), StateFormatError);
   }
   // The message names the record and both byte counts.
-  const std::size_t p_data = ser_tag_offset(file, "P") + 1 + 16;
-  CHECK(ser_error_of(ser_reseal(file.substr(0, p_data + 40))) ==
+  const std::size_t p_data = tag_offset(file, "P") + 1 + 16;
+  CHECK(error_of(reseal(file.substr(0, p_data + 40))) ==
         "state file: truncated in record 'P' (needs 48 bytes, 40 left)");
 }
 
 TEST_CASE("serialization: every flipped bit and byte of a valid file is rejected", "[serialization]") {
-  const std::string file = ser_sample_file();
+  const std::string file = sample_file();
   for (std::size_t at = 0; at < file.size(); ++at) {
     for (int bit = 0; bit < 8; ++bit) {
       std::string bad = file;
@@ -339,24 +338,24 @@ TEST_CASE("serialization: every flipped bit and byte of a valid file is rejected
   // A flip in the records (past the header) is a checksum failure.
   std::string bad = file;
   bad[file.size() - 10] ^= 0x01;
-  CHECK(ser_error_of(bad) == "state file: checksum mismatch: the file is corrupted");
+  CHECK(error_of(bad) == "state file: checksum mismatch: the file is corrupted");
 }
 
 TEST_CASE("serialization: wrong magic, container version, kind and payload version", "[serialization]") {
-  const std::string file = ser_sample_file();
-  CHECK(ser_error_of("") == "state file: truncated in the header (0 bytes)");
-  CHECK(ser_error_of("ONLI") == "state file: truncated in the header (4 bytes)");
-  CHECK(ser_error_of("PK\x03\x04 not a state file") == "state file: not an onlinekf state file (bad magic bytes)");
+  const std::string file = sample_file();
+  CHECK(error_of("") == "state file: truncated in the header (0 bytes)");
+  CHECK(error_of("ONLI") == "state file: truncated in the header (4 bytes)");
+  CHECK(error_of("PK\x03\x04 not a state file") == "state file: not an onlinekf state file (bad magic bytes)");
   std::string v2 = file;
   v2[8] = 2;
-  CHECK(ser_error_of(v2) == "state file: container version 2 is not supported (this build reads version 1)");
-  CHECK(ser_error_of(file, "KalmanFilter") == "state file: kind 'OnlinePredictor', expected 'KalmanFilter'");
-  CHECK(ser_error_of(file, "OnlinePredictor", 2) ==
+  CHECK(error_of(v2) == "state file: container version 2 is not supported (this build reads version 1)");
+  CHECK(error_of(file, "KalmanFilter") == "state file: kind 'OnlinePredictor', expected 'KalmanFilter'");
+  CHECK(error_of(file, "OnlinePredictor", 2) ==
         "state file: OnlinePredictor payload version 3 is newer than this build supports (at most 2)");
   // Older payload versions are accepted and reported.
   const StateReader r(file, "OnlinePredictor", 7);
   CHECK(r.payload_version() == 3u);
-  CHECK(ser_error_of(file + "x") == "state file: has trailing bytes: " + std::to_string(file.size() + 1) +
+  CHECK(error_of(file + "x") == "state file: has trailing bytes: " + std::to_string(file.size() + 1) +
                                         " bytes, the header declares " + std::to_string(file.size()));
 }
 
@@ -369,9 +368,9 @@ TEST_CASE("serialization: duplicate names are refused by the writer and the read
   // Rename record "b" to "a" in the image and reseal it.
   std::string body = w.bytes();
   body.resize(body.size() - 4);
-  const std::size_t b_name = ser_tag_offset(body, "b") - 1;
+  const std::size_t b_name = tag_offset(body, "b") - 1;
   body[b_name] = 'a';
-  CHECK(ser_error_of(ser_reseal(body), "OnlinePredictor", 1) == "state file: duplicate record 'a'");
+  CHECK(error_of(reseal(body), "OnlinePredictor", 1) == "state file: duplicate record 'a'");
 }
 
 TEST_CASE("serialization: unknown type tags, bad bools, bad names and extra bytes are rejected", "[serialization]") {
@@ -379,25 +378,25 @@ TEST_CASE("serialization: unknown type tags, bad bools, bad names and extra byte
   w.put("flag", true);
   std::string body = w.bytes();
   body.resize(body.size() - 4);
-  const std::size_t tag = ser_tag_offset(body, "flag");
+  const std::size_t tag = tag_offset(body, "flag");
   for (const int t : {0, 10, 200, 255}) {
     std::string bad = body;
     bad[tag] = static_cast<char>(t);
-    CHECK(ser_error_of(ser_reseal(bad), "OnlinePredictor", 1) ==
+    CHECK(error_of(reseal(bad), "OnlinePredictor", 1) ==
           "state file: record 'flag': unknown type tag " + std::to_string(t));
   }
   std::string two = body;
   two[tag + 1] = 2;
-  CHECK(ser_error_of(ser_reseal(two), "OnlinePredictor", 1) ==
+  CHECK(error_of(reseal(two), "OnlinePredictor", 1) ==
         "state file: record 'flag': bool byte is 2, expected 0 or 1");
   std::string space = body;
   space[tag - 2] = ' ';  // "flag" -> "fl g"
-  CHECK(ser_error_of(ser_reseal(space), "OnlinePredictor", 1) ==
+  CHECK(error_of(reseal(space), "OnlinePredictor", 1) ==
         "state file: record 0: name is not 1 to 255 printable ASCII characters without spaces");
   std::string empty_name = body;
   empty_name[tag - 5] = 0;  // name length 0
-  CHECK_THROWS_AS(StateReader(ser_reseal(empty_name), "OnlinePredictor", 1), StateFormatError);
-  CHECK(ser_error_of(ser_reseal(body + "xyz"), "OnlinePredictor", 1) ==
+  CHECK_THROWS_AS(StateReader(reseal(empty_name), "OnlinePredictor", 1), StateFormatError);
+  CHECK(error_of(reseal(body + "xyz"), "OnlinePredictor", 1) ==
         "state file: 3 unexpected bytes after the last record");
 }
 
@@ -412,7 +411,7 @@ TEST_CASE("serialization: huge declared lengths are rejected before allocating",
   w.put_array("A", Eigen::MatrixXd::Ones(2, 2));
   std::string body = w.bytes();
   body.resize(body.size() - 4);
-  const std::size_t a_shape = ser_tag_offset(body, "A") + 1;
+  const std::size_t a_shape = tag_offset(body, "A") + 1;
   const std::string no_data = body.substr(0, a_shape + 16);
   const std::uint64_t two32 = std::uint64_t(1) << 32;
   const std::uint64_t all = ~std::uint64_t(0);
@@ -429,14 +428,14 @@ TEST_CASE("serialization: huge declared lengths are rejected before allocating",
       {1, 1, "state file: truncated in record 'A' (needs 8 bytes, 0 left)"}};
   for (const Case& c : cases) {
     std::string bad = no_data;
-    ser_write_le(bad, a_shape, c.rows, 8);
-    ser_write_le(bad, a_shape + 8, c.cols, 8);
+    write_le(bad, a_shape, c.rows, 8);
+    write_le(bad, a_shape + 8, c.cols, 8);
     INFO("shape " << c.rows << " x " << c.cols);
-    CHECK(ser_error_of(ser_reseal(bad), "OnlinePredictor", 1) == c.message);
+    CHECK(error_of(reseal(bad), "OnlinePredictor", 1) == c.message);
   }
   std::string more = body;  // 3 x 2 with the 2 x 2 data present
-  ser_write_le(more, a_shape, 3, 8);
-  CHECK(ser_error_of(ser_reseal(more), "OnlinePredictor", 1) ==
+  write_le(more, a_shape, 3, 8);
+  CHECK(error_of(reseal(more), "OnlinePredictor", 1) ==
         "state file: truncated in record 'A' (needs 48 bytes, 32 left)");
 
   // The same for a string's length.
@@ -444,38 +443,38 @@ TEST_CASE("serialization: huge declared lengths are rejected before allocating",
   ws.put("s", std::string("abcd"));
   std::string s_body = ws.bytes();
   s_body.resize(s_body.size() - 4);
-  const std::size_t s_length = ser_tag_offset(s_body, "s") + 1;
+  const std::size_t s_length = tag_offset(s_body, "s") + 1;
   const std::string s_no_data = s_body.substr(0, s_length + 8);
   for (const std::uint64_t length : {std::uint64_t(1) << 40, all}) {
     std::string bad = s_no_data;
-    ser_write_le(bad, s_length, length, 8);
-    CHECK(ser_error_of(ser_reseal(bad), "OnlinePredictor", 1) ==
+    write_le(bad, s_length, length, 8);
+    CHECK(error_of(reseal(bad), "OnlinePredictor", 1) ==
           "state file: truncated in record 's' (needs " + std::to_string(length) + " bytes, 0 left)");
   }
   std::string five = s_body;
-  ser_write_le(five, s_length, 5, 8);
-  CHECK(ser_error_of(ser_reseal(five), "OnlinePredictor", 1) ==
+  write_le(five, s_length, 5, 8);
+  CHECK(error_of(reseal(five), "OnlinePredictor", 1) ==
         "state file: truncated in record 's' (needs 5 bytes, 4 left)");
 
   // A record count that the bytes cannot hold is refused before reserving.
   std::string count = body;
-  ser_write_le(count, 21 + 15 + 4, 0xFFFFFFFFu, 4);
-  CHECK_THROWS_WITH(StateReader(ser_reseal(count), "OnlinePredictor", 1),
+  write_le(count, 21 + 15 + 4, 0xFFFFFFFFu, 4);
+  CHECK_THROWS_WITH(StateReader(reseal(count), "OnlinePredictor", 1),
                     Catch::StartsWith("state file: record count 4294967295 does not fit"));
 
   // An empty array may have a large (representable) other dimension: it
   // holds no element, and reading it allocates nothing.
   std::string wide = no_data;
-  ser_write_le(wide, a_shape, 0, 8);
-  ser_write_le(wide, a_shape + 8, std::uint64_t(1) << 62, 8);
-  const StateReader r(ser_reseal(wide), "OnlinePredictor", 1);
+  write_le(wide, a_shape, 0, 8);
+  write_le(wide, a_shape + 8, std::uint64_t(1) << 62, 8);
+  const StateReader r(reseal(wide), "OnlinePredictor", 1);
   CHECK(r.shape("A") == std::make_pair(Eigen::Index(0), (Eigen::Index(1) << 62)));
   CHECK(r.get_array<double>("A").cols() == (Eigen::Index(1) << 62));
   CHECK(r.get_string("s") == "abcd");
 }
 
 TEST_CASE("serialization: accessors reject missing records, other types and shapes", "[serialization]") {
-  const StateReader r(ser_sample_file(), "OnlinePredictor", 3);
+  const StateReader r(sample_file(), "OnlinePredictor", 3);
   CHECK_THROWS_WITH(r.get_f64("nope"), "state file: missing record 'nope'");
   CHECK_THROWS_WITH(r.get_f64("k"), "state file: record 'k' has type u64, expected f64");
   CHECK_THROWS_WITH(r.get_u64("i"), "state file: record 'i' has type i64, expected u64");
@@ -514,8 +513,8 @@ TEST_CASE("serialization: the writer refuses invalid names, kinds and arrays", "
 
 TEST_CASE("serialization: save_state_file and load_state_file round trip and report I/O errors",
           "[serialization]") {
-  const std::string file = ser_sample_file();
-  const std::string path = ser_temp_path("roundtrip");
+  const std::string file = sample_file();
+  const std::string path = temp_path("roundtrip");
   onlinekf::save_state_file(path, "old contents");
   onlinekf::save_state_file(path, file);  // replaces it
   CHECK(onlinekf::load_state_file(path) == file);
@@ -531,5 +530,3 @@ TEST_CASE("serialization: save_state_file and load_state_file round trip and rep
   CHECK_THROWS_WITH(onlinekf::save_state_file(missing, file), Catch::Contains(missing));
   CHECK_FALSE(std::filesystem::exists(missing));
 }
-
-}  // namespace onlinekf_test_serialization

@@ -1,5 +1,5 @@
-// Tests of NormalGenerator (onlinekf/random.hpp) and Simulator
-// (onlinekf/simulator.hpp).
+// Tests of Simulator (onlinekf/simulator.hpp); NormalGenerator, which draws
+// its noises, is tested in test_random.cpp.
 //
 // Expected values: moments of N(0, 1) (closed form), a reference Marsaglia
 // polar generator written here on top of std::mt19937_64 (whose output the C++
@@ -9,8 +9,6 @@
 // tolerance is derived from the variance of the estimator, in a comment.
 
 #include <catch2/catch.hpp>
-
-#include "support.hpp"
 
 #include <Eigen/Dense>
 
@@ -26,6 +24,17 @@
 #include "onlinekf/linear_system.hpp"
 #include "onlinekf/random.hpp"
 #include "onlinekf/simulator.hpp"
+#include "support.hpp"
+
+// Every member compiles for float, double and fixed sizes (n = 3, m = 1,
+// q = 1: the paper's system with an input; n = 2, m = 2, no inputs; fixed n
+// with dynamic m and q).
+template class onlinekf::Simulator<float>;
+template class onlinekf::Simulator<double>;
+template class onlinekf::Simulator<double, 3, 1, 1>;
+template class onlinekf::Simulator<float, 3, 1, 1>;
+template class onlinekf::Simulator<double, 2, 2, 0>;
+template class onlinekf::Simulator<double, 3, Eigen::Dynamic, Eigen::Dynamic>;
 
 namespace {
 
@@ -37,35 +46,6 @@ using onlinekf::NormalGenerator;
 using onlinekf::Simulator;
 using System = LinearSystem<double>;
 using Sim = Simulator<double>;
-
-// Reference for NormalGenerator's documented algorithm: Marsaglia's polar
-// method on uniforms made from the top 53 bits of std::mt19937_64, the second
-// value of each pair kept for the next call.
-class ReferencePolar {
- public:
-  explicit ReferencePolar(std::uint64_t seed) : eng_(seed) {}
-  double operator()() {
-    if (have_) {
-      have_ = false;
-      return spare_;
-    }
-    for (;;) {
-      const double u = 2.0 * (static_cast<double>(eng_() >> 11) / 9007199254740992.0) - 1.0;  // 2^53
-      const double v = 2.0 * (static_cast<double>(eng_() >> 11) / 9007199254740992.0) - 1.0;
-      const double s = u * u + v * v;
-      if (s >= 1.0 || s == 0.0) continue;
-      const double f = std::sqrt(-2.0 * std::log(s) / s);
-      spare_ = v * f;
-      have_ = true;
-      return u * f;
-    }
-  }
-
- private:
-  std::mt19937_64 eng_;
-  double spare_ = 0;
-  bool have_ = false;
-};
 
 // A stable test system: |eigenvalues of A| = 0.735, one output.
 MatrixXd stable_A() {
@@ -114,106 +94,6 @@ using onlinekf_test::invalid_argument_message;
 
 }  // namespace
 
-// ---------------------------------------------------------------------------
-// NormalGenerator
-// ---------------------------------------------------------------------------
-
-TEST_CASE("simulator: NormalGenerator is the documented polar method on mt19937_64", "[simulator][random]") {
-  for (std::uint64_t seed : {std::uint64_t(0), std::uint64_t(1), std::uint64_t(42), std::uint64_t(0xdeadbeefcafeULL)}) {
-    INFO("seed " << seed);
-    NormalGenerator g(seed);
-    ReferencePolar ref(seed);
-    int mismatches = 0;
-    for (int i = 0; i < 10001; ++i)  // odd count: ends on a fresh pair
-      if (g() != ref()) ++mismatches;
-    CHECK(mismatches == 0);
-  }
-  // The default seed is 0.
-  NormalGenerator d, z(0);
-  for (int i = 0; i < 100; ++i) REQUIRE(d() == z());
-}
-
-TEST_CASE("simulator: NormalGenerator same seed same sequence, different seeds differ", "[simulator][random]") {
-  NormalGenerator a(7), b(7), c(8);
-  std::vector<double> va, vb, vc;
-  for (int i = 0; i < 1000; ++i) {
-    va.push_back(a());
-    vb.push_back(b());
-    vc.push_back(c());
-  }
-  CHECK(va == vb);
-  int equal = 0;
-  for (int i = 0; i < 1000; ++i) equal += (va[std::size_t(i)] == vc[std::size_t(i)]);
-  CHECK(equal == 0);
-
-  // fill() draws the same numbers, in index order, as repeated operator().
-  NormalGenerator f(7);
-  VectorXd x(1000);
-  f.fill(x);
-  for (int i = 0; i < 1000; ++i) REQUIRE(x(i) == va[std::size_t(i)]);
-  // ... into a float vector (rounded) and into a matrix (column-major order).
-  NormalGenerator ff(7), fm(7);
-  Eigen::VectorXf xf(10);
-  ff.fill(xf);
-  MatrixXd M(2, 5);
-  fm.fill(M);
-  for (int i = 0; i < 10; ++i) {
-    CHECK(xf(i) == static_cast<float>(va[std::size_t(i)]));
-    CHECK(M(i % 2, i / 2) == va[std::size_t(i)]);
-  }
-  // ... and into an expression such as a block.
-  NormalGenerator fb(7);
-  MatrixXd Z = MatrixXd::Zero(3, 3);
-  fb.fill(Z.col(1));
-  CHECK(Z.col(1) == Eigen::Vector3d(va[0], va[1], va[2]));
-  CHECK(Z.col(0).isZero(0));
-  CHECK(Z.col(2).isZero(0));
-}
-
-TEST_CASE("simulator: NormalGenerator moments over 1e6 draws", "[simulator][random]") {
-  // For x ~ N(0,1): E x = 0, E x^2 = 1, E x^3 = 0, E x^4 = 3, E x^6 = 15,
-  // E x^8 = 105.  The sample mean of N iid copies of g(x) has sd
-  // sqrt(Var g(x) / N):
-  //   g = x   : Var 1              -> sd 1e-3 at N = 1e6
-  //   g = x^2 : Var 3 - 1   = 2    -> sd 1.41e-3
-  //   g = x^3 : Var 15 - 0  = 15   -> sd 3.87e-3
-  //   g = x^4 : Var 105 - 9 = 96   -> sd 9.80e-3
-  //   g = 1{x > 1}: p = Phi(-1) = 0.15865525393145707
-  //       (python3 -c "import scipy.stats as st; print(repr(st.norm.sf(1)))"),
-  //       Var p (1 - p)            -> sd 3.65e-4
-  // Each is checked in a 6-sigma band.  The fourth moment (E x^4 = 3, i.e.
-  // kurtosis 3) is the test against a wrong, non-Gaussian transform.
-  const double N = 1e6;
-  NormalGenerator g(2024);
-  double s1 = 0, s2 = 0, s3 = 0, s4 = 0, tail = 0;
-  for (int i = 0; i < 1000000; ++i) {
-    const double x = g();
-    const double x2 = x * x;
-    s1 += x;
-    s2 += x2;
-    s3 += x2 * x;
-    s4 += x2 * x2;
-    tail += (x > 1.0);
-  }
-  const double p = 0.15865525393145707;
-  CHECK(std::abs(s1 / N) <= 6.0 * std::sqrt(1.0 / N));
-  CHECK(std::abs(s2 / N - 1.0) <= 6.0 * std::sqrt(2.0 / N));
-  CHECK(std::abs(s3 / N) <= 6.0 * std::sqrt(15.0 / N));
-  CHECK(std::abs(s4 / N - 3.0) <= 6.0 * std::sqrt(96.0 / N));
-  CHECK(std::abs(tail / N - p) <= 6.0 * std::sqrt(p * (1 - p) / N));
-
-  // Consecutive draws are uncorrelated (the two values of a polar pair too):
-  // the mean of x_{2i} x_{2i+1} over N/2 pairs has sd sqrt(1 / (N/2)) = 1.41e-3.
-  NormalGenerator h(99);
-  double s = 0;
-  for (int i = 0; i < 500000; ++i) s += h() * h();
-  CHECK(std::abs(s / 5e5) <= 6.0 * std::sqrt(1.0 / 5e5));
-}
-
-// ---------------------------------------------------------------------------
-// Simulator
-// ---------------------------------------------------------------------------
-
 TEST_CASE("simulator: same seed gives the same trajectory, different seeds differ", "[simulator]") {
   const System sys = stable_system();
   Sim a(sys, 11), b(sys, 11), c(sys, 12);
@@ -239,7 +119,7 @@ TEST_CASE("simulator: draws x0, then v_k then w_k per step, as documented", "[si
   const System sys(A, C, MatrixXd(q.asDiagonal()), MatrixXd(r.asDiagonal()));
   const std::uint64_t seed = 31337;
   Sim sim(sys, seed, MatrixXd(s0.asDiagonal()));
-  ReferencePolar ref(seed);
+  onlinekf_test::ReferencePolar ref(seed);
   VectorXd x(2);
   x(0) = std::sqrt(s0(0)) * ref();
   x(1) = std::sqrt(s0(1)) * ref();
@@ -527,4 +407,23 @@ TEST_CASE("simulator: default Sigma0 needs a stabilizing filter DARE", "[simulat
   }
   // An explicit Sigma0 does not need the DARE.
   CHECK_NOTHROW(Sim(sys, 1, MatrixXd::Identity(2, 2)));
+}
+
+TEST_CASE("simulator: float / double / fixed-size simulators give the same draws", "[simulator][instantiation]") {
+  // Same seed, same NormalGenerator stream: the float simulation differs from
+  // the double one only by rounding over a few steps, the fixed-size one not
+  // at all beyond rounding.
+  Simulator<double> d(onlinekf_test::paper_system_sized<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::Dynamic>(), 7);
+  Simulator<float> f(onlinekf_test::paper_system_sized<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::Dynamic>(), 7);
+  Simulator<double, 3, 1, 1> x(onlinekf_test::paper_system_sized<double, 3, 1, 1>(), 7);
+  for (int k = 0; k < 5; ++k) {
+    const Eigen::VectorXd yd = d.step();
+    const Eigen::VectorXf yf = f.step();
+    const Eigen::Matrix<double, 1, 1> yx = x.step();
+    INFO("k = " << k);
+    REQUIRE(std::abs(double(yf(0)) - yd(0)) <= 1e-4 * (1.0 + std::abs(yd(0))));
+    REQUIRE(std::abs(yx(0) - yd(0)) <= 1e-12 * (1.0 + std::abs(yd(0))));
+  }
+  REQUIRE(f.time() == 5);
+  REQUIRE(x.time() == 5);
 }

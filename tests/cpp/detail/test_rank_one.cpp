@@ -1,11 +1,11 @@
-// The rank-one update kernels behind OnlinePredictor
+// The rank-one update kernels behind the predictors
 // (include/onlinekf/detail/rank_one.hpp), tested directly:
 //   * the fixed-size kernels (d <= kMaxFixedDimension) and the dynamic ones
 //     (d > kMaxFixedDimension, the fused upper-triangle Sherman-Morrison pass)
 //     both track an exact ridge solve computed by a second algorithm (normal
 //     equations solved by Cholesky in long double on well-conditioned data);
-//   * the square-root factor satisfies R^T R = V_bar;
-//   * the condition estimate brackets the SVD value.
+//   * the square-root factor satisfies R^T R = V_bar.
+// The states start from the batch re-fit of detail/ridge_refit.hpp.
 #include <catch2/catch.hpp>
 
 #include <onlinekf/random.hpp>
@@ -14,8 +14,10 @@
 
 #include <Eigen/Dense>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 namespace {
@@ -25,14 +27,14 @@ using LdVector = Eigen::Matrix<long double, Eigen::Dynamic, 1>;
 
 // A well-conditioned regression stream: rows [z_t^T | y_t^T] with z_t ~ N(0, I)
 // and y_t = Theta z_t + noise; z_{t+1} is the regressor of the next row.
-struct RlsKernelStream {
+struct RegressionStream {
   Eigen::MatrixXd Z;  // d x n
   Eigen::MatrixXd Y;  // m x n
 };
 
-RlsKernelStream rls_kernel_stream(Eigen::Index d, Eigen::Index m, Eigen::Index n, std::uint64_t seed) {
+RegressionStream regression_stream(Eigen::Index d, Eigen::Index m, Eigen::Index n, std::uint64_t seed) {
   onlinekf::NormalGenerator gen(seed);
-  RlsKernelStream s{Eigen::MatrixXd(d, n), Eigen::MatrixXd(m, n)};
+  RegressionStream s{Eigen::MatrixXd(d, n), Eigen::MatrixXd(m, n)};
   gen.fill(s.Z);
   Eigen::MatrixXd theta(m, d), noise(m, n);
   gen.fill(theta);
@@ -44,7 +46,7 @@ RlsKernelStream rls_kernel_stream(Eigen::Index d, Eigen::Index m, Eigen::Index n
 // Exact ridge prediction G z for G from rows t < n_rows: Cholesky of the
 // long-double normal equations (fine here: the data are well conditioned,
 // cond(V_bar) < 1e3, so long double leaves ~1e-16 relative error).
-Eigen::VectorXd rls_kernel_exact_prediction(const RlsKernelStream& s, Eigen::Index n_rows, double lambda,
+Eigen::VectorXd exact_prediction(const RegressionStream& s, Eigen::Index n_rows, double lambda,
                                             const Eigen::VectorXd& z) {
   const Eigen::Index d = s.Z.rows();
   const LdMatrix Z = s.Z.leftCols(n_rows).cast<long double>();
@@ -59,7 +61,7 @@ Eigen::VectorXd rls_kernel_exact_prediction(const RlsKernelStream& s, Eigen::Ind
 // Upper-triangular factor [R | S] of [sqrt(lambda) I, 0; Z^T, Y^T] over rows
 // t < n_rows, by the library's batch re-fit (itself checked below through
 // R^T R = V_bar).
-onlinekf::detail::RidgeFactorizer<double> rls_kernel_factor(const RlsKernelStream& s, Eigen::Index n_rows,
+onlinekf::detail::RidgeFactorizer<double> batch_factor(const RegressionStream& s, Eigen::Index n_rows,
                                                              double lambda) {
   const Eigen::Index d = s.Z.rows(), m = s.Y.rows();
   // RidgeFactorizer reads rows as windows of a history; build a history in
@@ -81,18 +83,18 @@ onlinekf::detail::RidgeFactorizer<double> rls_kernel_factor(const RlsKernelStrea
 // Runs `steps` updates of a state initialised from the first n0 rows and
 // compares its cached prediction with the exact one after every update.
 template <typename State>
-void rls_kernel_check_tracking(Eigen::Index d, Eigen::Index m, std::uint64_t seed) {
+void check_tracking(Eigen::Index d, Eigen::Index m, std::uint64_t seed) {
   const Eigen::Index n0 = 3 * d + 10, steps = 60;
   const double lambda = 0.5;
-  const RlsKernelStream s = rls_kernel_stream(d, m, n0 + steps + 1, seed);
-  const auto f = rls_kernel_factor(s, n0, lambda);
+  const RegressionStream s = regression_stream(d, m, n0 + steps + 1, seed);
+  const auto f = batch_factor(s, n0, lambda);
   State st;
   Eigen::VectorXd z = s.Z.col(n0);
   st.assign(f.R(), f.S(), z.data());
   double worst = 0.0;
   for (Eigen::Index t = n0; t <= n0 + steps; ++t) {
     // The prediction for z_t from rows < t.
-    const Eigen::VectorXd exact = rls_kernel_exact_prediction(s, t, lambda, s.Z.col(t));
+    const Eigen::VectorXd exact = exact_prediction(s, t, lambda, s.Z.col(t));
     const double scale = std::max(1.0, exact.cwiseAbs().maxCoeff());
     worst = std::max(worst, (st.prediction() - exact).cwiseAbs().maxCoeff() / scale);
     if (t == n0 + steps) break;
@@ -106,29 +108,29 @@ void rls_kernel_check_tracking(Eigen::Index d, Eigen::Index m, std::uint64_t see
 
 }  // namespace
 
-TEST_CASE("rls kernels: fixed-size and dynamic kernels track the exact ridge solve", "[rls][kernels]") {
+TEST_CASE("rank_one: fixed-size and dynamic kernels track the exact ridge solve", "[rank_one]") {
   static_assert(onlinekf::detail::kMaxFixedDimension == 16, "update the dimensions below");
   // Around the fixed/dynamic switch, and both ends of the table.
   for (Eigen::Index d : {1, 2, 6, 13, 15, 16, 17, 40}) {
     for (Eigen::Index m : {1, 3}) {
       const std::uint64_t seed = 1000u + static_cast<std::uint64_t>(10 * d + m);
       SECTION("Sherman-Morrison d = " + std::to_string(d) + " m = " + std::to_string(m)) {
-        rls_kernel_check_tracking<onlinekf::detail::ShermanMorrisonState<double>>(d, m, seed);
+        check_tracking<onlinekf::detail::ShermanMorrisonState<double>>(d, m, seed);
       }
       SECTION("square root d = " + std::to_string(d) + " m = " + std::to_string(m)) {
-        rls_kernel_check_tracking<onlinekf::detail::SquareRootState<double>>(d, m, seed);
+        check_tracking<onlinekf::detail::SquareRootState<double>>(d, m, seed);
       }
     }
   }
 }
 
-TEST_CASE("rls kernels: the fixed-size and the dynamic Sherman-Morrison kernels agree", "[rls][kernels]") {
+TEST_CASE("rank_one: the fixed-size and the dynamic Sherman-Morrison kernels agree", "[rank_one]") {
   // The same update run through Step<D> (full matrix) and Step<Dynamic>
   // (upper triangle, fused pass): equal up to rounding.
   using State = onlinekf::detail::ShermanMorrisonState<double>;
   const Eigen::Index d = 12, m = 2, n0 = 50;
-  const RlsKernelStream s = rls_kernel_stream(d, m, n0 + 41, 7);
-  const auto f = rls_kernel_factor(s, n0, 1.0);
+  const RegressionStream s = regression_stream(d, m, n0 + 41, 7);
+  const auto f = batch_factor(s, n0, 1.0);
   State fixed_state, dynamic_state;
   Eigen::VectorXd z = s.Z.col(n0);
   fixed_state.assign(f.R(), f.S(), z.data());
@@ -146,12 +148,12 @@ TEST_CASE("rls kernels: the fixed-size and the dynamic Sherman-Morrison kernels 
           1e-13 * std::max(1.0, fixed_state.prediction().cwiseAbs().maxCoeff()));
 }
 
-TEST_CASE("rls kernels: the square-root factor satisfies R^T R = V_bar and R^T S = Z Y^T", "[rls][kernels]") {
+TEST_CASE("rank_one: the square-root factor satisfies R^T R = V_bar and R^T S = Z Y^T", "[rank_one]") {
   for (Eigen::Index d : {5, 40}) {
     const Eigen::Index m = 2, n0 = 2 * d, steps = 30;
     const double lambda = 2.0;
-    const RlsKernelStream s = rls_kernel_stream(d, m, n0 + steps + 1, 11 + static_cast<std::uint64_t>(d));
-    const auto f = rls_kernel_factor(s, n0, lambda);
+    const RegressionStream s = regression_stream(d, m, n0 + steps + 1, 11 + static_cast<std::uint64_t>(d));
+    const auto f = batch_factor(s, n0, lambda);
     onlinekf::detail::SquareRootState<double> st;
     Eigen::VectorXd z = s.Z.col(n0);
     st.assign(f.R(), f.S(), z.data());
@@ -169,34 +171,5 @@ TEST_CASE("rls kernels: the square-root factor satisfies R^T R = V_bar and R^T S
     INFO("d = " << d);
     REQUIRE((R.transpose() * R - V).cwiseAbs().maxCoeff() <= 1e-12 * V.cwiseAbs().maxCoeff());
     REQUIRE((R.transpose() * S - B).cwiseAbs().maxCoeff() <= 1e-12 * V.cwiseAbs().maxCoeff());
-  }
-}
-
-TEST_CASE("rls kernels: gram_condition_estimate is a tight lower bound of cond_2(R^T R)", "[rls][cond]") {
-  onlinekf::NormalGenerator gen(5);
-  for (Eigen::Index d : {1, 4, 20, 60}) {
-    for (double log_cond : {0.5, 3.0, 8.0, 14.0}) {
-      // R = U diag(sigma) W^T made triangular by QR: singular values
-      // geometrically spaced from 1 to 10^(log_cond / 2).
-      Eigen::MatrixXd X(d, d), Y(d, d);
-      gen.fill(X);
-      gen.fill(Y);
-      const Eigen::MatrixXd U = Eigen::HouseholderQR<Eigen::MatrixXd>(X).householderQ();
-      const Eigen::MatrixXd W = Eigen::HouseholderQR<Eigen::MatrixXd>(Y).householderQ();
-      Eigen::VectorXd sigma(d);
-      for (Eigen::Index i = 0; i < d; ++i)
-        sigma(i) = d == 1 ? 1.0 : std::pow(10.0, 0.5 * log_cond * double(i) / double(d - 1));
-      const Eigen::MatrixXd M = U * sigma.asDiagonal() * W.transpose();
-      const Eigen::MatrixXd R =
-          Eigen::HouseholderQR<Eigen::MatrixXd>(M).matrixQR().triangularView<Eigen::Upper>();
-      const Eigen::VectorXd sv = Eigen::JacobiSVD<Eigen::MatrixXd>(R).singularValues();
-      const double exact = std::pow(sv(0) / sv(d - 1), 2);
-      const double est = onlinekf::detail::gram_condition_estimate(R);
-      INFO("d = " << d << ", cond = " << exact << ", estimate = " << est);
-      // Rayleigh quotients: never above the true value (up to rounding) and,
-      // with geometric spacing, within 10% after the early stop.
-      REQUIRE(est <= exact * (1.0 + 1e-6));
-      REQUIRE(est >= 0.9 * exact);
-    }
   }
 }

@@ -1,7 +1,8 @@
-// Allocation-free hot paths: OnlinePredictor::predict(out) + update(y)
-// inside an epoch (Sherman-Morrison, square-root and Auto, m = 1 and
-// m = 2), SteadyStateKalmanFilter::predict(out) / update(y),
-// Simulator::step_into(y) and RegretTracker::add.
+// Allocation-free hot paths: predict(out) + update of OnlinePredictor,
+// MultiStepPredictor and InputPredictor inside an epoch (Sherman-Morrison,
+// square-root and Auto, m = 1 and m = 2; the cases of
+// predictor_conformance.hpp), SteadyStateKalmanFilter::predict(out) /
+// update(y), Simulator::step_into(y) and RegretTracker::add.
 //
 // Built into its own executable with EIGEN_RUNTIME_NO_MALLOC.  Two
 // detectors, both read only outside the hot loops (Catch itself allocates):
@@ -16,7 +17,7 @@
 // A control test checks that both detectors do fire in this build.
 
 #ifndef EIGEN_RUNTIME_NO_MALLOC
-#error "test_online_predictor_nomalloc.cpp must be compiled with -DEIGEN_RUNTIME_NO_MALLOC"
+#error "test_nomalloc.cpp must be compiled with -DEIGEN_RUNTIME_NO_MALLOC"
 #endif
 
 #include <cstddef>
@@ -86,6 +87,13 @@ void* operator new(std::size_t n, std::align_val_t al, const std::nothrow_t&) no
 void* operator new[](std::size_t n, std::align_val_t al, const std::nothrow_t&) noexcept {
   return onlinekf_nomalloc_test::counted_aligned_malloc(n, al);
 }
+// GCC inlines these into callers of the (replaced) operator new and then
+// reports free() of memory from operator new (-Wmismatched-new-delete): a
+// false positive here, where both sides are the replacements above.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
 void operator delete(void* p) noexcept { std::free(p); }
 void operator delete[](void* p) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t) noexcept { std::free(p); }
@@ -98,22 +106,33 @@ void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::fre
 void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
 void operator delete(void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
 void operator delete[](void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
 
 #include <catch2/catch.hpp>
 
-#include <onlinekf/onlinekf.hpp>
+#include <onlinekf/example_systems.hpp>
+#include <onlinekf/kalman_filter.hpp>
+#include <onlinekf/regret.hpp>
+#include <onlinekf/simulator.hpp>
 
 #include <Eigen/Dense>
 
 #include <cmath>
 #include <cstdint>
-#include <cstring>
 #include <vector>
+
+#include "../predictor_conformance.hpp"
+#include "../support.hpp"
 
 namespace {
 
 using onlinekf::OnlinePredictor;
 using onlinekf::UpdateMethod;
+using onlinekf_test::InputCase;
+using onlinekf_test::MultiStepCase;
+using onlinekf_test::OnlineCase;
 using System = onlinekf::LinearSystem<double>;
 
 struct Allocations {
@@ -136,48 +155,6 @@ Allocations count_allocations(F&& f) {
   return a;
 }
 
-System stable_siso() {
-  Eigen::Matrix2d A;
-  A << 0.5, 0.2, 0.0, -0.3;
-  Eigen::RowVector2d C(1.0, 0.0);
-  // Dynamic 1 x 1 R: assigning a fixed 1 x 1 matrix to LinearSystem<double>'s
-  // dynamic R trips a GCC 12 -O3 -Warray-bounds false positive inside Eigen.
-  const Eigen::MatrixXd R = Eigen::MatrixXd::Identity(1, 1);
-  return System(A, C, Eigen::Matrix2d::Identity(), R);
-}
-
-System stable_mimo() {
-  Eigen::Matrix2d A;
-  A << 0.5, 0.2, 0.0, -0.3;
-  Eigen::Matrix2d C;
-  C << 1.0, 0.0, 0.5, 1.0;
-  Eigen::Matrix2d R;
-  R << 1.0, 0.0, 0.0, 0.5;
-  return System(A, C, Eigen::Matrix2d::Identity(), R);
-}
-
-System paper_system() {
-  Eigen::Matrix3d A;
-  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
-  Eigen::RowVector3d C(1, 0, 0);
-  // Dynamic 1 x 1 R: assigning a fixed 1 x 1 matrix to LinearSystem<double>'s
-  // dynamic R trips a GCC 12 -O3 -Warray-bounds false positive inside Eigen.
-  const Eigen::MatrixXd R = Eigen::MatrixXd::Identity(1, 1);
-  return System(A, C, Eigen::Matrix3d::Identity(), R);
-}
-
-Eigen::MatrixXd simulate_outputs(const System& sys, std::uint64_t seed, std::size_t N) {
-  onlinekf::Simulator<double> sim(sys, seed);
-  Eigen::MatrixXd Y(sys.m(), static_cast<Eigen::Index>(N));
-  for (std::size_t k = 0; k < N; ++k) Y.col(static_cast<Eigen::Index>(k)) = sim.step();
-  return Y;
-}
-
-bool bit_identical(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
-  return a.rows() == b.rows() && a.cols() == b.cols() &&
-         (a.size() == 0 || std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0);
-}
-
 struct Window {
   std::size_t begin, end, epoch;  // hot loop over k = begin ... end - 1, all in `epoch`
 };
@@ -191,34 +168,43 @@ struct Window {
 // reallocate at the first in-epoch update.
 const Window kWindows[] = {{20, 39, 1}, {160, 319, 4}};
 
-// Runs predict(out) + update(y) over the windows with malloc disallowed and
+// Runs predict(out) + update over the windows with malloc disallowed and
 // checks: no allocation, still in the same epoch, and the predictions equal
 // those of a twin predictor driven through the allocating predict().
+template <typename Case>
 void check_predictor_hot_loop(const System& sys, UpdateMethod method, std::uint64_t seed,
                               UpdateMethod expected_active_in_last_window, double auto_threshold = 0.0) {
+  using Scalar = typename Case::Scalar;
+  using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
   const Eigen::Index m = sys.m();
   const std::size_t N = 320;
-  const Eigen::MatrixXd Y = simulate_outputs(sys, seed, N);
+  const onlinekf_test::Stream s = onlinekf_test::make_stream<Case>(sys, seed, N);
   onlinekf::OnlinePredictorOptions o;
   o.t_init = 20;
   o.beta = 2.0;
   o.method = method;
   o.auto_condition_threshold = auto_threshold;
-  OnlinePredictor<double> pred(m, o);
-  Eigen::VectorXd out(m), y(m);
-  Eigen::MatrixXd got = Eigen::MatrixXd::Zero(m, static_cast<Eigen::Index>(N));
+  auto pred = Case::make(m, o);
+  auto out = Case::output_for(pred);
+  Vector y(m), u(Case::inputs);
+  // One preallocated output per step: assigning to it does not allocate.
+  typename Case::Output zero = Case::output_for(pred);
+  zero.setZero();
+  std::vector<typename Case::Output> got(N, zero);
   std::size_t k = 0;
   for (const Window& w : kWindows) {
-    INFO("method " << onlinekf::to_string(method) << ", m = " << m << ", window starting at k = " << w.begin);
-    for (; k < w.begin; ++k) pred.update(Y.col(static_cast<Eigen::Index>(k)));
+    INFO(Case::name << ", method " << onlinekf::to_string(method) << ", m = " << m << ", window starting at k = "
+                    << w.begin);
+    for (; k < w.begin; ++k) onlinekf_test::feed<Case>(pred, s, Eigen::Index(k));
     REQUIRE(pred.epoch() == w.epoch);
     bool all_ready = true;
     const Allocations a = count_allocations([&] {
       for (; k < w.end; ++k) {
         all_ready = pred.predict(out) && all_ready;
-        got.col(static_cast<Eigen::Index>(k)) = out;
-        y = Y.col(static_cast<Eigen::Index>(k));
-        pred.update(y);
+        got[k] = out;
+        y = s.Y.col(Eigen::Index(k)).template cast<Scalar>();
+        u = s.U.col(Eigen::Index(k)).template cast<Scalar>();
+        Case::update(pred, y, u);
       }
     });
     CHECK(a.eigen == 0);
@@ -231,15 +217,15 @@ void check_predictor_hot_loop(const System& sys, UpdateMethod method, std::uint6
   REQUIRE(pred.active_method() == expected_active_in_last_window);
 
   // The twin, with the allocating API, gives the same predictions bit for bit.
-  OnlinePredictor<double> twin(m, o);
+  auto twin = Case::make(m, o);
   for (std::size_t j = 0; j < N - 1; ++j) {
     for (const Window& w : kWindows) {
       if (j >= w.begin && j < w.end) {
         INFO("k = " << j);
-        REQUIRE(bit_identical(Eigen::MatrixXd(*twin.predict()), Eigen::MatrixXd(got.col(static_cast<Eigen::Index>(j)))));
+        REQUIRE(onlinekf_test::same_bits(*twin.predict(), got[j]));
       }
     }
-    twin.update(Y.col(static_cast<Eigen::Index>(j)));
+    onlinekf_test::feed<Case>(twin, s, Eigen::Index(j));
   }
 }
 
@@ -265,34 +251,40 @@ TEST_CASE("nomalloc: the allocation detectors fire in this build", "[nomalloc]")
   REQUIRE(Eigen::internal::is_malloc_allowed());
 }
 
-TEST_CASE("nomalloc: OnlinePredictor predict(out) + update(y) allocate nothing inside an epoch", "[nomalloc]") {
+TEMPLATE_TEST_CASE("nomalloc: predict(out) + update allocate nothing inside an epoch", "[nomalloc]",
+                   OnlineCase<double>, MultiStepCase<double>, InputCase<double>) {
+  using Case = TestType;
+  const auto siso = onlinekf_test::stable_siso_system();
+  const auto mimo = onlinekf_test::stable_mimo_system();
   SECTION("ShermanMorrison, m = 1") {
-    check_predictor_hot_loop(stable_siso(), UpdateMethod::ShermanMorrison, 101, UpdateMethod::ShermanMorrison);
+    check_predictor_hot_loop<Case>(siso, UpdateMethod::ShermanMorrison, 101, UpdateMethod::ShermanMorrison);
   }
   SECTION("SquareRoot, m = 1") {
-    check_predictor_hot_loop(stable_siso(), UpdateMethod::SquareRoot, 102, UpdateMethod::SquareRoot);
+    check_predictor_hot_loop<Case>(siso, UpdateMethod::SquareRoot, 102, UpdateMethod::SquareRoot);
   }
   SECTION("Auto on a stable system (Sherman-Morrison form), m = 1") {
-    check_predictor_hot_loop(stable_siso(), UpdateMethod::Auto, 103, UpdateMethod::ShermanMorrison);
+    check_predictor_hot_loop<Case>(siso, UpdateMethod::Auto, 103, UpdateMethod::ShermanMorrison);
   }
   SECTION("Auto on the paper system (square-root form by epoch 4), m = 1") {
     // cond(V_bar) passes 1e6 by T_4 = 160 on this system (|y_k| grows like
     // k^{3/2}), so with that threshold Auto is on the square-root form there.
-    check_predictor_hot_loop(paper_system(), UpdateMethod::Auto, 104, UpdateMethod::SquareRoot, 1e6);
+    check_predictor_hot_loop<Case>(onlinekf::paper_system<double>(), UpdateMethod::Auto, 104, UpdateMethod::SquareRoot,
+                                   1e6);
   }
   SECTION("ShermanMorrison, m = 2") {
-    check_predictor_hot_loop(stable_mimo(), UpdateMethod::ShermanMorrison, 105, UpdateMethod::ShermanMorrison);
+    check_predictor_hot_loop<Case>(mimo, UpdateMethod::ShermanMorrison, 105, UpdateMethod::ShermanMorrison);
   }
   SECTION("SquareRoot, m = 2") {
-    check_predictor_hot_loop(stable_mimo(), UpdateMethod::SquareRoot, 106, UpdateMethod::SquareRoot);
+    check_predictor_hot_loop<Case>(mimo, UpdateMethod::SquareRoot, 106, UpdateMethod::SquareRoot);
   }
   SECTION("Auto, m = 2") {
-    check_predictor_hot_loop(stable_mimo(), UpdateMethod::Auto, 107, UpdateMethod::ShermanMorrison);
+    check_predictor_hot_loop<Case>(mimo, UpdateMethod::Auto, 107, UpdateMethod::ShermanMorrison);
   }
 }
 
 TEST_CASE("nomalloc: Simulator::step_into and SteadyStateKalmanFilter predict(out) / update(y)", "[nomalloc]") {
-  for (const System& sys : {stable_siso(), stable_mimo(), paper_system()}) {
+  for (const System& sys : {onlinekf_test::stable_siso_system(), onlinekf_test::stable_mimo_system(),
+                            onlinekf::paper_system<double>()}) {
     const Eigen::Index m = sys.m();
     INFO("m = " << m << ", n = " << sys.n());
     onlinekf::Simulator<double> sim(sys, 201);
@@ -318,19 +310,16 @@ TEST_CASE("nomalloc: Simulator::step_into and SteadyStateKalmanFilter predict(ou
     onlinekf::Simulator<double> sim2(sys, 201);
     onlinekf::SteadyStateKalmanFilter<double> kf2(sys);
     for (std::size_t k = 0; k < N; ++k) kf2.update(sim2.step());
-    REQUIRE(bit_identical(kf.state(), kf2.state()));
-    REQUIRE(bit_identical(sim.state(), sim2.state()));
+    REQUIRE(onlinekf_test::same_bits(kf.state(), kf2.state()));
+    REQUIRE(onlinekf_test::same_bits(sim.state(), sim2.state()));
   }
 }
 
 TEST_CASE("nomalloc: inputs -- Simulator::step_into(y, u) and SteadyStateKalmanFilter::update(y, u)",
           "[nomalloc]") {
-  Eigen::Matrix2d A;
-  A << 0.5, 0.2, 0.0, -0.3;
-  Eigen::Vector2d B(1.0, 0.5);
-  Eigen::RowVector2d C(1.0, 0.0);
-  const Eigen::MatrixXd R = Eigen::MatrixXd::Identity(1, 1);
-  const System sys(A, B, C, Eigen::Matrix2d::Identity(), R);
+  // stable_siso_system() driven through B = [1; 0.5].
+  const System plant = onlinekf_test::stable_siso_system();
+  const System sys(plant.A(), Eigen::Vector2d(1.0, 0.5), plant.C(), plant.Q(), plant.R());
   onlinekf::Simulator<double> sim(sys, 301);
   onlinekf::SteadyStateKalmanFilter<double> kf(sys);
   Eigen::VectorXd y(1), yhat(1), u(1);
@@ -348,13 +337,7 @@ TEST_CASE("nomalloc: inputs -- Simulator::step_into(y, u) and SteadyStateKalmanF
 }
 
 TEST_CASE("nomalloc: fixed-size Simulator / SteadyStateKalmanFilter <double, 3, 1, 1>", "[nomalloc]") {
-  using Sys3 = onlinekf::LinearSystem<double, 3, 1, 1>;
-  Eigen::Matrix3d A;
-  A << 1, 1, 0, 0, 1, 1, 0, 0, 0.9;
-  Eigen::RowVector3d C(1, 0, 0);
-  Eigen::Matrix<double, 1, 1> R;
-  R << 1.0;
-  const Sys3 sys(A, C, Eigen::Matrix3d::Identity(), R);
+  const onlinekf::LinearSystem<double, 3, 1, 1> sys = onlinekf_test::paper_system_sized<double, 3, 1, 1>();
   onlinekf::Simulator<double, 3, 1, 1> sim(sys, 401);
   onlinekf::SteadyStateKalmanFilter<double, 3, 1, 1> kf(sys);
   Eigen::Matrix<double, 1, 1> y, yhat, u;
@@ -374,7 +357,7 @@ TEST_CASE("nomalloc: fixed-size Simulator / SteadyStateKalmanFilter <double, 3, 
 TEST_CASE("nomalloc: the whole online loop (simulate, filter, learn, score) inside epochs", "[nomalloc]") {
   // One user-level step: y_k from the simulator, both predictions, the
   // regret, both updates -- all with preallocated buffers.
-  const System sys = paper_system();
+  const System sys = onlinekf::paper_system<double>();
   onlinekf::Simulator<double> sim(sys, 501);
   onlinekf::SteadyStateKalmanFilter<double> kf(sys);
   onlinekf::OnlinePredictorOptions o;

@@ -17,17 +17,20 @@
 // d4 = 2329, se(x) ~ 39.
 #include <catch2/catch.hpp>
 
-#include "support.hpp"
-
-#include <onlinekf/onlinekf.hpp>
+#include <onlinekf/example_systems.hpp>
+#include <onlinekf/kalman_filter.hpp>
+#include <onlinekf/online_predictor.hpp>
+#include <onlinekf/regret.hpp>
+#include <onlinekf/simulator.hpp>
 
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <vector>
 
 namespace {
 
-using onlinekf_test::paper_system;
+using onlinekf::paper_system;
 
 struct IncrementStats {
   double mean = 0, se = 0;
@@ -35,7 +38,7 @@ struct IncrementStats {
 
 // Mean and standard error over seeds of d4 - c d1 (see the file comment).
 IncrementStats increment_statistic(const onlinekf::OnlinePredictorOptions& options, double c) {
-  const auto sys = paper_system();
+  const auto sys = paper_system<double>();
   constexpr int kSeeds = 300;
   const std::array<std::size_t, 5> checkpoints{160, 320, 640, 1280, 2560};
   std::vector<double> x(kSeeds);
@@ -96,7 +99,7 @@ TEST_CASE("paper regret: default Auto stays polylogarithmic to N = 1e5", "[paper
   // numerically broken update (explicit inverse, normal equations) gives
   // millions.  Bound it by 100 log^2 N = 13255 for each of several seeds,
   // and check that Auto has moved to the square-root update.
-  const auto sys = paper_system();
+  const auto sys = paper_system<double>();
   const std::size_t N = 100000;
   const double bound = 100.0 * std::log(double(N)) * std::log(double(N));
   for (std::uint64_t seed : {1u, 2u, 3u}) {

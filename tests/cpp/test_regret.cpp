@@ -1,4 +1,4 @@
-// Tests of RegretTracker (onlinekf/regret.hpp):
+// Tests of RegretTracker (onlinekf/regret.hpp), float and double:
 //   R_N = sum_{k >= start} ||y_k - y~_k||^2 - ||y_k - y^_k||^2   (eq. 4)
 //   L_N = sum_{k >= start} ||y^_k - y~_k||^2                      (eq. 16)
 // Expected values: hand computations, closed-form sums, sums written here,
@@ -17,26 +17,29 @@
 #include <stdexcept>
 #include <vector>
 
-#include "onlinekf/onlinekf.hpp"
+#include "onlinekf/regret.hpp"
+
+template class onlinekf::RegretTracker<float>;
+template class onlinekf::RegretTracker<double>;
 
 namespace {
 
 using Vec = Eigen::VectorXd;
 using Tracker = onlinekf::RegretTracker<double>;
 
-Vec rt_vec1(double a) {
+Vec vec1(double a) {
   Vec v(1);
   v << a;
   return v;
 }
-Vec rt_vec2(double a, double b) {
+Vec vec2(double a, double b) {
   Vec v(2);
   v << a, b;
   return v;
 }
 
 // Uniform in [-1, 1) from mt19937_64 (output fixed by the standard), mapped by hand.
-double rt_uniform(std::mt19937_64& eng) { return 2.0 * (static_cast<double>(eng() >> 11) * 0x1.0p-53) - 1.0; }
+double uniform_pm1(std::mt19937_64& eng) { return 2.0 * (static_cast<double>(eng() >> 11) * 0x1.0p-53) - 1.0; }
 
 }  // namespace
 
@@ -48,9 +51,9 @@ TEST_CASE("regret_tracker: hand-computed scalar sequence", "[regret_tracker]") {
   CHECK(t.regret() == 0.0);
   CHECK(t.square_loss() == 0.0);
   CHECK(t.steps() == 0);
-  t.add(rt_vec1(1), rt_vec1(0), rt_vec1(1));
-  t.add(rt_vec1(2), rt_vec1(2), rt_vec1(1));
-  t.add(rt_vec1(3), rt_vec1(5), rt_vec1(1));
+  t.add(vec1(1), vec1(0), vec1(1));
+  t.add(vec1(2), vec1(2), vec1(1));
+  t.add(vec1(3), vec1(5), vec1(1));
   CHECK(t.regret() == 0.0);
   CHECK(t.square_loss() == 18.0);
   CHECK(t.steps() == 3);
@@ -66,15 +69,15 @@ TEST_CASE("regret_tracker: hand-computed two-output sequence with start = 2", "[
   //         ||y-y~||^2 = 0, ||y-y^||^2 = 4 + 0.25 = 4.25, ||y^-y~||^2 = 4.25
   //  R path: 4, -0.25;  L path: 10, 14.25.
   Tracker t(2, onlinekf::RegretTrackerOptions{2, true});
-  t.add(rt_vec2(100, 100), rt_vec2(-100, 0), rt_vec2(0, 0));  // ignored
-  t.add(rt_vec2(7, -7), rt_vec2(0, 0), rt_vec2(7, 7));         // ignored
+  t.add(vec2(100, 100), vec2(-100, 0), vec2(0, 0));  // ignored
+  t.add(vec2(7, -7), vec2(0, 0), vec2(7, 7));         // ignored
   CHECK(t.steps() == 2);
   CHECK(t.regret() == 0.0);
   CHECK(t.square_loss() == 0.0);
   CHECK(t.regret_path().empty());
   CHECK(t.square_loss_path().empty());
-  t.add(rt_vec2(1, 1), rt_vec2(0, 3), rt_vec2(1, 0));
-  t.add(rt_vec2(-2, 0.5), rt_vec2(-2, 0.5), rt_vec2(0, 0));
+  t.add(vec2(1, 1), vec2(0, 3), vec2(1, 0));
+  t.add(vec2(-2, 0.5), vec2(-2, 0.5), vec2(0, 0));
   CHECK(t.steps() == 4);
   CHECK(t.regret() == -0.25);
   CHECK(t.square_loss() == 14.25);
@@ -91,7 +94,7 @@ TEST_CASE("regret_tracker: closed-form sums and start", "[regret_tracker]") {
   for (long s : {0L, 1L, 10L, 999L, 1000L, 5000L}) {
     INFO("start = " << s);
     Tracker t(1, onlinekf::RegretTrackerOptions{static_cast<std::size_t>(s), true});
-    for (long k = 0; k < N; ++k) t.add(rt_vec1(double(k)), rt_vec1(0.0), rt_vec1(double(k)));
+    for (long k = 0; k < N; ++k) t.add(vec1(double(k)), vec1(0.0), vec1(double(k)));
     const auto cube = [](long a) { return a <= 0 ? 0.0 : double((a - 1) * a * (2 * a - 1) / 6); };
     const double expected = cube(N) - cube(std::min(s, N));
     CHECK(t.regret() == expected);
@@ -124,8 +127,8 @@ TEST_CASE("regret_tracker: closed-form sums and start", "[regret_tracker]") {
 
 TEST_CASE("regret_tracker: invalid input throws std::invalid_argument and changes nothing", "[regret_tracker]") {
   Tracker t(2, onlinekf::RegretTrackerOptions{1, true});
-  t.add(rt_vec2(1, 2), rt_vec2(0, 0), rt_vec2(1, 1));  // not scored
-  t.add(rt_vec2(1, 2), rt_vec2(0, 0), rt_vec2(1, 1));  // R += 5 - 1, L += 2
+  t.add(vec2(1, 2), vec2(0, 0), vec2(1, 1));  // not scored
+  t.add(vec2(1, 2), vec2(0, 0), vec2(1, 1));  // R += 5 - 1, L += 2
   REQUIRE(t.regret() == 4.0);
   REQUIRE(t.square_loss() == 2.0);
   const auto check_unchanged = [&] {
@@ -137,12 +140,12 @@ TEST_CASE("regret_tracker: invalid input throws std::invalid_argument and change
   };
   const double nan = std::numeric_limits<double>::quiet_NaN();
   const double inf = std::numeric_limits<double>::infinity();
-  const Vec good = rt_vec2(0.5, -0.5);
+  const Vec good = vec2(0.5, -0.5);
   const Vec three = Vec::Ones(3);
   const Vec one = Vec::Ones(1);
   const Vec empty(0);
-  const Vec with_nan = rt_vec2(nan, 0.0);
-  const Vec with_inf = rt_vec2(0.0, -inf);
+  const Vec with_nan = vec2(nan, 0.0);
+  const Vec with_inf = vec2(0.0, -inf);
   // Wrong size in each argument position.
   CHECK_THROWS_AS(t.add(three, good, good), std::invalid_argument);
   check_unchanged();
@@ -195,9 +198,9 @@ TEST_CASE("regret_tracker: R_N = L_N + 2 sum e_k^T (y^_k - y~_k) on random data"
   for (int k = 0; k < N; ++k) {
     Vec y(m), yt(m), yh(m);
     for (int i = 0; i < m; ++i) {
-      y(i) = 3.0 * rt_uniform(eng);
-      yh(i) = y(i) + rt_uniform(eng);         // Kalman-like: close to y
-      yt(i) = yh(i) + 0.5 * rt_uniform(eng);  // learner: near the Kalman prediction
+      y(i) = 3.0 * uniform_pm1(eng);
+      yh(i) = y(i) + uniform_pm1(eng);         // Kalman-like: close to y
+      yt(i) = yh(i) + 0.5 * uniform_pm1(eng);  // learner: near the Kalman prediction
     }
     t.add(y, yt, yh);
     if (static_cast<std::size_t>(k) >= start) {
@@ -248,4 +251,19 @@ TEST_CASE("regret_tracker: float instantiation", "[regret_tracker]") {
   CHECK(t.regret() == 1.0f);
   CHECK(t.square_loss() == 17.0f);
   CHECK(t.regret_path() == std::vector<float>{1.0f, 1.0f});
+}
+
+TEST_CASE("regret_tracker: RegretTracker<float> and <double> accumulate the same sums", "[regret_tracker][float]") {
+  // y = 1, online = 0.5, kalman = 0.75: regret = 0.25 - 0.0625 = 0.1875,
+  // square loss = 0.0625 (exact in binary).
+  onlinekf::RegretTracker<float> f(1);
+  onlinekf::RegretTracker<double> d(1);
+  const Eigen::VectorXf yf = Eigen::VectorXf::Constant(1, 1.0f), of = Eigen::VectorXf::Constant(1, 0.5f),
+                        kf = Eigen::VectorXf::Constant(1, 0.75f);
+  f.add(yf, of, kf);
+  d.add(yf.cast<double>(), of.cast<double>(), kf.cast<double>());
+  REQUIRE(f.regret() == 0.1875f);
+  REQUIRE(d.regret() == 0.1875);
+  REQUIRE(f.square_loss() == 0.0625f);
+  REQUIRE(d.square_loss() == 0.0625);
 }
