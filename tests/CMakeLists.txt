@@ -1,104 +1,81 @@
 # C++ tests of onlinekf.  Added by the top-level CMakeLists.txt when
 # ONLINEKF_BUILD_TESTS is ON.
+#
+#   cpp/test_*.cpp, cpp/detail/test_*.cpp, cpp/nomalloc/test_*.cpp
+#       one Catch2 executable per file, named after the file; the target
+#       onlinekf_tests builds them all, ctest -L unit runs them
+#   readme_example                       the C++ example of README.md, run
+#   installed_package_consumer,
+#   subdirectory_consumer                the library used by another project
+#   fuzz_state_reader                    libFuzzer harness (ONLINEKF_BUILD_FUZZERS)
 
 find_package(Catch2 2 REQUIRED)
 include(Catch)
 
 # ---------------------------------------------------------------------------
-# Main unit tests: every tests/cpp/test_*.cpp goes into one executable.
+# Unit tests.  ONLINEKF_TEST_FILTER (a regular expression on the path below
+# tests/cpp, e.g. "detail/|predictor") builds only the matching files;
+# ONLINEKF_TEST_SPEC (a Catch2 test spec, e.g. "~[slow]") registers only the
+# matching test cases.  Both serve the sanitizer preset (CMakePresets.json).
 # ---------------------------------------------------------------------------
-file(GLOB ONLINEKF_TEST_SOURCES CONFIGURE_DEPENDS
-     "${CMAKE_CURRENT_SOURCE_DIR}/cpp/test_*.cpp")
+file(GLOB ONLINEKF_TEST_SOURCES CONFIGURE_DEPENDS RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}/cpp"
+     "${CMAKE_CURRENT_SOURCE_DIR}/cpp/test_*.cpp"
+     "${CMAKE_CURRENT_SOURCE_DIR}/cpp/detail/test_*.cpp"
+     "${CMAKE_CURRENT_SOURCE_DIR}/cpp/nomalloc/test_*.cpp")
 list(SORT ONLINEKF_TEST_SOURCES)
-# ONLINEKF_TEST_FILTER (a regular expression on the file names) builds only
-# the matching test files, e.g. the focused set of the sanitizer run in
-# tests/run_all.sh.  Empty (the default): every file.
 if(ONLINEKF_TEST_FILTER)
   list(FILTER ONLINEKF_TEST_SOURCES INCLUDE REGEX "${ONLINEKF_TEST_FILTER}")
   message(STATUS "onlinekf: test files matching '${ONLINEKF_TEST_FILTER}': ${ONLINEKF_TEST_SOURCES}")
 endif()
-
-if(ONLINEKF_TEST_SOURCES)
-  add_executable(onlinekf_tests ${ONLINEKF_TEST_SOURCES})
-  # Most of the compile time is instantiating Eigen's decompositions (DARE,
-  # eigen-solvers, SVDs, QR in float, double and long double) and the
-  # predictors once per translation unit, so the test files are compiled as
-  # a unity build: each group of files is one translation unit.  Test files
-  # therefore keep their helpers in tests/cpp/support.hpp or give them
-  # file-specific names.
-  #
-  # Two groups by default, one per core of a 2-core CI machine, balanced by
-  # measured compile time (g++ 12 -O3, CPU seconds of each file on its own):
-  #   models     instantiation 152, kalman_filter 110, riccati 81,
-  #              simulator 51, markov_parameters 51, linear_system 43,
-  #              regret_tracker 2
-  #   predictors properties 142, persistence 89, online_predictor 82,
-  #              section6 73, monte_carlo 56, paper_regret 49,
-  #              rls_kernels 28, serialization 7
-  # A new test file goes to "predictors" unless it is listed in
-  # ONLINEKF_TEST_MODEL_FILES.  ONLINEKF_TEST_UNITY_BATCH_SIZE (a number;
-  # 0: everything in one translation unit) replaces the two groups by
-  # batches of that many files in name order, e.g. one translation unit for
-  # the focused sanitizer build of tests/run_all.sh.
-  set(ONLINEKF_TEST_MODEL_FILES
-      test_instantiation test_kalman_filter test_riccati test_simulator
-      test_markov_parameters test_linear_system test_regret_tracker)
-  if(DEFINED ONLINEKF_TEST_UNITY_BATCH_SIZE AND NOT ONLINEKF_TEST_UNITY_BATCH_SIZE STREQUAL "")
-    set(_onlinekf_batch "${ONLINEKF_TEST_UNITY_BATCH_SIZE}")
-  elseif(CMAKE_VERSION VERSION_LESS 3.18)
-    set(_onlinekf_batch 8)  # UNITY_BUILD_MODE GROUP needs CMake 3.18: two batches in name order
-  endif()
-  if(DEFINED _onlinekf_batch)
-    if(NOT _onlinekf_batch MATCHES "^[0-9]+$")
-      message(FATAL_ERROR "ONLINEKF_TEST_UNITY_BATCH_SIZE must be a non-negative integer, "
-                          "got '${_onlinekf_batch}'")
-    endif()
-    set_target_properties(onlinekf_tests PROPERTIES
-      UNITY_BUILD ON UNITY_BUILD_MODE BATCH UNITY_BUILD_BATCH_SIZE ${_onlinekf_batch})
-  else()
-    foreach(_onlinekf_src IN LISTS ONLINEKF_TEST_SOURCES)
-      get_filename_component(_onlinekf_name "${_onlinekf_src}" NAME_WE)
-      if(_onlinekf_name IN_LIST ONLINEKF_TEST_MODEL_FILES)
-        set_source_files_properties("${_onlinekf_src}" PROPERTIES UNITY_GROUP models)
-      else()
-        set_source_files_properties("${_onlinekf_src}" PROPERTIES UNITY_GROUP predictors)
-      endif()
-    endforeach()
-    set_target_properties(onlinekf_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
-  endif()
-  target_link_libraries(onlinekf_tests PRIVATE
-    Catch2::Catch2WithMain onlinekf::onlinekf onlinekf_warnings)
-  # A Catch2 2.x test whose name cannot be passed back as a filter (e.g. it
-  # contains ';') would silently run nothing and pass; make that a failure.
-  # ONLINEKF_TEST_SPEC (a Catch2 test spec) can leave test cases out of ctest,
-  # e.g. the slow statistical ones in the sanitizer build of tests/run_all.sh.
-  # The label "unit" selects the Catch2 tests (ctest -L unit).
-  set(_onlinekf_spec_args "")
-  if(ONLINEKF_TEST_SPEC)
-    set(_onlinekf_spec_args TEST_SPEC "${ONLINEKF_TEST_SPEC}")
-  endif()
-  catch_discover_tests(onlinekf_tests ${_onlinekf_spec_args}
-    PROPERTIES FAIL_REGULAR_EXPRESSION "No test cases matched" LABELS unit)
-else()
-  message(WARNING "onlinekf: no tests/cpp/test_*.cpp found; onlinekf_tests not built")
+if(NOT ONLINEKF_TEST_SOURCES)
+  message(WARNING "onlinekf: no test file in tests/cpp matches '${ONLINEKF_TEST_FILTER}'")
 endif()
 
-# ---------------------------------------------------------------------------
-# Tests that check Eigen does not allocate (EIGEN_RUNTIME_NO_MALLOC lets them
-# call Eigen::internal::set_is_malloc_allowed(false)).
-# ---------------------------------------------------------------------------
-file(GLOB ONLINEKF_NOMALLOC_TEST_SOURCES CONFIGURE_DEPENDS
-     "${CMAKE_CURRENT_SOURCE_DIR}/cpp/nomalloc/test_*.cpp")
-list(SORT ONLINEKF_NOMALLOC_TEST_SOURCES)
+set(_onlinekf_spec_args "")
+if(ONLINEKF_TEST_SPEC)
+  set(_onlinekf_spec_args TEST_SPEC "${ONLINEKF_TEST_SPEC}")
+endif()
 
-if(ONLINEKF_NOMALLOC_TEST_SOURCES)
-  add_executable(onlinekf_nomalloc_tests ${ONLINEKF_NOMALLOC_TEST_SOURCES})
-  target_compile_definitions(onlinekf_nomalloc_tests PRIVATE EIGEN_RUNTIME_NO_MALLOC)
-  target_link_libraries(onlinekf_nomalloc_tests PRIVATE
+add_custom_target(onlinekf_tests)
+foreach(_onlinekf_src IN LISTS ONLINEKF_TEST_SOURCES)
+  get_filename_component(_onlinekf_name "${_onlinekf_src}" NAME_WE)
+  add_executable(${_onlinekf_name} "cpp/${_onlinekf_src}")
+  target_link_libraries(${_onlinekf_name} PRIVATE
     Catch2::Catch2WithMain onlinekf::onlinekf onlinekf_warnings)
-  # Prefix so that test names cannot clash with those of onlinekf_tests.
-  catch_discover_tests(onlinekf_nomalloc_tests TEST_PREFIX "nomalloc/"
+  # The no-malloc tests call Eigen::internal::set_is_malloc_allowed(false).
+  if(_onlinekf_src MATCHES "^nomalloc/")
+    target_compile_definitions(${_onlinekf_name} PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+  endif()
+  add_dependencies(onlinekf_tests ${_onlinekf_name})
+  # ctest names are "<executable>/<test case>" (ctest -R '^test_regret/'),
+  # labelled "unit".  A Catch2 2.x test whose name cannot be passed back as a
+  # filter (e.g. it contains ';') would silently run nothing and pass; the
+  # FAIL_REGULAR_EXPRESSION makes that a failure.
+  catch_discover_tests(${_onlinekf_name} ${_onlinekf_spec_args}
+    TEST_PREFIX "${_onlinekf_name}/"
     PROPERTIES FAIL_REGULAR_EXPRESSION "No test cases matched" LABELS unit)
+endforeach()
+
+# ---------------------------------------------------------------------------
+# libFuzzer harness of the state-file reader (clang only; the fuzz preset of
+# CMakePresets.json, run by tests/fuzz/run_fuzz.sh).  The test
+# fuzz_state_reader_seeds (label "fuzz") runs it once over the seed corpus.
+# ---------------------------------------------------------------------------
+option(ONLINEKF_BUILD_FUZZERS "Build the libFuzzer harness tests/fuzz/fuzz_state_reader (needs clang)" OFF)
+if(ONLINEKF_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "onlinekf: ONLINEKF_BUILD_FUZZERS needs clang (libFuzzer), not "
+                        "${CMAKE_CXX_COMPILER_ID}: configure with -DCMAKE_CXX_COMPILER=clang++ "
+                        "or use `cmake --preset fuzz`")
+  endif()
+  set(_onlinekf_fuzz_flags -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all)
+  add_executable(fuzz_state_reader fuzz/fuzz_state_reader.cpp)
+  target_compile_options(fuzz_state_reader PRIVATE ${_onlinekf_fuzz_flags})
+  target_link_options(fuzz_state_reader PRIVATE ${_onlinekf_fuzz_flags})
+  target_link_libraries(fuzz_state_reader PRIVATE onlinekf::onlinekf onlinekf_warnings)
+  add_test(NAME fuzz_state_reader_seeds
+           COMMAND fuzz_state_reader -runs=0 "${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus_state")
+  set_tests_properties(fuzz_state_reader_seeds PROPERTIES LABELS fuzz)
 endif()
 
 # ---------------------------------------------------------------------------

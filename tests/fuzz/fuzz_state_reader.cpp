@@ -1,6 +1,8 @@
-// libFuzzer harness for the state file reader (include/onlinekf/serialization.hpp).
+// libFuzzer harness for the state file reader (StateReader of
+// include/onlinekf/detail/state_file.hpp) and the restore of every class.
 //
-// Build and run: tests/fuzz/run_fuzz.sh (clang++ -fsanitize=fuzzer,address,undefined).
+// Build: cmake --preset fuzz && cmake --build --preset fuzz (clang++,
+// -fsanitize=fuzzer,address,undefined); run: tests/fuzz/run_fuzz.sh.
 //
 // Each input is read twice:
 //   1. as it is, expecting kind "OnlinePredictor" and payload version <= 2:
