@@ -1,7 +1,7 @@
 // Helpers shared by the C++ tests: the small test systems that are not the
 // paper's (those come from onlinekf/example_systems.hpp), simulated output
-// sequences, an LQR gain, bit-for-bit comparison, and the message of an
-// expected std::invalid_argument.  Each test file is its own executable and includes
+// sequences, bit-for-bit comparison, and the message of an expected
+// std::invalid_argument.  Each test file is its own executable and includes
 // what it uses; everything here is a template or inline, so a file pays only
 // for what it calls.
 #pragma once
@@ -12,7 +12,6 @@
 #include <onlinekf/linear_system.hpp>
 #include <onlinekf/options.hpp>
 #include <onlinekf/random.hpp>
-#include <onlinekf/riccati.hpp>
 #include <onlinekf/simulator.hpp>
 
 #include <Eigen/Dense>
@@ -120,18 +119,6 @@ onlinekf::LinearSystem<Scalar> correlated_input_system() {
   const onlinekf::LinearSystem<Scalar> plant = correlated_two_output_system<Scalar>();
   const Eigen::Matrix<Scalar, 3, 1> B(0, Scalar(0.5), 1);
   return onlinekf::LinearSystem<Scalar>(plant.A(), B, plant.C(), plant.Q(), plant.R());
-}
-
-/// A stabilising state feedback u = -L x for `sys`: the LQR gain
-/// L = (I + B^T X B)^{-1} B^T X A of the control DARE with state and input
-/// weights I.
-template <typename System>
-Eigen::MatrixXd lqr_gain(const System& sys) {
-  const Eigen::Index n = sys.n(), q = sys.q();
-  const Eigen::MatrixXd A = sys.A(), B = sys.B();
-  const Eigen::MatrixXd X =
-      onlinekf::solve_dare(A, B, Eigen::MatrixXd::Identity(n, n), Eigen::MatrixXd::Identity(q, q));
-  return (Eigen::MatrixXd::Identity(q, q) + B.transpose() * X * B).ldlt().solve(B.transpose() * X * A);
 }
 
 /// y_0 ... y_{N-1} of `sys` simulated from `seed` (Simulator's default x_0),

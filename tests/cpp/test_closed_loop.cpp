@@ -6,6 +6,7 @@
 #include <onlinekf/closed_loop.hpp>
 #include <onlinekf/example_systems.hpp>
 #include <onlinekf/kalman_filter.hpp>
+#include <onlinekf/riccati.hpp>
 
 #include <Eigen/Dense>
 
@@ -14,7 +15,8 @@
 TEST_CASE("closed_loop: u_k = -L x^_k + sigma xi_k, stable loop", "[closed_loop]") {
   const auto sys = onlinekf_test::correlated_input_system();
   // A stabilising L: the LQR gain from the control DARE.
-  const Eigen::MatrixXd L = onlinekf_test::lqr_gain(sys);
+  const Eigen::MatrixXd L =
+      onlinekf::lqr_gain(sys.A(), sys.B(), Eigen::MatrixXd::Identity(3, 3), Eigen::MatrixXd::Identity(1, 1));
   onlinekf::ClosedLoopOptions opt;
   opt.excitation = 0.0;
   onlinekf::ClosedLoopSimulator<double> loop(sys, L, 9, opt);

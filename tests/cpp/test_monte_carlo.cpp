@@ -9,6 +9,7 @@
 #include <onlinekf/monte_carlo.hpp>
 #include <onlinekf/multi_step_predictor.hpp>
 #include <onlinekf/online_predictor.hpp>
+#include <onlinekf/riccati.hpp>
 #include <onlinekf/simulator.hpp>
 
 #include <Eigen/Dense>
@@ -173,10 +174,12 @@ TEST_CASE("monte_carlo: with inputs, the input predictor beats the output-only o
   mo.inputs.excitation = 3.0;
   std::vector<onlinekf::PredictorSpec> specs{{onlinekf::PredictorKind::Input, {}, 0},
                                              {onlinekf::PredictorKind::OneStep, {}, 0}};
-  const Eigen::MatrixXd L = onlinekf_test::lqr_gain(sys);
+  const Eigen::MatrixXd L =
+      onlinekf::lqr_gain(sys.A(), sys.B(), Eigen::MatrixXd::Identity(3, 3), Eigen::MatrixXd::Identity(1, 1));
   for (auto mode : {onlinekf::InputMode::OpenLoop, onlinekf::InputMode::ClosedLoop}) {
     mo.inputs.mode = mode;
-    mo.inputs.feedback = L;
+    // A feedback gain is refused outside closed loop (it would be ignored).
+    mo.inputs.feedback = mode == onlinekf::InputMode::ClosedLoop ? L : Eigen::MatrixXd();
     const auto res = onlinekf::monte_carlo(sys, specs, mo);
     const double with_inputs = res[0].regret.col(res[0].regret.cols() - 1).mean();
     const double without = res[1].regret.col(res[1].regret.cols() - 1).mean();

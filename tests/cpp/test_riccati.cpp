@@ -307,6 +307,29 @@ TEST_CASE("riccati: fixed-size instantiation agrees with the dynamic one", "[ric
   CHECK(relative_residual(A, B, Q, R2, X) <= 1e-12);
 }
 
+TEST_CASE("riccati: lqr_gain is (R + B^T X B)^{-1} B^T X A and stabilises A - B L", "[riccati][lqr]") {
+  // The paper's plant driven through B = [0; 0; 1]: (A, B) controllable.
+  const auto sys = onlinekf::paper_system_with_input<double>();
+  const MatrixXd A = sys.A(), B = sys.B();
+  const MatrixXd Q = MatrixXd::Identity(3, 3), R = MatrixXd::Constant(1, 1, 0.5);
+  const MatrixXd X = solve_dare(A, B, Q, R);
+  const MatrixXd L = onlinekf::lqr_gain(A, B, Q, R);
+  REQUIRE(L.rows() == 1);
+  REQUIRE(L.cols() == 3);
+  // The formula, with an LDLT solve written here.
+  const MatrixXd expected = (R + B.transpose() * X * B).ldlt().solve(B.transpose() * X * A);
+  CHECK((L - expected).norm() <= 1e-10 * (1.0 + expected.norm()));
+  CHECK((A - B * L - closed_loop(A, B, R, X)).norm() <= 1e-10 * (1.0 + A.norm()));
+  CHECK(spectral_radius_of(A - B * L) < 1.0);
+  // The fixed-size front end computes the same gain.
+  const Eigen::Matrix<double, 1, 3> Lf =
+      onlinekf::lqr_gain(Eigen::Matrix3d(A), Eigen::Vector3d(B), Eigen::Matrix3d(Q), Eigen::Matrix<double, 1, 1>(R));
+  CHECK((Lf - L).norm() <= 1e-12 * L.norm());
+  // The preconditions are solve_dare's: no input reaches the unstable modes.
+  const DareError e = expect_dare_error([&] { (void)onlinekf::lqr_gain(A, MatrixXd::Zero(3, 1), Q, R); });
+  CHECK(e.reason() == DareFailure::NotStabilizable);
+}
+
 TEST_CASE("riccati: each failed precondition has its own DareFailure", "[riccati][errors]") {
   MatrixXd A(2, 2), B(2, 1), Q(2, 2), R(1, 1);
   A << 0.5, 0.1, 0.0, 0.8;
