@@ -191,7 +191,10 @@ TEST_CASE("monte_carlo: with inputs, the input predictor beats the output-only o
     CHECK(without > 1e4);
     CHECK(with_inputs < 0.1 * without);
   }
+  // An Input predictor without inputs is refused, naming it (and no feedback
+  // gain, which monte_carlo refuses outside closed loop).
   mo.inputs.mode = onlinekf::InputMode::None;
+  mo.inputs.feedback = Eigen::MatrixXd();
   CHECK_THAT(onlinekf_test::invalid_argument_message([&] { onlinekf::monte_carlo(sys, specs, mo); }),
              Catch::Contains("predictors[0]") && Catch::Contains("Input"));
   mo.inputs.mode = onlinekf::InputMode::ClosedLoop;
