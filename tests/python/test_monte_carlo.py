@@ -354,7 +354,7 @@ def test_monte_carlo_names_a_system_of_the_wrong_type():
 # ---------------------------------------------------------------------------
 # Fig. 1 of the paper: logarithmic vs linear regret
 #
-# Statistic (as in tests/cpp/test_paper_regret.cpp, over two doublings): for
+# Statistic (as in tests/cpp/test_paper_results.cpp, over two doublings): for
 # each run the regret increments d1 = R_320 - R_160 and d3 = R_1280 - R_640
 # (R_t = regret after t observations, i.e. column t - 1 - T_init).  Regret
 # growing like log t gives d3 ~ d1, like log^2 t gives d3 ~ 1.26 d1

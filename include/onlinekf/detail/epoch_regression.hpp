@@ -30,7 +30,7 @@
 // re-fit at T_i uses t = p_i ... T_i - 1 - f, so every epoch needs
 // p_i + f < T_i (at least one sample).
 //
-// Numerical choices (see recursive_least_squares.hpp for the forms):
+// Numerical choices (see rank_one.hpp and ridge_refit.hpp for the forms):
 //   * the re-fit never forms V_bar or an inverse: chunked Householder QR of
 //     the stacked data [sqrt(lambda) I; Z^T | Y^T];
 //   * UpdateMethod::Auto picks the rank-one form once per epoch, at the re-fit:
