@@ -82,11 +82,45 @@ asan() {
 }
 
 python_tests() {
-  rm -rf "$VENV"
+  # One wheel, compiled once, installed into two fresh virtual environments:
+  #  * $VENV, from the python3 first on PATH, with the test and adapter extras
+  #    (.[test,all]: river, sktime, pandas, dask): the whole pytest suite;
+  #  * build/venv-system, from the distribution's /usr/bin/python3 (where pip
+  #    refuses to install system-wide, PEP 668): the README's install path,
+  #    python3 -m venv + pip install, then the installed command line.
+  local pip=(-m pip --quiet --disable-pip-version-check) wheels=build/wheelhouse
+  local system=/usr/bin/python3 system_venv=build/venv-system wheel
+  rm -rf "$VENV" "$wheels" "$system_venv"
   python3 -m venv "$VENV"
-  CMAKE_BUILD_PARALLEL_LEVEL="$JOBS" "$VENV/bin/python" -m pip install \
-    --quiet --disable-pip-version-check ".[test]"
+  CMAKE_BUILD_PARALLEL_LEVEL="$JOBS" "$VENV/bin/python" "${pip[@]}" wheel --no-deps --wheel-dir "$wheels" .
+  wheel="$(echo "$wheels"/onlinekf-*.whl)"
+  "$VENV/bin/python" "${pip[@]}" install "$wheel[test,all]"
   MPLBACKEND=Agg "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/python
+
+  if [[ ! -x "$system" ]]; then
+    log "no $system: the install check with the system interpreter is skipped"
+    return 0
+  fi
+  if ! "$system" -c 'import ensurepip' 2>/dev/null; then
+    log "$system has no ensurepip: installing python3-venv, as the README says"
+    local sudo=()
+    [[ "$(id -u)" == 0 ]] || sudo=(sudo)
+    "${sudo[@]}" apt-get update -q
+    "${sudo[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends python3-venv
+  fi
+  "$system" -m venv "$system_venv"
+  # The wheel fits when both interpreters are the same minor version; else compile again.
+  if [[ "$("$system" -c 'import sys; print(sys.version_info[:2])')" == \
+        "$("$VENV/bin/python" -c 'import sys; print(sys.version_info[:2])')" ]]; then
+    "$system_venv/bin/python" "${pip[@]}" install "$wheel"
+  else
+    CMAKE_BUILD_PARALLEL_LEVEL="$JOBS" "$system_venv/bin/python" "${pip[@]}" install .
+  fi
+  "$system_venv/bin/onlinekf" --version
+  local rows
+  rows="$(seq 1 60 | awk '{ print sin($1) }' | "$system_venv/bin/onlinekf" predict - | wc -l)"
+  [[ "$rows" == 60 ]] || { log "onlinekf predict in $system_venv wrote $rows rows, expected 60"; return 1; }
+  log "system interpreter $("$system" --version 2>&1): venv, pip install and onlinekf predict OK"
 }
 
 fuzz() {

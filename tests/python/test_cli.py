@@ -532,3 +532,44 @@ def test_version_matches_version_header(capsys):
     except Exception:  # not installed: the CLI falls back to __version__
         installed = version
     assert out.strip() in {f"onlinekf {version}", f"onlinekf {installed}"}
+
+
+# ---------------------------------------------------------------------------
+# predict --time-column
+
+
+def test_predict_time_column_by_name_or_number_is_copied_to_the_output(tmp_path, capsys):
+    Y = onlinekf.stable_two_output_system().simulate(80, seed=11)
+    stamps = [f"2024-01-{1 + k // 24:02d}T{k % 24:02d}:00" for k in range(80)]
+    expected = onlinekf.OnlinePredictor(2, t_init=20).predict_sequence(Y)
+    path = tmp_path / "timed.csv"
+    # The time column in the middle, a quoted stamp holding the delimiter on the first row.
+    rows = [f'{a!r},"{t}, UTC",{b!r}' if k == 0 else f"{a!r},{t},{b!r}"
+            for k, (t, (a, b)) in enumerate(zip(stamps, Y.tolist()))]
+    path.write_text("north,when,south\n" + "\n".join(rows) + "\n", encoding="utf-8")
+    for column in ("when", "2"):
+        assert cli.main(["predict", str(path), "--t-init", "20", "--time-column", column]) == 0
+        lines = capsys.readouterr().out.splitlines()
+        assert lines[0] == "when,north,south"  # the time column first, as in every row
+        assert lines[1] == '"2024-01-01T00:00, UTC",,'  # warm-up: the stamp, empty fields (csv quoting)
+        assert [line.split(",")[0] for line in lines[2:]] == stamps[1:]
+        assert lines[20] == stamps[19] + ",,"  # the last warm-up row (t_init = 20)
+        got = np.array([[float(v) for v in line.split(",")[1:]] for line in lines[21:]])
+        assert np.array_equal(got, expected[20:])  # the numbers of the file without the column
+
+
+@pytest.mark.parametrize(("content", "column", "message"), [
+    ("t,y\na,1\nb,x\n", "t", r"row 3, column 2: 'x' is not a number"),
+    ("t,y\na,1\nb,2,3\n", "t", r"row 3: 3 fields, expected 2 \(ragged rows\)"),
+    ("t,y\na,1\nb\n", "1", r"row 3: 1 fields, expected 2 \(ragged rows\)"),
+    ("t,y\na,1\nb,inf\n", "t", r"row 3, column 2: inf is not finite"),
+    ("t,y\na,1\n", "time", r"--time-column 'time': no such column \(the first line has 2 fields: 't', 'y'\)"),
+    ("a,1\n", "3", r"--time-column '3': no such column"),
+    ("t\na\n", "t", r"--time-column 't': no column of observations is left"),
+])
+def test_predict_time_column_errors_name_the_file_row_and_column(tmp_path, capsys, content, column, message):
+    path = tmp_path / "bad.csv"
+    path.write_text(content, encoding="utf-8")
+    assert cli.main(["predict", str(path), "--time-column", column]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"^onlinekf predict: error: .*bad\.csv: " + message, err), err

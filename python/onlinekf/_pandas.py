@@ -1,0 +1,88 @@
+"""pandas in and out of every ``predict_sequence``: a thin adapter around the compiled methods.
+
+``accept_pandas(cls)`` replaces ``cls.predict_sequence`` by a wrapper that, when the
+observations (or the inputs) are a pandas Series or DataFrame, passes their values to the
+compiled method and wraps its result in the same pandas type with the same index:
+
+* one-step predictions, (N, m): a Series (m = 1, same name) for a Series, a DataFrame (same
+  columns) for a DataFrame;
+* f-step predictions, (N, f + 1, m) (MultiStepPredictor, SteadyStateKalmanFilter with
+  ``horizon``): a DataFrame with MultiIndex columns ``(step, output)``, step-major: column
+  ``(j, c)`` predicts column ``c`` of y_{k+j}; ``out[j]`` is the DataFrame of step j.  For a
+  Series the output level holds the Series' name.
+
+Everything else -- the checks, the loop, the errors -- is the compiled method's.  pandas is
+never imported here: an object is recognised by the module of its type, so the package does
+not depend on pandas and a call with numpy arrays costs one type check more.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+
+__all__ = ["accept_pandas"]
+
+_DOC = """
+pandas: Y may be a pandas Series (m = 1) or DataFrame (m columns), and the inputs a Series or
+DataFrame with the same index; the result is then of Y's type with Y's index (a DatetimeIndex
+and its freq survive) and Y's name or columns.  An (N, f + 1, m) result is a DataFrame with
+MultiIndex columns (step, output): column (j, c) predicts column c of y_{k+j}.
+"""
+
+
+def _is_pandas(obj: Any) -> bool:
+    """Whether obj is a pandas Series or DataFrame (without importing pandas)."""
+    module = type(obj).__module__  # "pandas" (pandas >= 3) or "pandas.core.series" ...
+    return (module == "pandas" or module.startswith("pandas.")) and hasattr(obj, "to_numpy") and hasattr(obj, "index")
+
+
+def _values(obj: Any, name: str) -> np.ndarray:
+    """The float64 values of a Series/DataFrame; pandas' missing values (NA, NaT) become NaN."""
+    try:
+        return obj.to_numpy(dtype=np.float64, na_value=np.nan)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be a real numeric array: {error}") from None
+
+
+def _wrap(Y: Any, result: np.ndarray) -> Any:
+    """result (N, m) or (N, f + 1, m) as Y's pandas type with Y's index and labels."""
+    import pandas as pd  # Y is a pandas object, so pandas is installed
+
+    series = isinstance(Y, pd.Series)
+    labels = pd.Index([Y.name]) if series else Y.columns
+    if result.ndim == 2:
+        if series:
+            return pd.Series(result[:, 0], index=Y.index, name=Y.name)
+        return pd.DataFrame(result, index=Y.index, columns=Y.columns)
+    steps = result.shape[1]
+    columns = pd.MultiIndex.from_product([range(steps), labels], names=["step", labels.name or "output"])
+    return pd.DataFrame(result.reshape(len(result), -1), index=Y.index, columns=columns)
+
+
+def accept_pandas(cls: type, inputs: str | None = None) -> None:
+    """Make ``cls.predict_sequence`` accept pandas objects.  ``inputs``: the name of its
+    input-sequence argument ("U" or "u"), whose index must then equal Y's."""
+    compiled = cls.predict_sequence
+
+    @functools.wraps(compiled)
+    def predict_sequence(self, Y, *args, **kwargs):
+        if not _is_pandas(Y) and not any(map(_is_pandas, args)) and not any(map(_is_pandas, kwargs.values())):
+            return compiled(self, Y, *args, **kwargs)
+        args = list(args)
+        U = None  # where the inputs were passed, to check their index
+        if inputs is not None and args:
+            U, args[0] = args[0], _values(args[0], inputs) if _is_pandas(args[0]) else args[0]
+        elif inputs is not None and inputs in kwargs:
+            U = kwargs[inputs]
+            kwargs[inputs] = _values(U, inputs) if _is_pandas(U) else U
+        if _is_pandas(Y) and _is_pandas(U) and not Y.index.equals(U.index):
+            raise ValueError(f"{inputs} must have the index of Y (the rows are matched by position)")
+        if not _is_pandas(Y):
+            return compiled(self, Y, *args, **kwargs)
+        return _wrap(Y, compiled(self, _values(Y, "Y"), *args, **kwargs))
+
+    predict_sequence.__doc__ = (compiled.__doc__ or "").rstrip("\n") + "\n" + _DOC
+    cls.predict_sequence = predict_sequence

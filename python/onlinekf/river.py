@@ -1,0 +1,153 @@
+"""onlinekf as a river forecaster: ``OnlineKalmanForecaster``.
+
+Needs the ``river`` extra (``pip install onlinekf[river]``).  It adapts the online
+predictors to river's ``time_series.base.Forecaster`` interface -- ``learn_one(y, x)`` and
+``forecast(horizon, xs)`` -- and does no computation of its own.
+"""
+
+from __future__ import annotations
+
+import copy
+import numbers
+from array import array
+
+try:
+    from river.time_series.base import Forecaster
+except ImportError as error:  # pragma: no cover - exercised with river hidden
+    raise ImportError("onlinekf.river needs the 'river' extra: pip install onlinekf[river]") from error
+
+import numpy as np
+
+from . import _core
+
+__all__ = ["OnlineKalmanForecaster"]
+
+
+def _inputs(keys: list, x: dict, name: str) -> list:
+    """The input vector u_t: the features `keys` of x, in that order."""
+    missing = [key for key in keys if key not in x]
+    if missing:
+        raise ValueError(f"{name} lacks the feature {missing[0]!r} (the features are fixed at the first "
+                         f"learn_one: {keys})")
+    bad = [key for key in keys if not isinstance(x[key], numbers.Real)]
+    if bad:
+        raise ValueError(f"{name}[{bad[0]!r}] must be a real number, got {x[bad[0]]!r}")
+    return [x[key] for key in keys]
+
+
+class OnlineKalmanForecaster(Forecaster):
+    """Online learning of the Kalman filter (Tsiamis & Pappas) as a river forecaster.
+
+    Learns one observation at a time, knowing nothing of the system, with regret against the
+    Kalman filter that grows only polylogarithmically (Algorithm 1 and Section VI).
+
+    * Without exogenous features: `forecast(horizon)` is that of a `MultiStepPredictor`,
+      which regresses y_t ... y_{t+f} directly on the past p observations (no recursion).
+      Its horizon f is grown on demand: the first `forecast(h)` with h > f + 1 rebuilds the
+      predictor with f = h - 1 and replays the observations into it (in C++), so a forecaster
+      always asked for the same horizon builds it once.
+    * With exogenous features (`x`, a dict): its numeric entries are the input u_t of an
+      `InputPredictor`, the keys fixed at the first `learn_one` (sorted; non-numeric
+      entries such as dates are ignored, and with none the forecaster has no inputs).  As in
+      the paper, u_t acts on y_{t+1} onward.  `forecast(h, xs)` predicts y_{t+1} from the
+      data learnt, then y_{t+2} ... y_{t+h} by running a copy of the predictor over its own
+      predictions and the future inputs `xs[0] ... xs[h - 2]` (`xs[j]` holds the features of
+      time t + 1 + j; the last one cannot act inside the horizon and is not used).  The copy
+      costs O(observations stored).
+    * In the warm-up (the first `t_init` observations, before any regression) a forecast
+      repeats the last observation (0.0 before any).
+
+    Parameters
+    ----------
+    beta
+        Horizon growth rate: past horizon p_i = max(1, ceil(beta ln T_i)) (eq. 12).
+    lam
+        Ridge regularisation lambda > 0 (eq. 10).
+    t_init
+        Warm-up length; default ceil(2 beta ln 2 beta), raised until the first past horizon
+        and the forecast horizon fit.
+    past_horizon
+        A constant past horizon p instead of beta ln T.
+    method
+        Rank-one update inside an epoch: "auto", "square_root" or "sherman_morrison".
+
+    Examples
+    --------
+    >>> from river import datasets, metrics
+    >>> from river.evaluate import evaluate
+    >>> from onlinekf.river import OnlineKalmanForecaster
+    >>> result = evaluate(datasets.AirlinePassengers(), OnlineKalmanForecaster(), metrics.MAE(), horizon=12)
+
+    """
+
+    def __init__(self, beta: float = 2.0, lam: float = 1.0, t_init: int | None = None,
+                 past_horizon: int | None = None, method: str = "auto"):
+        self.beta = beta
+        self.lam = lam
+        self.t_init = t_init
+        self.past_horizon = past_horizon
+        self.method = method
+        _core.OnlinePredictor(1, **self._options())  # a bad option is a ValueError now, not at the first call
+        self._keys: list | None = None  # the numeric features of x (None until the first learn_one)
+        self._predictor = None  # MultiStepPredictor(1, f) or InputPredictor(1, q), made at the first learn_one
+        self._history = array("d")  # the observations, replayed when the horizon grows (no inputs)
+        self._last = 0.0  # the last observation: the forecast of the warm-up
+
+    def _options(self) -> dict:
+        return {"beta": self.beta, "lam": self.lam, "t_init": self.t_init, "past_horizon": self.past_horizon,
+                "method": self.method}
+
+    def learn_one(self, y: float, x: dict | None = None) -> None:
+        """Consume the observation y_t (and the features x_t).  ValueError, changing nothing,
+        for a non-finite y or a missing or non-numeric feature."""
+        predictor, keys = self._predictor, self._keys
+        if keys is None:  # the first call fixes the inputs (kept only if it succeeds)
+            keys = sorted((k for k, v in (x or {}).items() if isinstance(v, numbers.Real)), key=str)
+            predictor = (_core.InputPredictor(1, len(keys), **self._options()) if keys
+                         else _core.MultiStepPredictor(1, 0, **self._options()))
+        if keys:
+            if x is None:
+                raise ValueError(f"x must hold the features {keys} (fixed at the first learn_one)")
+            predictor.update(y, _inputs(keys, x, "x"))
+        else:
+            predictor.update(y)  # ValueError, changing nothing, for a bad y
+            self._history.append(y)
+        self._predictor, self._keys, self._last = predictor, keys, float(y)
+
+    def forecast(self, horizon: int, xs: list[dict] | None = None) -> list[float]:
+        """Forecasts of y_{t+1} ... y_{t+horizon}, a list of floats (see the class docstring
+        for xs).  Does not change what the forecaster has learnt."""
+        if isinstance(horizon, bool) or not isinstance(horizon, numbers.Integral) or horizon < 1:
+            raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+        if self._predictor is None:
+            return [self._last] * horizon
+        if self._keys:
+            return self._forecast_with_inputs(int(horizon), xs)
+        if self._predictor.horizon < horizon - 1:  # grow the horizon and replay the observations
+            grown = _core.MultiStepPredictor(1, horizon - 1, **self._options())
+            grown.predict_sequence(np.frombuffer(self._history, dtype=np.float64))
+            self._predictor = grown
+        prediction = self._predictor.predict()
+        if prediction is None:
+            return [self._last] * horizon
+        return prediction[:horizon, 0].tolist()
+
+    def _forecast_with_inputs(self, horizon: int, xs: list[dict] | None) -> list[float]:
+        if horizon > 1 and (xs is None or len(xs) < horizon - 1):
+            raise ValueError(f"xs must hold the features of the next {horizon - 1} steps (at least horizon - 1 "
+                             f"dicts), got {0 if xs is None else len(xs)}")
+        inputs = [_inputs(self._keys, xs[j], f"xs[{j}]") for j in range(horizon - 1)]  # all checked first
+        predictor, out = self._predictor, []
+        for j in range(horizon):
+            if j > 0:
+                if j == 1:
+                    predictor = copy.copy(predictor)  # the forecaster itself is left as it was
+                predictor.update(out[-1], inputs[j - 1])
+            prediction = predictor.predict()
+            out.append(self._last if prediction is None else float(prediction[0]))
+        return out
+
+    @classmethod
+    def _unit_test_params(cls):
+        yield {}
+        yield {"beta": 1.0, "past_horizon": 2, "method": "square_root"}

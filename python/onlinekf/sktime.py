@@ -1,0 +1,183 @@
+"""onlinekf as an sktime forecaster: ``OnlineKalmanForecaster``.
+
+Needs the ``sktime`` extra (``pip install onlinekf[sktime]``).  It adapts the online
+predictors to sktime's ``BaseForecaster`` interface and does no computation of its own.
+"""
+
+from __future__ import annotations
+
+import copy
+
+try:
+    from sktime.forecasting.base import BaseForecaster
+except ImportError as error:  # pragma: no cover - exercised with sktime hidden
+    raise ImportError("onlinekf.sktime needs the 'sktime' extra: pip install onlinekf[sktime]") from error
+
+import numpy as np
+import pandas as pd
+
+from . import _core
+
+__all__ = ["OnlineKalmanForecaster"]
+
+
+class OnlineKalmanForecaster(BaseForecaster):
+    """Online learning of the Kalman filter (Tsiamis & Pappas) as an sktime forecaster.
+
+    Learns, knowing nothing of the system, a predictor whose regret against the Kalman filter
+    grows only polylogarithmically (Algorithm 1 and Section VI).  ``update`` continues the
+    online predictor with the new rows (O(1) amortised per row): nothing is re-fitted.
+
+    * Without X: a ``MultiStepPredictor``, which regresses y_t ... y_{t+f} directly on the
+      past p observations (no recursion); f + 1 is the largest step of the ``fh`` given to
+      ``fit`` (1 without).  ``predict`` with a longer horizon replays the observations into
+      a temporary predictor of that horizon (O(rows seen) per call; pass fh to fit instead).
+    * With X (numeric columns): an ``InputPredictor``, X_t being the input u_t, which acts
+      on y_{t+1} onward (Section VI).  ``predict(fh, X)`` predicts the first step from the
+      data seen, then each next one by running a copy of the predictor over its own
+      predictions and the rows of X after the cutoff (X must hold every step up to the last
+      but one of fh: ``capability:non_contiguous_X`` is False).  The copy costs
+      O(rows seen).
+    * y may be univariate or multivariate (m columns); no missing values; no in-sample
+      predictions and no prediction intervals.
+    * In the warm-up (the first ``t_init`` rows, before any regression) a prediction
+      repeats the last observation.
+    * ``update(y, X, update_params=False)`` consumes the rows as True does: the predictor's
+      coefficients are its state (conditioning on new rows is learning from them).
+
+    Parameters
+    ----------
+    beta : float, default 2.0
+        Horizon growth rate: past horizon p_i = max(1, ceil(beta ln T_i)) (eq. 12).
+    lam : float, default 1.0
+        Ridge regularisation lambda > 0 (eq. 10).
+    t_init : int or None, default None
+        Warm-up length; default ceil(2 beta ln 2 beta), raised until the first past horizon
+        and the forecast horizon fit.
+    past_horizon : int or None, default None
+        A constant past horizon p instead of beta ln T.
+    method : {"auto", "square_root", "sherman_morrison"}, default "auto"
+        Rank-one update inside an epoch.
+
+    Examples
+    --------
+    >>> from sktime.datasets import load_airline
+    >>> from onlinekf.sktime import OnlineKalmanForecaster
+    >>> y = load_airline()
+    >>> forecaster = OnlineKalmanForecaster().fit(y[:-12], fh=range(1, 13))
+    >>> y_pred = forecaster.predict()
+    >>> forecaster = forecaster.update(y[-12:])  # continues online, no re-fit
+    """
+
+    _tags = {
+        "authors": ["onlinekf developers"],
+        "maintainers": ["onlinekf developers"],
+        "python_dependencies": None,
+        "y_inner_mtype": "pd.DataFrame",
+        "X_inner_mtype": "pd.DataFrame",
+        "capability:multivariate": True,
+        "capability:exogenous": True,
+        "capability:insample": False,
+        "capability:pred_int": False,
+        "capability:pred_int:insample": False,
+        "capability:missing_values": False,
+        "capability:non_contiguous_X": False,
+        "capability:categorical_in_X": False,
+        "capability:update": True,
+        "requires-fh-in-fit": False,
+        "X-y-must-have-same-index": True,
+        "fit_is_empty": False,
+    }
+
+    def __init__(self, beta=2.0, lam=1.0, t_init=None, past_horizon=None, method="auto"):
+        self.beta = beta
+        self.lam = lam
+        self.t_init = t_init
+        self.past_horizon = past_horizon
+        self.method = method
+        super().__init__()
+
+    def _options(self) -> dict:
+        return {"beta": self.beta, "lam": self.lam, "t_init": self.t_init, "past_horizon": self.past_horizon,
+                "method": self.method}
+
+    def _fit(self, y, X, fh):
+        Y = y.to_numpy(dtype=np.float64)
+        m = Y.shape[1]
+        with_inputs = X is not None and X.shape[1] > 0
+        if with_inputs:
+            predictor = _core.InputPredictor(m, X.shape[1], **self._options())
+            predictor.predict_sequence(Y, _values(X, "X"))
+        else:
+            steps = fh.to_relative(self.cutoff).to_numpy() if fh is not None else np.array([1])
+            predictor = _core.MultiStepPredictor(m, int(max(steps.max(), 1)) - 1, **self._options())
+            predictor.predict_sequence(Y)
+        self.predictor_ = predictor
+        self._with_inputs = with_inputs
+        self._columns = y.columns
+        self._history = [] if with_inputs else [Y]  # replayed for a longer horizon (no X)
+        self._last = Y[-1].copy()
+        self._last_index = y.index[-1]
+        return self
+
+    def _update(self, y, X=None, update_params=True):
+        new = y.index > self._last_index  # rows already consumed are not consumed again
+        if not new.any():
+            return self
+        Y = y.to_numpy(dtype=np.float64)[new]
+        if self._with_inputs:
+            if X is None:
+                raise ValueError("X must be given to update: the forecaster was fitted with X")
+            self.predictor_.predict_sequence(Y, _values(X.loc[y.index[new]], "X"))
+        else:
+            self.predictor_.predict_sequence(Y)
+            self._history.append(Y)
+        self._last = Y[-1].copy()
+        self._last_index = y.index[new][-1]
+        return self
+
+    def _predict(self, fh, X):
+        steps = fh.to_relative(self.cutoff).to_numpy().astype(int)
+        h = int(steps.max())
+        if self._with_inputs:
+            forecasts = self._forecast_with_inputs(h, X)
+        else:
+            predictor = self.predictor_
+            if predictor.horizon < h - 1:  # a temporary predictor of the longer horizon
+                predictor = _core.MultiStepPredictor(len(self._columns), h - 1, **self._options())
+                predictor.predict_sequence(np.concatenate(self._history))
+            prediction = predictor.predict()
+            forecasts = np.tile(self._last, (h, 1)) if prediction is None else prediction[:h]
+        return pd.DataFrame(forecasts[steps - 1], index=fh.to_absolute_index(self.cutoff), columns=self._columns)
+
+    def _forecast_with_inputs(self, h: int, X) -> np.ndarray:
+        """Steps 1 ... h: the first from the data seen, the others from a copy fed its own
+        predictions and the rows of X after the cutoff."""
+        future = X.loc[X.index > self._last_index] if X is not None else None
+        if h > 1 and (future is None or len(future) < h - 1):
+            raise ValueError(f"X must hold the exogenous rows of the {h - 1} steps after the cutoff before the last "
+                             f"step of fh (contiguous), got {0 if future is None else len(future)}")
+        U = _values(future.iloc[: h - 1], "X") if h > 1 else None
+        predictor, out = self.predictor_, []
+        for j in range(h):
+            if j > 0:
+                if j == 1:
+                    predictor = copy.copy(predictor)  # the fitted predictor is left as it was
+                predictor.update(out[-1], U[j - 1])
+            prediction = predictor.predict()
+            out.append(self._last.copy() if prediction is None else prediction)
+        return np.array(out)
+
+    @classmethod
+    def get_test_params(cls, parameter_set="default"):
+        """Parameter sets for sktime's estimator checks: the defaults, and a constant past
+        horizon with the square-root update."""
+        return [{}, {"beta": 1.0, "past_horizon": 2, "method": "square_root"}]
+
+
+def _values(X, name: str) -> np.ndarray:
+    """The float64 values of a DataFrame; ValueError naming it for non-numeric columns."""
+    try:
+        return X.to_numpy(dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must have numeric columns: {error}") from None
