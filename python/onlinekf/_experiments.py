@@ -10,6 +10,7 @@ a :class:`MonteCarloResult` with summary statistics and a text table.
 
 from __future__ import annotations
 
+import concurrent.futures
 import numbers
 import os
 import sys
@@ -20,7 +21,7 @@ import numpy as np
 
 from . import _core
 
-__all__ = ["Experiment", "MonteCarloResult", "default_checkpoints", "figure_experiments", "monte_carlo"]
+__all__ = ["Experiment", "MonteCarloResult", "StderrProgress", "default_checkpoints", "figure_experiments", "monte_carlo"]
 
 #: What ``progress`` may be: a flag or a ``callable(done, total)``.
 ProgressArg = Union[bool, Callable[[int, int], Any], None]
@@ -193,10 +194,92 @@ def align(lines: Sequence[Sequence[str]]) -> str:
     return "\n".join("  ".join(cell.rjust(width) for cell, width in zip(line, widths)) for line in lines)
 
 
-def _print_progress(done: int, total: int) -> None:
-    """Write a ``[onlinekf] runs done/total`` progress line to stderr."""
-    sys.stderr.write(f"\r[onlinekf] runs {done}/{total}" + ("\n" if done >= total else ""))
-    sys.stderr.flush()
+class StderrProgress:
+    """``progress=True`` without tqdm: ``[onlinekf] runs done/total`` on stderr, rewritten in
+    place with carriage returns on a terminal, otherwise one line per tenth of the runs (a
+    log file or a pipe gets whole lines)."""
+
+    def __init__(self) -> None:
+        self.tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
+        self.tenths = -1  # the last tenth written (not on a terminal)
+
+    def __call__(self, done: int, total: int) -> None:
+        text = f"[onlinekf] runs {done}/{total}"
+        if self.tty:
+            sys.stderr.write("\r" + text + ("\n" if done >= total else ""))
+        else:
+            tenth = 10 * done // max(total, 1)
+            if tenth <= self.tenths:
+                return
+            self.tenths = tenth
+            sys.stderr.write(text + "\n")
+        sys.stderr.flush()
+
+    def abort(self) -> None:
+        """End an unfinished progress line (after an error)."""
+        if self.tty:
+            sys.stderr.write("\n")
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+class _TqdmProgress:
+    """``progress=True`` when tqdm is installed: a tqdm bar over the runs, on stderr."""
+
+    def __init__(self, tqdm: Any) -> None:
+        self.tqdm, self.bar = tqdm, None
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = self.tqdm(total=total, unit="run", desc="onlinekf", file=sys.stderr)
+        self.bar.update(done - self.bar.n)
+
+    def abort(self) -> None:
+        """Leave the bar where it stopped."""
+        self.close()
+
+    def close(self) -> None:
+        """Close the bar."""
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _reporter(progress: ProgressArg) -> Any:
+    """The object that reports progress: None, a callable's wrapper, tqdm's bar or stderr lines."""
+    if not progress:
+        return None
+    if callable(progress):
+        return progress
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        return StderrProgress()
+    return _TqdmProgress(tqdm)
+
+
+def _system_data(system: Any) -> tuple[Any, ...]:
+    """The matrices that rebuild ``system`` in another process (A, C, Q, R, B or None)."""
+    if not isinstance(system, _core.LinearSystem):  # as the compiled runner says it
+        raise ValueError(f"system must be an onlinekf.LinearSystem, got {type(system).__name__}")
+    return (system.A, system.C, system.Q, system.R, system.B if system.q else None)
+
+
+def _run_chunk(system: tuple[Any, ...], settings: Sequence[Mapping[str, Any]], n_steps: int, runs: int, seed: int,
+               first_run: int, threads: int | None, signal: tuple[str, float, Any]) -> list[tuple[Any, ...]]:
+    """Runs ``first_run ... first_run + runs - 1`` of a Monte Carlo experiment: the unit of work
+    handed to an executor.  Arguments and results are plain Python and numpy values, so any
+    executor (threads, processes, a Dask cluster) can carry them.  One tuple per predictor:
+    ``(t_init, regret, square_loss, regret_by_step)``."""
+    options = _core.MonteCarloOptions(n_steps, runs, seed, first_run, threads, _core.MonteCarloInputs(*signal))
+    specs = [_core.PredictorSpec(**s) for s in settings]
+    series = _core.monte_carlo(_core.LinearSystem(*system), specs, options)
+    return [(s.t_init, s.regret, s.square_loss, list(s.regret_by_step)) for s in series]
+
+
+def _spec_settings(spec: Any) -> dict[str, Any]:
+    """A PredictorSpec as the keyword arguments that rebuild it."""
+    return {key: getattr(getattr(spec, key), "name", getattr(spec, key)) for key in SETTINGS}
 
 
 def _spec(name: str, given: Any) -> tuple[dict[str, Any], Any]:
@@ -225,6 +308,7 @@ def _spec(name: str, given: Any) -> tuple[dict[str, Any], Any]:
 def monte_carlo(
     system: Any, n_steps: int, runs: int, predictors: Mapping[str, Any], seed: int = 0, threads: int | None = None,
     progress: ProgressArg = None, *, inputs: str | None = None, excitation: float = 1.0, feedback: Any = None,
+    executor: Any = None, chunk_runs: int | None = None,
 ) -> MonteCarloResult:
     """Run a Monte Carlo regret experiment (the paper's Sections V and VI).
 
@@ -252,8 +336,10 @@ def monte_carlo(
         Worker threads; None (default) uses all cores.
     progress : bool or callable, optional
         If true, the runs are done in about 20 chunks (of at least as many runs as worker
-        threads), reporting after each: ``True`` prints ``[onlinekf] runs i/n`` on stderr, a
-        callable is called as ``progress(done, total)`` (first with ``done = 0``).
+        threads), reporting after each: ``True`` shows a tqdm bar when tqdm is installed, and
+        otherwise writes ``[onlinekf] runs i/n`` on stderr (rewritten in place on a terminal,
+        one line per tenth of the runs otherwise); a callable is called as
+        ``progress(done, total)`` (first with ``done = 0``, then as chunks finish).
     inputs : {None, "open_loop", "closed_loop"}, optional
         The runs' inputs (Section VI; the system needs ``B``): none; white ``u_k ~ N(0,
         excitation^2 I)``; or ``u_k = -L x^_k + excitation xi_k`` with ``L = feedback``, as
@@ -262,6 +348,17 @@ def monte_carlo(
         Standard deviation of the open-loop input or the closed-loop excitation (default 1).
     feedback : array_like, (q, n), optional
         The stabilising feedback gain ``L`` of ``inputs="closed_loop"``.
+    executor : concurrent.futures.Executor, optional
+        Runs the chunks of runs there instead of in this process: any object with
+        ``submit(fn, *args)`` returning a ``concurrent.futures.Future``, e.g. a
+        ``ProcessPoolExecutor`` or ``dask.distributed.Client(...).get_executor()``.  Each
+        chunk is one call of the compiled runner with ``threads`` worker threads (None: every
+        core of the worker); the results are bit-identical to the local run whatever the
+        executor, the chunking and the number of workers.  Chunks are about 20 unless
+        ``chunk_runs`` is given.
+    chunk_runs : int, optional
+        Runs per chunk (>= 1); by default all runs in one chunk, or about 20 chunks with
+        ``progress`` or an ``executor``.
 
     Returns a :class:`MonteCarloResult`; raises ValueError for invalid arguments, naming
     them (bad settings, an input predictor without inputs or an f-step one with them, a
@@ -276,32 +373,62 @@ def monte_carlo(
     settings, specs = zip(*(_spec(n, predictors[n]) for n in names)) if names else ((), ())
     signal = _core.MonteCarloInputs("none" if inputs is None else inputs, excitation, feedback)
     whole = _core.MonteCarloOptions(n_steps, runs, seed, 0, threads, signal)
-    report = (progress if callable(progress) else _print_progress) if progress else None
-    # About 20 chunks, but never fewer runs per chunk than worker threads.
-    size = whole.runs if report is None else max(1, -(-whole.runs // _PROGRESS_CHUNKS),
-                                                 min(whole.threads or os.cpu_count() or 1, whole.runs))
+    if chunk_runs is not None:
+        chunk_runs = _integer(chunk_runs, "chunk_runs", 1)
+    if executor is not None and not callable(getattr(executor, "submit", None)):
+        raise ValueError(f"executor must be a concurrent.futures.Executor (with submit), got {type(executor).__name__}")
+    report = _reporter(progress)
+    if chunk_runs is not None:
+        size = chunk_runs
+    elif report is None and executor is None:
+        size = whole.runs
+    else:  # About 20 chunks, but never fewer runs per chunk than worker threads.
+        size = max(1, -(-whole.runs // _PROGRESS_CHUNKS), min(whole.threads or os.cpu_count() or 1, whole.runs))
     chunks = [(first, min(size, whole.runs - first)) for first in range(0, max(whole.runs, 1), max(size, 1))]
-    parts = []
+    # Every run's seed is derived from (seed, run index) in C++, so a chunk's results do not
+    # depend on how the runs are split or where a chunk runs: the concatenation below is
+    # bit-identical to one local call.
+    parts: list[Any] = [None] * len(chunks)
+    futures: dict[Any, int] = {}
     try:
         if report:
             report(0, whole.runs)
-        for first, count in chunks:
-            options = _core.MonteCarloOptions(whole.n_steps, count, whole.seed, first, threads, signal)
-            parts.append(_core.monte_carlo(system, list(specs), options))
-            if report:
-                report(first + count, whole.runs)
+        if executor is None:
+            for i, (first, count) in enumerate(chunks):
+                options = _core.MonteCarloOptions(whole.n_steps, count, whole.seed, first, threads, signal)
+                parts[i] = [(s.t_init, s.regret, s.square_loss, list(s.regret_by_step))
+                            for s in _core.monte_carlo(system, list(specs), options)]
+                if report:
+                    report(first + count, whole.runs)
+        else:
+            plain = (_system_data(system), [_spec_settings(spec) for spec in specs], whole.n_steps)
+            mode = (signal.mode.name, signal.excitation, signal.feedback if signal.mode.name == "closed_loop" else None)
+            futures = {executor.submit(_run_chunk, *plain, count, whole.seed, first, threads, mode): i
+                       for i, (first, count) in enumerate(chunks)}
+            done = 0
+            for future in concurrent.futures.as_completed(futures):
+                i = futures[future]
+                parts[i] = future.result()
+                done += chunks[i][1]
+                if report:
+                    report(done, whole.runs)
     except BaseException:
-        if report is _print_progress and len(parts) < len(chunks):
-            sys.stderr.write("\n")  # end the unfinished progress line
+        for future in futures:  # a failed chunk: do not leave the others running
+            future.cancel()
+        if report is not None and hasattr(report, "abort"):
+            report.abort()
         raise
-    series = dict(zip(names, zip(*parts)))  # name -> its MonteCarloSeries of each chunk
+    finally:
+        if report is not None and hasattr(report, "close"):
+            report.close()
+    series = dict(zip(names, zip(*parts)))  # name -> its (t_init, regret, square_loss, by step) of each chunk
     kinds = {n: s.kind.name for n, s in zip(names, specs)}
     return MonteCarloResult(
         names=names, n_steps=whole.n_steps, runs=whole.runs, seed=whole.seed, settings=dict(zip(names, settings)),
-        regret={n: np.concatenate([s.regret for s in series[n]]) for n in names},
-        square_loss={n: np.concatenate([s.square_loss for s in series[n]]) for n in names},
-        t_init={n: series[n][0].t_init for n in names},
-        regret_by_step={n: np.concatenate([np.stack(s.regret_by_step) for s in series[n]], axis=1)
+        regret={n: np.concatenate([np.asarray(c[1]) for c in series[n]]) for n in names},
+        square_loss={n: np.concatenate([np.asarray(c[2]) for c in series[n]]) for n in names},
+        t_init={n: series[n][0][0] for n in names},
+        regret_by_step={n: np.concatenate([np.stack(c[3]) for c in series[n]], axis=1)
                         for n in names if kinds[n] == "multi_step"},
         kind=kinds, horizon={n: s.horizon if kinds[n] == "multi_step" else 0 for n, s in zip(names, specs)},
         inputs=signal.mode.name, excitation=None if signal.mode.name == "none" else signal.excitation,

@@ -23,7 +23,7 @@ from typing import IO, Any
 
 import numpy as np
 
-__all__ = ["build_parser", "main", "read_observations"]
+__all__ = ["build_parser", "main", "read_observations", "read_table"]
 
 _PROG = "onlinekf"
 _AUTO_PROGRESS_WORK = 200_000  # runs * n_steps from which progress is shown
@@ -107,14 +107,17 @@ _OPTIONS: dict[str, list[tuple[str, Any, Any, str]]] = {
         ("--method", ("auto", "square_root", "sherman_morrison"), "auto",
          "rank-one update inside an epoch (default: auto)"),
         ("--delimiter", _delimiter, ",", "field separator of input and output, one character; \\t for a tab "
-                                         "(default: ,)")],
+                                         "(default: ,)"),
+        ("--time-column", str, None, "a column of time stamps (any text), by header name or 1-based number: "
+                                     "not an observation, copied to the first output column (default: none)")],
 }
 
 _PREDICT_HELP = """\
 Run the online predictor (Algorithm 1) over a CSV file of observations and write the
 one-step-ahead predictions to stdout as CSV.
 
-Input: one row per time step k, one numeric column per output (m columns).  An optional
+Input: one row per time step k, one numeric column per output (m columns), and with
+--time-column one more column of time stamps (any text, e.g. 2024-01-31T12:00).  An optional
 single header line is allowed when none of its fields is a number; it is then echoed as the
 first output line.  Blank lines at the end are ignored.  Ragged rows, empty or non-numeric
 cells, NaN or Inf give a one-line error naming the file and the row, and exit code 2.  '-'
@@ -123,7 +126,8 @@ reads stdin.
 Output: one row per input row and one column per output, separated by the input delimiter.
 Row k is the prediction of y_k from rows 0 .. k-1, written with full precision (shortest
 repr that round-trips).  The first t_init rows (the warm-up, where there is no prediction
-yet) have empty fields, e.g. ",," for three outputs (an empty line for one output).
+yet) have empty fields, e.g. ",," for three outputs (an empty line for one output).  With
+--time-column each output row starts with the row's time stamp.
 """
 
 
@@ -230,14 +234,17 @@ def _report(args: argparse.Namespace, experiments: list, results: list) -> tuple
 
 def _cmd_figure(args: argparse.Namespace) -> int:
     """Run one of the figure commands: the experiments, the text, the figure."""
-    from ._experiments import figure_experiments, run_experiment
+    from ._experiments import StderrProgress, figure_experiments, run_experiment
     from .plotting import _pyplot
 
     _check_figure_output(args.out)
     options = {k: getattr(args, k) for k in ("beta", "horizon", "past_horizon", "system") if hasattr(args, k)}
     experiments = figure_experiments(args.command, **options)
-    progress = args.progress if args.progress is not None else args.runs * args.n_steps >= _AUTO_PROGRESS_WORK
-    results = [run_experiment(e, args.n_steps, args.runs, seed=args.seed, threads=args.threads, progress=progress,
+    show = args.progress if args.progress is not None else args.runs * args.n_steps >= _AUTO_PROGRESS_WORK
+    # Lines on stderr (carriage returns on a terminal, one line per tenth otherwise), also
+    # when tqdm is installed: a command's output stays plain text.
+    results = [run_experiment(e, args.n_steps, args.runs, seed=args.seed, threads=args.threads,
+                              progress=StderrProgress() if show else None,
                               excitation=getattr(args, "excitation", 1.0)) for e in experiments]
     lines, panels, title = _report(args, experiments, results)
     print("\n".join(lines), flush=True)
@@ -289,6 +296,19 @@ def read_observations(stream: IO[str], label: str, delimiter: str = ",") -> tupl
     all finite.  Raises InputError, naming ``label`` and the row, for an empty file, a blank
     line before the end, ragged rows, empty or non-numeric cells, or NaN/Inf.
     """
+    header, _, values = read_table(stream, label, delimiter)
+    return header, values
+
+
+def read_table(stream: IO[str], label: str, delimiter: str = ",",
+               time_column: str | None = None) -> tuple[list[str] | None, list[str] | None, np.ndarray]:
+    """read_observations with an optional column of time stamps: ``(header, times,
+    observations)``.  ``time_column`` names that column by a header field or a 1-based
+    number; its cells are any text (returned stripped in ``times``, None without the
+    column) and the header is then the time column's field followed by the others', the
+    order of the predict output.  The errors are read_observations', columns counted in
+    the file, plus one for an unknown time column.
+    """
     lines = stream.read().lstrip("\ufeff").splitlines()
     while lines and not lines[-1].strip():
         lines.pop()
@@ -296,14 +316,25 @@ def read_observations(stream: IO[str], label: str, delimiter: str = ",") -> tupl
     if blank is not None:
         raise InputError(f"{label}: row {blank + 1}: blank line inside the data")
     first = 1  # the file row of the first data line
+    times = None
     try:
         cells = [cell.strip() for cell in _load(lines[:1], delimiter, dtype=str, ndmin=1)] if lines else []
-        header = cells if cells and not any(_is_number(cell) for cell in cells) else None
+        time = _time_index(time_column, cells, label) if time_column is not None else None
+        columns = [i for i in range(len(cells)) if i != time]  # the observations' columns
+        header = cells if columns and not any(_is_number(cells[i]) for i in columns) else None
         first += header is not None
         if len(lines) < first:
             what = "only a header" if header is not None else "no data (empty file)"
             raise InputError(f"{label}: {what}: expected at least one row of numbers")
-        values = _load(lines[first - 1:], delimiter, dtype=np.float64, ndmin=2)
+        if time is None:
+            values = _load(lines[first - 1:], delimiter, dtype=np.float64, ndmin=2)
+        else:  # as text first, so that ragged rows are found, then the other columns as numbers
+            text = _load(lines[first - 1:], delimiter, dtype=str, ndmin=2)
+            if text.shape[1] != len(cells):
+                raise ValueError(f"the number of columns changed from {len(cells)} to {text.shape[1]} at row 1")
+            times = [cell.strip() for cell in text[:, time]]
+            values = _load(lines[first - 1:], delimiter, dtype=np.float64, ndmin=2, usecols=columns)
+            header = None if header is None else [header[time], *(header[i] for i in columns)]
     except (ValueError, TypeError) as error:  # numpy counts rows from 0 (conversions) or 1 (columns)
         message = str(error)
         cell = re.search(r"could not convert string (.*) to float64 at row (\d+), column (\d+)", message)
@@ -314,14 +345,29 @@ def read_observations(stream: IO[str], label: str, delimiter: str = ",") -> tupl
         elif ragged:
             message = f"row {first + int(ragged[3]) - 1}: {ragged[2]} fields, expected {ragged[1]} (ragged rows)"
         raise InputError(f"{label}: {' '.join(message.split())}") from None
-    if header is not None and len(header) != values.shape[1]:
+    if header is not None and times is None and len(header) != values.shape[1]:
         raise InputError(f"{label}: row 2: {values.shape[1]} fields, expected {len(header)} (ragged rows)")
     bad = np.argwhere(~np.isfinite(values))
     if len(bad):
         row, column = bad[0]
-        raise InputError(f"{label}: row {first + row}, column {column + 1}: {values[row, column]} is not finite "
-                         "(NaN and Inf are not allowed)")
-    return header, values
+        raise InputError(f"{label}: row {first + row}, column {columns[column] + 1 if times is not None else column + 1}: "
+                         f"{values[row, column]} is not finite (NaN and Inf are not allowed)")
+    return header, times, values
+
+
+def _time_index(time_column: str, cells: list[str], label: str) -> int:
+    """The 0-based index of --time-column among the first line's cells (a header field or a
+    1-based number); InputError naming it otherwise, or when no other column is left."""
+    if time_column.isdigit() and 1 <= int(time_column) <= len(cells):  # (a header field is never a number)
+        index = int(time_column) - 1
+    elif not time_column.isdigit() and time_column in cells:
+        index = cells.index(time_column)
+    else:
+        raise InputError(f"{label}: --time-column {time_column!r}: no such column (the first line has "
+                         f"{len(cells)} fields{': ' + ', '.join(map(repr, cells)) if cells else ''})")
+    if len(cells) < 2:
+        raise InputError(f"{label}: --time-column {time_column!r}: no column of observations is left")
+    return index
 
 
 def _cmd_predict(args: argparse.Namespace) -> int:
@@ -330,7 +376,7 @@ def _cmd_predict(args: argparse.Namespace) -> int:
     try:
         with contextlib.nullcontext(sys.stdin) if args.observations == "-" else open(
                 label, encoding="utf-8-sig", newline="") as stream:
-            header, observations = read_observations(stream, label, args.delimiter)
+            header, times, observations = read_table(stream, label, args.delimiter, args.time_column)
     except OSError as error:
         raise InputError(f"{label}: cannot open: {error.strerror or error}") from None
     except UnicodeDecodeError as error:
@@ -341,11 +387,16 @@ def _cmd_predict(args: argparse.Namespace) -> int:
                                       past_horizon=args.past_horizon, method=args.method)
     predictions = predictor.predict_sequence(observations)
     d = args.delimiter
+    writer = csv.writer(sys.stdout, delimiter=d, lineterminator="\n")
     if header is not None:
-        csv.writer(sys.stdout, delimiter=d, lineterminator="\n").writerow(header)
+        writer.writerow(header)
     warm_up = min(predictor.t_init, len(predictions))
-    sys.stdout.writelines([d * (observations.shape[1] - 1) + "\n"] * warm_up)
-    sys.stdout.writelines(d.join(map(repr, row)) + "\n" for row in predictions[warm_up:].tolist())
+    if times is None:
+        sys.stdout.writelines([d * (observations.shape[1] - 1) + "\n"] * warm_up)
+        sys.stdout.writelines(d.join(map(repr, row)) + "\n" for row in predictions[warm_up:].tolist())
+    else:  # the time stamp first, quoted as the csv module does
+        writer.writerows([t, *[""] * observations.shape[1]] for t in times[:warm_up])
+        writer.writerows([t, *map(repr, row)] for t, row in zip(times[warm_up:], predictions[warm_up:].tolist()))
     sys.stdout.flush()
     return 0
 

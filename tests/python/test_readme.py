@@ -7,6 +7,9 @@ import re
 import subprocess
 import sys
 
+import numpy as np
+import pytest
+
 README = pathlib.Path(__file__).resolve().parents[2] / "README.md"
 
 
@@ -19,6 +22,13 @@ def _python_blocks() -> list[str]:
 
 def _python_block() -> str:
     return _python_blocks()[0]
+
+
+def _block_with(text: str) -> str:
+    """The one ```python block of the README that contains ``text``."""
+    found = [b for b in _python_blocks() if text in b]
+    assert len(found) == 1, f"{len(found)} README python blocks contain {text!r}"
+    return found[0]
 
 
 def _run_block(tmp_path, env, code):
@@ -52,9 +62,7 @@ def test_readme_python_quick_start(tmp_path, subprocess_env):
 
 
 def test_readme_section_vi_example(tmp_path, subprocess_env):
-    blocks = _python_blocks()
-    assert len(blocks) == 3
-    out = _run_block(tmp_path, subprocess_env, blocks[1])
+    out = _run_block(tmp_path, subprocess_env, _block_with("step j = "))
     # One regret line per step j = 0 ... 3; later steps cost more (the text says so).
     steps = [float(v) for v in re.findall(r"^step j = \d: regret (-?[0-9.]+)$", out, re.M)]
     assert len(steps) == 4 and steps == sorted(steps), out
@@ -74,5 +82,51 @@ def test_readme_section_vi_example(tmp_path, subprocess_env):
 
 
 def test_readme_persistence_example(tmp_path, subprocess_env):
-    out = _run_block(tmp_path, subprocess_env, _python_blocks()[2])
+    out = _run_block(tmp_path, subprocess_env, _block_with("bit-identical after restore"))
     assert "bit-identical after restore: True" in out, out
+
+
+def test_readme_has_no_python_block_that_no_test_runs():
+    # Every block is found by one of the tests of this file (by the text it contains).
+    keys = ("regret after", "step j = ", "bit-identical after restore", "predict_sequence(Y)             # DataFrame",
+            "onlinekf.river", "onlinekf.sktime", "p.predict(out)", "LocalCluster")
+    for block in _python_blocks():
+        assert sum(key in block for key in keys) >= 1, block[:200]
+
+
+def test_readme_pandas_example(tmp_path, subprocess_env):
+    pytest.importorskip("pandas")
+    out = _run_block(tmp_path, subprocess_env, _block_with("predict_sequence(Y)             # DataFrame"))
+    assert "DataFrame h ['north', 'south']" in out
+    assert "['step', 'sensor'] (1000, 8)" in out
+    assert "2024-02-11 15:00:00" in out  # the DatetimeIndex survived
+
+
+def test_readme_river_example(tmp_path, subprocess_env):
+    pytest.importorskip("river")
+    out = _run_block(tmp_path, subprocess_env, _block_with("onlinekf.river"))
+    mae = [float(v) for v in re.search(r"MAE per step: \[([^\]]*)\]", out).group(1).split(",")]
+    assert len(mae) == 12 and np.mean(mae) < 0.8 * 48.9  # beats repeating the last value (README)
+    assert re.search(r"next 3 months: \[\d+, \d+, \d+\]", out)
+
+
+def test_readme_sktime_example(tmp_path, subprocess_env):
+    pytest.importorskip("sktime")
+    out = _run_block(tmp_path, subprocess_env, _block_with("onlinekf.sktime"))
+    assert "132 1959-12" in out  # 120 fitted + 12 updated rows, cutoff moved
+    assert "1960-01" in out
+
+
+def test_readme_streaming_example(tmp_path, subprocess_env):
+    out = _run_block(tmp_path, subprocess_env, _block_with("p.predict(out)"))
+    assert re.search(r"mean squared one-step error: \d+\.\d\d", out)
+
+
+def test_readme_dask_example(tmp_path, subprocess_env):
+    pytest.importorskip("distributed")
+    out = _run_block(tmp_path, subprocess_env, _block_with("LocalCluster"))
+    rows = re.findall(r"^\s*(\d+)((?:\s+-?[0-9.]+ ± [0-9.]+){3})\s*$", out, re.M)
+    assert [int(t) for t, _ in rows] == [100, 1000], out
+    # Fig. 1's ordering at t = 1000 (README table): beta = 1 below beta = 2 below beta = 3.
+    means = [float(v) for v in re.findall(r"(-?[0-9.]+) ±", rows[1][1])]
+    assert means[0] < means[1] < means[2], out
