@@ -21,6 +21,7 @@
 #include <cmath>
 #include <complex>
 #include <limits>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <utility>
@@ -33,9 +34,10 @@ namespace onlinekf {
 
 /// Settings of solve_dare().
 struct DareOptions {
-  /// Check R > 0, Q >= 0, stabilizability and detectability before solving,
-  /// and report which one failed.  The residual and the closed-loop stability
-  /// of the result are always verified.
+  /// Check R > 0 and Q >= 0 before solving, (A, Q) detectable after it, and,
+  /// when no stabilizing solution comes out, find out why ((A, B) not
+  /// stabilizable, (A, Q) not detectable) and say so.  The residual and the
+  /// closed-loop stability of the result are always verified.
   bool check_preconditions = true;
   /// Upper bound on doubling steps; each squares the closed-loop contraction.
   int max_iterations = 100;
@@ -92,63 +94,32 @@ struct DareSolution {
   Matrix<Scalar> X, S, L;
 };
 
-/// solve_dare() on dynamic-size matrices: the DARE is never on a hot path,
-/// so every fixed-size front end (and the Kalman filter, and lqr_gain()) shares
-/// this one instantiation per Scalar.
+/// What solve_dare_attempt() returns: the verified stabilizing solution, or
+/// none and the message saying which check failed.
 template <typename Scalar>
-DareSolution<Scalar> solve_dare_dynamic(const Matrix<Scalar>& A, const Matrix<Scalar>& B, const Matrix<Scalar>& Q,
-                                        const Matrix<Scalar>& R, const DareOptions& options) {
+struct DareAttempt {
+  std::optional<DareSolution<Scalar>> solution;
+  std::string failure;
+};
+
+/// Throws DareError(NotDetectable) naming the unobservable mode.
+template <typename Scalar>
+[[noreturn]] void throw_not_detectable(const char* who, std::complex<Scalar> mode) {
+  std::ostringstream os;
+  os << who << ": (A, Q) is not detectable: the mode lambda = " << mode << " is unobservable";
+  detail::throw_dare_error(DareFailure::NotDetectable, os.str());
+}
+
+/// The SDA iteration, its refinement and the final checks of solve_dare() on
+/// validated input: the stabilizing solution, or the reason none came out.
+template <typename Scalar>
+DareAttempt<Scalar> solve_dare_attempt(const Matrix<Scalar>& A, const Matrix<Scalar>& At, const Matrix<Scalar>& B,
+                                       const Matrix<Scalar>& Bt, const Matrix<Scalar>& Q, const Matrix<Scalar>& R,
+                                       const DareOptions& options) {
   using Mat = Matrix<Scalar>;
   const char* who = "solve_dare";
-
   const Eigen::Index n = A.rows();
-  const Eigen::Index q = B.cols();
-  if (n == 0 || A.cols() != n)
-    detail::throw_dare_error(DareFailure::InvalidArgument, std::string(who) + ": A must be square and non-empty, got " +
-                                                               detail::shape_string(A.rows(), A.cols()));
-  if (B.rows() != n || q == 0)
-    detail::throw_dare_error(DareFailure::InvalidArgument, std::string(who) + ": B must be " + std::to_string(n) +
-                                                               "xq with q >= 1, got " +
-                                                               detail::shape_string(B.rows(), B.cols()));
-  if (Q.rows() != n || Q.cols() != n)
-    detail::throw_dare_error(DareFailure::InvalidArgument, std::string(who) + ": Q must be " +
-                                                               detail::shape_string(n, n) + ", got " +
-                                                               detail::shape_string(Q.rows(), Q.cols()));
-  if (R.rows() != q || R.cols() != q)
-    detail::throw_dare_error(DareFailure::InvalidArgument, std::string(who) + ": R must be " +
-                                                               detail::shape_string(q, q) + ", got " +
-                                                               detail::shape_string(R.rows(), R.cols()));
-  if (!A.allFinite() || !B.allFinite() || !Q.allFinite() || !R.allFinite())
-    detail::throw_dare_error(DareFailure::InvalidArgument,
-                             std::string(who) + ": A, B, Q and R must have finite entries");
-
-  const Mat At = transposed(A), Bt = transposed(B);
-  if (options.check_preconditions) {
-    try {
-      detail::check_symmetric_pd(who, "R", R);
-    } catch (const std::invalid_argument& e) {
-      detail::throw_dare_error(DareFailure::RNotPositiveDefinite, e.what());
-    }
-    try {
-      detail::check_symmetric_psd(who, "Q", Q);
-    } catch (const std::invalid_argument& e) {
-      detail::throw_dare_error(DareFailure::QNotPositiveSemidefinite, e.what());
-    }
-    std::complex<Scalar> mode;
-    if (detail::find_uncontrollable_unstable_mode_dynamic(A, B, &mode)) {
-      std::ostringstream os;
-      os << who << ": (A, B) is not stabilizable: the mode lambda = " << mode << " is uncontrollable";
-      detail::throw_dare_error(DareFailure::NotStabilizable, os.str());
-    }
-    // Detectability of (A, Q^{1/2}) is stabilizability of (A^T, Q^{1/2}); the
-    // range of Q^{1/2} is that of Q, so PBH on (A^T, Q) is the same test.
-    if (detail::find_uncontrollable_unstable_mode_dynamic(At, Q, &mode)) {
-      std::ostringstream os;
-      os << who << ": (A, Q) is not detectable: the mode lambda = " << mode << " is unobservable";
-      detail::throw_dare_error(DareFailure::NotDetectable, os.str());
-    }
-  }
-
+  DareAttempt<Scalar> out;
   // SDA initial values.  G_0 = B R^{-1} B^T via a Cholesky solve, not an inverse.
   Mat Ak = A;
   Mat Gk = multiply<Scalar>(B, R.llt().solve(Bt));
@@ -207,23 +178,113 @@ DareSolution<Scalar> solve_dare_dynamic(const Matrix<Scalar>& A, const Matrix<Sc
   // Verify: a finite, symmetric solution with a small residual that makes the
   // closed loop A - B (R + B^T X B)^{-1} B^T X A stable.
   const Scalar res_tol = Scalar(1000) * Scalar(n) * detail::eps<Scalar>();
-  if (!Hk.allFinite())
-    detail::throw_dare_error(DareFailure::NoStabilizingSolution,
-                             std::string(who) + ": no stabilizing solution (the doubling iteration diverged)");
+  if (!Hk.allFinite()) {
+    out.failure = std::string(who) + ": no stabilizing solution (the doubling iteration diverged)";
+    return out;
+  }
   DareGain<Scalar> gain = dare_gain(A, B, Bt, R, Hk);
   const Scalar residual = dare_relative_residual(A, At, Q, Hk, gain);
   if (!(residual <= res_tol)) {
     std::ostringstream os;
     os << who << ": no stabilizing solution (relative Riccati residual " << residual << " > " << res_tol << ")";
-    detail::throw_dare_error(DareFailure::NoStabilizingSolution, os.str());
+    out.failure = os.str();
+    return out;
   }
   const Scalar rho = detail::spectral_radius_dynamic<Scalar>(A - multiply(B, gain.L));
   if (!(rho < Scalar(1))) {
     std::ostringstream os;
     os << who << ": no stabilizing solution (closed-loop spectral radius " << rho << " >= 1)";
-    detail::throw_dare_error(DareFailure::NoStabilizingSolution, os.str());
+    out.failure = os.str();
+    return out;
   }
-  return DareSolution<Scalar>{std::move(Hk), std::move(gain.S), std::move(gain.L)};
+  out.solution = DareSolution<Scalar>{std::move(Hk), std::move(gain.S), std::move(gain.L)};
+  return out;
+}
+
+/// solve_dare() on dynamic-size matrices: the DARE is never on a hot path,
+/// so every fixed-size front end (and the Kalman filter, and lqr_gain()) shares
+/// this one instantiation per Scalar.
+template <typename Scalar>
+DareSolution<Scalar> solve_dare_dynamic(const Matrix<Scalar>& A, const Matrix<Scalar>& B, const Matrix<Scalar>& Q,
+                                        const Matrix<Scalar>& R, const DareOptions& options) {
+  using Mat = Matrix<Scalar>;
+  const char* who = "solve_dare";
+
+  const Eigen::Index n = A.rows();
+  const Eigen::Index q = B.cols();
+  if (n == 0 || A.cols() != n)
+    detail::throw_dare_error(DareFailure::InvalidArgument, std::string(who) + ": A must be square and non-empty, got " +
+                                                               detail::shape_string(A.rows(), A.cols()));
+  if (B.rows() != n || q == 0)
+    detail::throw_dare_error(DareFailure::InvalidArgument, std::string(who) + ": B must be " + std::to_string(n) +
+                                                               "xq with q >= 1, got " +
+                                                               detail::shape_string(B.rows(), B.cols()));
+  if (Q.rows() != n || Q.cols() != n)
+    detail::throw_dare_error(DareFailure::InvalidArgument, std::string(who) + ": Q must be " +
+                                                               detail::shape_string(n, n) + ", got " +
+                                                               detail::shape_string(Q.rows(), Q.cols()));
+  if (R.rows() != q || R.cols() != q)
+    detail::throw_dare_error(DareFailure::InvalidArgument, std::string(who) + ": R must be " +
+                                                               detail::shape_string(q, q) + ", got " +
+                                                               detail::shape_string(R.rows(), R.cols()));
+  if (!A.allFinite() || !B.allFinite() || !Q.allFinite() || !R.allFinite())
+    detail::throw_dare_error(DareFailure::InvalidArgument,
+                             std::string(who) + ": A, B, Q and R must have finite entries");
+
+  const Mat At = transposed(A), Bt = transposed(B);
+  if (options.check_preconditions) {
+    try {
+      detail::check_symmetric_pd(who, "R", R);
+    } catch (const std::invalid_argument& e) {
+      detail::throw_dare_error(DareFailure::RNotPositiveDefinite, e.what());
+    }
+    try {
+      detail::check_symmetric_psd(who, "Q", Q);
+    } catch (const std::invalid_argument& e) {
+      detail::throw_dare_error(DareFailure::QNotPositiveSemidefinite, e.what());
+    }
+  }
+
+  // Solve first, decide stabilizability afterwards.  A PBH rank test before
+  // the solve is not backward stable: its eigenvalue tolerance makes a stable
+  // mode within sqrt(eps) of the unit circle "unstable", and its rank
+  // tolerance a tiny input column "zero", so it refuses problems that have a
+  // well-defined stabilizing solution (DAREX #14 of Benner, Laub & Mehrmann:
+  // the mode 1 - 1e-8 with the input 1e-8).  A computed X that passes the
+  // residual and closed-loop checks below is the stabilizing solution of a
+  // problem within rounding of this one, which proves (A, B) stabilizable;
+  // only when no such X comes out do the PBH tests say why.
+  DareAttempt<Scalar> attempt = solve_dare_attempt(A, At, B, Bt, Q, R, options);
+  if (attempt.solution) {
+    // A stabilizing solution exists, but detectability of (A, Q) is a
+    // precondition of its own (it makes X the unique PSD solution, the LQR
+    // optimum).  It is refused only for a mode unstable beyond the PBH
+    // tolerance: the test runs on A / (1 + 2 sqrt(eps)), whose modes are
+    // those of A moved inwards, so a stable or marginal mode of A (within
+    // the eigenvalue tolerance of the test, sqrt(eps)) is never the one
+    // blamed; a marginal unobservable mode leaves no stabilizing solution
+    // and is reported by the branch below.
+    std::complex<Scalar> mode;
+    if (options.check_preconditions) {
+      const Scalar shrink = Scalar(1) / (Scalar(1) + Scalar(2) * std::sqrt(detail::eps<Scalar>()));
+      const Mat At_inner = shrink * At;
+      if (detail::find_uncontrollable_unstable_mode_dynamic(At_inner, Q, &mode))
+        throw_not_detectable<Scalar>(who, mode / shrink);
+    }
+    return std::move(*attempt.solution);
+  }
+  if (options.check_preconditions) {
+    std::complex<Scalar> mode;
+    if (detail::find_uncontrollable_unstable_mode_dynamic(A, B, &mode)) {
+      std::ostringstream os;
+      os << who << ": (A, B) is not stabilizable: the mode lambda = " << mode << " is uncontrollable";
+      detail::throw_dare_error(DareFailure::NotStabilizable, os.str());
+    }
+    // Detectability of (A, Q^{1/2}) is stabilizability of (A^T, Q^{1/2}); the
+    // range of Q^{1/2} is that of Q, so PBH on (A^T, Q) is the same test.
+    if (detail::find_uncontrollable_unstable_mode_dynamic(At, Q, &mode)) throw_not_detectable<Scalar>(who, mode);
+  }
+  detail::throw_dare_error(DareFailure::NoStabilizingSolution, attempt.failure);
 }
 
 #if defined(ONLINEKF_PRECOMPILED)
@@ -243,6 +304,11 @@ extern template DareSolution<double> solve_dare_dynamic<double>(const Matrix<dou
 /// (InvalidArgument), or the precondition: R not
 /// positive definite, Q not PSD, (A, B) not stabilizable, (A, Q) not
 /// detectable, or no stabilizing solution (residual or closed-loop check).
+/// R and Q are checked first; stabilizability is decided by the solve itself
+/// (a verified stabilizing solution proves it, so a stable mode close to the
+/// unit circle with a tiny input is never refused), and the PBH tests run
+/// only to say why no stabilizing solution came out; detectability is
+/// refused for a mode unobservable and unstable beyond the PBH tolerance.
 template <typename DA, typename DB, typename DQ, typename DR>
 Eigen::Matrix<typename DA::Scalar, DA::RowsAtCompileTime, DA::RowsAtCompileTime> solve_dare(
     const Eigen::MatrixBase<DA>& A, const Eigen::MatrixBase<DB>& B, const Eigen::MatrixBase<DQ>& Q,

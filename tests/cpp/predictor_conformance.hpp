@@ -211,4 +211,68 @@ std::vector<Eigen::Matrix<Scalar, Eigen::Dynamic, 1>> rejected_vectors(
   return bad;
 }
 
+/// The re-fit times of a predictor built like `proto` on the stream s: the
+/// numbers of observations n at which epoch() increased (the epoch starts
+/// T_i = 2^{i-1} T_init), read from a fresh copy of the predictor as it
+/// consumes s, not from a formula (so a test that restores around them
+/// follows the predictor's actual T_init and schedule).
+template <typename Case>
+std::vector<Eigen::Index> refit_times(const typename Case::Predictor& proto, const Stream& s) {
+  typename Case::Predictor p = Case::Predictor::deserialize(proto.serialize());
+  std::vector<Eigen::Index> out;
+  for (Eigen::Index k = 0; k < s.size(); ++k) {
+    const std::size_t before = p.epoch();
+    feed<Case>(p, s, k);
+    if (p.epoch() != before) out.push_back(k + 1);
+  }
+  return out;
+}
+
+/// Runs `a` on observations [0, split), restores a copy b through
+/// serialize() / deserialize(), then runs both on [split, N) and REQUIREs
+/// bit-identical predictions, states and images at every step.
+template <typename Case>
+void check_restore_continues(typename Case::Predictor a, const Stream& s, Eigen::Index split) {
+  using Predictor = typename Case::Predictor;
+  for (Eigen::Index k = 0; k < split; ++k) feed<Case>(a, s, k);
+  const std::string image = a.serialize();
+  Predictor b = Predictor::deserialize(image);
+  REQUIRE(b.serialize() == image);  // the restored state is the saved one, byte for byte
+  std::size_t compared = 0;
+  for (Eigen::Index k = split; k < s.size(); ++k) {
+    const auto pa = a.predict(), pb = b.predict();
+    REQUIRE(bool(pa) == bool(pb));
+    if (pa) {
+      REQUIRE(same_bits(pa->template cast<double>().eval(), pb->template cast<double>().eval()));
+      ++compared;
+    }
+    feed<Case>(a, s, k);
+    feed<Case>(b, s, k);
+  }
+  require_same(snapshot(a), snapshot(b));
+  REQUIRE(compared > 0);
+}
+
+/// Restores right before, at and right after every re-fit (splits n - 1, n,
+/// n + 1 for each re-fit time n of refit_times()) and checks the
+/// continuation, for a predictor made by Case::make(m, options).  REQUIREs
+/// at least `min_refits` re-fits in the stream (so that the boundaries
+/// tested are the ones of several epochs, the first and later ones).
+template <typename Case>
+void check_restore_around_refits(const Stream& s, Eigen::Index m, const onlinekf::OnlinePredictorOptions& options,
+                                 std::size_t min_refits = 3) {
+  const typename Case::Predictor proto = Case::make(m, options);
+  const std::vector<Eigen::Index> refits = refit_times<Case>(proto, s);
+  REQUIRE(refits.size() >= min_refits);
+  REQUIRE(refits.front() == static_cast<Eigen::Index>(proto.t_init()));
+  for (const Eigen::Index n : refits) {
+    for (const Eigen::Index split : {n - 1, n, n + 1}) {
+      if (split < 0 || split >= s.size()) continue;
+      INFO(Case::name << ", method " << onlinekf::to_string(options.method) << ", T_init " << proto.t_init()
+                      << ", re-fit at n = " << n << ", restored at n = " << split);
+      check_restore_continues<Case>(proto, s, split);
+    }
+  }
+}
+
 }  // namespace onlinekf_test

@@ -23,10 +23,12 @@
 
 #include <Eigen/Dense>
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -731,4 +733,154 @@ TEST_CASE("online_predictor: float predictor on the paper system to N = 1e4", "[
   REQUIRE(pf.past_horizon() == pd.past_horizon());
   REQUIRE(std::isfinite(rf.regret()));
   REQUIRE(std::isfinite(rf.square_loss()));
+}
+
+// ---------------------------------------------------------------------------
+// Sherman-Morrison breakdown and its recovery (recoveries()).  With p = 1, a
+// tiny lambda and a warm-up of zeros, the first epoch starts with V_bar =
+// lambda, P = 1 / lambda = 1e300; the first nonzero regressor z = 1e10 then
+// gives z^T P z = 1e320, which overflows: the step breaks down and the epoch
+// is re-fitted from the stored history.  Reference: the batch ridge fit of
+// eq. (10) in closed form for d = 1, G = sum y_t y_{t-1} / (lambda + sum
+// y_{t-1}^2) over t = 1 ... k - 1, in long double.
+// ---------------------------------------------------------------------------
+TEST_CASE("online_predictor: a Sherman-Morrison breakdown is recovered to the batch ridge fit",
+          "[online_predictor][recovery]") {
+  const UpdateMethod method = GENERATE(UpdateMethod::ShermanMorrison, UpdateMethod::Auto);
+  INFO("method " << onlinekf::to_string(method));
+  Options o;
+  o.method = method;
+  o.lambda = 1e-300;
+  // p = ceil(0.1 ln T_i) = 1 for every epoch here, through the schedule (a
+  // constant past_horizon is final at once, and Auto then never uses
+  // Sherman-Morrison).
+  o.beta = 0.1;
+  o.t_init = 4;
+  OnlinePredictor<double> pred(1, o);
+  const std::size_t N = 40;  // epochs start at 4, 8, 16, 32
+  std::vector<double> y(N, 0.0);
+  for (std::size_t k = o.t_init.value(); k < N; ++k)
+    y[k] = 1e10 * (1.0 + 0.3 * std::sin(0.7 * static_cast<double>(k)));
+  std::size_t recovered_at = 0;
+  UpdateMethod method_after_recovery = UpdateMethod::Auto;
+  for (std::size_t k = 0; k < N; ++k) {
+    if (k >= *o.t_init) {
+      long double num = 0, den = static_cast<long double>(o.lambda);
+      for (std::size_t t = 1; t < k; ++t) {
+        num += static_cast<long double>(y[t]) * y[t - 1];
+        den += static_cast<long double>(y[t - 1]) * y[t - 1];
+      }
+      const double expected = static_cast<double>(num / den * static_cast<long double>(y[k - 1]));
+      const auto got = pred.predict();
+      REQUIRE(got.has_value());
+      INFO("k = " << k << ": predicted " << (*got)(0) << ", batch ridge " << expected);
+      CHECK(std::abs((*got)(0) - expected) <= 1e-10 * std::abs(expected) + 1e-300);
+    }
+    Eigen::VectorXd yk(1);
+    yk << y[k];
+    pred.update(yk);
+    if (recovered_at == 0 && pred.recoveries() > 0) {
+      recovered_at = k;
+      method_after_recovery = pred.active_method();
+    }
+  }
+  // The breakdown happened where constructed: the update of k = 5 adds the
+  // sample t = 5 with the first nonzero regressor y_4.
+  CHECK(recovered_at == 5);
+  CHECK(pred.recoveries() == 1);
+  // Auto finishes the epoch in the square-root form; an explicit
+  // ShermanMorrison rebuilds P and stays.
+  CHECK(method_after_recovery ==
+        (method == UpdateMethod::Auto ? UpdateMethod::SquareRoot : UpdateMethod::ShermanMorrison));
+}
+
+// ---------------------------------------------------------------------------
+// Auto's switching threshold: documented as 0.01 / eps on the predicted
+// cond(V_bar) at the end of the epoch, kappa_end = kappa * max(1, kappa /
+// kappa_half) (kappa over the samples t = p ... T - 1, kappa_half over t <
+// T / 2), Sherman-Morrison while kappa_end <= threshold.  The streams y_t = 1
+// + delta e_t (e_t standard normal) with p = 2 have V_bar close to rank one,
+// kappa ~ 2 / delta^2; kappa_end is computed here independently (singular
+// values of the stacked ridge data [sqrt(lambda) I; Z^T], Jacobi SVD) and
+// the two streams are placed a factor ~3 below and above 0.01 / eps, so a
+// threshold of 0.001 / eps or 0.1 / eps (or 1 / eps) fails one of them.
+// ---------------------------------------------------------------------------
+namespace {
+
+// kappa_end of the first re-fit at T for p = 2 (see above).
+double predicted_condition(const std::vector<double>& y, std::size_t T, double lambda) {
+  const std::size_t p = 2;
+  auto cond = [&](std::size_t end) {
+    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(p + end - p), 2);
+    M(0, 0) = M(1, 1) = std::sqrt(lambda);
+    for (std::size_t t = p; t < end; ++t) {
+      M(static_cast<Eigen::Index>(t), 0) = y[t - 2];
+      M(static_cast<Eigen::Index>(t), 1) = y[t - 1];
+    }
+    const Eigen::JacobiSVD<Eigen::MatrixXd> svd(M);
+    const Eigen::VectorXd s = svd.singularValues();
+    return (s(0) / s(1)) * (s(0) / s(1));
+  };
+  const double all = cond(T), half = cond(T / 2);
+  return all * std::max(1.0, all / half);
+}
+
+std::vector<double> near_rank_one_stream(double delta, std::size_t n, std::uint64_t seed) {
+  std::mt19937_64 eng(seed);
+  auto uniform = [&] { return (static_cast<double>(eng() >> 11) + 0.5) * 0x1.0p-53; };
+  std::vector<double> y(n);
+  for (double& v : y) v = 1.0 + delta * std::sqrt(-2.0 * std::log(uniform())) * std::cos(6.283185307179586 * uniform());
+  return y;
+}
+
+// The update form Auto picks at the first re-fit (k = T_init) for threshold
+// `threshold` (0: the default).
+UpdateMethod auto_choice(const std::vector<double>& y, std::size_t t_init, double lambda, double threshold) {
+  Options o;
+  o.method = UpdateMethod::Auto;
+  o.t_init = t_init;
+  o.beta = 0.3;  // p = ceil(0.3 ln 256) = 2, and p grows later (not final)
+  o.lambda = lambda;
+  o.auto_condition_threshold = threshold;
+  OnlinePredictor<double> pred(1, o);
+  for (std::size_t k = 0; k < t_init; ++k) pred.update(Eigen::VectorXd::Constant(1, y[k]));
+  REQUIRE(pred.epoch() == 1);
+  REQUIRE(pred.past_horizon() == 2);
+  return pred.active_method();
+}
+
+}  // namespace
+
+TEST_CASE("online_predictor: Auto's documented threshold 0.01 / eps, in both directions",
+          "[online_predictor][auto]") {
+  const double eps = std::numeric_limits<double>::epsilon();
+  const double documented = 0.01 / eps;
+  CHECK(OnlinePredictor<double>(1).condition_threshold() == documented);
+  CHECK(OnlinePredictor<float>(1).condition_threshold() == 0.01f / std::numeric_limits<float>::epsilon());
+  Options explicit_threshold;
+  explicit_threshold.auto_condition_threshold = 1234.5;
+  CHECK(OnlinePredictor<double>(1, explicit_threshold).condition_threshold() == 1234.5);
+
+  const std::size_t T = 256;
+  const double lambda = 1e-20;
+  // kappa ~ 2 / delta^2 (times the growth ~1): 3 times below, 3 times above.
+  const std::vector<double> below = near_rank_one_stream(std::sqrt(2.0 * 3.0 / documented), T, 5);
+  const std::vector<double> above = near_rank_one_stream(std::sqrt(2.0 / (3.0 * documented)), T, 6);
+  const double k_below = predicted_condition(below, T, lambda);
+  const double k_above = predicted_condition(above, T, lambda);
+  INFO("kappa_end below: " << k_below << ", above: " << k_above << ", 0.01 / eps = " << documented);
+  // The construction: each stream is within a factor 2 ... 8 of the threshold.
+  REQUIRE(k_below > documented / 8);
+  REQUIRE(k_below < documented / 2);
+  REQUIRE(k_above > documented * 2);
+  REQUIRE(k_above < documented * 8);
+  // The default threshold: Sherman-Morrison below it, square root above.
+  CHECK(auto_choice(below, T, lambda, 0.0) == UpdateMethod::ShermanMorrison);
+  CHECK(auto_choice(above, T, lambda, 0.0) == UpdateMethod::SquareRoot);
+  // An explicit threshold just above and just below kappa_end (5%: the
+  // library's power-iteration estimate is accurate to ~0.1%) flips it.
+  CHECK(auto_choice(below, T, lambda, k_below * 1.05) == UpdateMethod::ShermanMorrison);
+  CHECK(auto_choice(below, T, lambda, k_below / 1.05) == UpdateMethod::SquareRoot);
+  CHECK(auto_choice(above, T, lambda, k_above * 1.05) == UpdateMethod::ShermanMorrison);
+  CHECK(auto_choice(above, T, lambda, k_above / 1.05) == UpdateMethod::SquareRoot);
 }

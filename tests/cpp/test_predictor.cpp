@@ -51,34 +51,6 @@ using onlinekf_test::MultiStepCase;
 using onlinekf_test::OnlineCase;
 using onlinekf_test::Stream;
 
-// Runs `a` on observations [0, split), copies it through serialize() /
-// deserialize() into b, then runs both on [split, N) and requires identical
-// predictions.
-template <typename Case>
-void check_continuation(typename Case::Predictor& a, const Stream& s, Eigen::Index split) {
-  using Predictor = typename Case::Predictor;
-  for (Eigen::Index k = 0; k < split; ++k) onlinekf_test::feed<Case>(a, s, k);
-  const std::string image = a.serialize();
-  Predictor b = Predictor::deserialize(image);
-  REQUIRE(b.n_observed() == a.n_observed());
-  REQUIRE(b.epoch() == a.epoch());
-  REQUIRE(b.serialize() == image);  // the restored state is the saved one, byte for byte
-  std::size_t compared = 0;
-  for (Eigen::Index k = split; k < s.size(); ++k) {
-    const auto pa = a.predict(), pb = b.predict();
-    REQUIRE(bool(pa) == bool(pb));
-    if (pa) {
-      REQUIRE(*pa == *pb);  // bit for bit
-      ++compared;
-    }
-    onlinekf_test::feed<Case>(a, s, k);
-    onlinekf_test::feed<Case>(b, s, k);
-  }
-  REQUIRE(b.active_method() == a.active_method());
-  REQUIRE(b.recoveries() == a.recoveries());
-  REQUIRE(compared > 0);
-}
-
 // A file name in the temporary directory unique to this process and `tag`
 // (ctest may run the test cases of this executable in parallel).
 std::string temp_state_path(const std::string& tag) {
@@ -267,19 +239,30 @@ TEMPLATE_PRODUCT_TEST_CASE("predictor: restored by deserialize() it continues bi
       for (Eigen::Index split : {Eigen::Index(3), Eigen::Index(32), Eigen::Index(777), Eigen::Index(1023)}) {
         onlinekf::OnlinePredictorOptions o;
         o.method = method;
-        auto a = Case::make(1, o);
         INFO("method " << onlinekf::to_string(method) << ", split " << split);
-        check_continuation<Case>(a, s, split);
+        onlinekf_test::check_restore_continues<Case>(Case::make(1, o), s, split);
       }
     }
   }
   SECTION("two-output system, default options") {
     const Stream s = onlinekf_test::make_stream<Case>(onlinekf_test::correlated_two_output_system(), 2, 900);
     for (Eigen::Index split : {Eigen::Index(200), Eigen::Index(301), Eigen::Index(450)}) {
-      auto a = Case::make(2);
       INFO("split " << split);
-      check_continuation<Case>(a, s, split);
+      onlinekf_test::check_restore_continues<Case>(Case::make(2), s, split);
     }
+  }
+}
+
+TEMPLATE_PRODUCT_TEST_CASE("predictor: restored right before, at and right after every re-fit it continues bit for bit",
+                           "[predictor][persistence]", (OnlineCase, MultiStepCase, InputCase), (double, float)) {
+  using Case = TestType;
+  // The re-fit times are read from the predictor (default T_init), not assumed.
+  const Stream s = onlinekf_test::make_stream<Case>(onlinekf_test::stable_siso_system(), 23, 400);
+  for (UpdateMethod method : {UpdateMethod::ShermanMorrison, UpdateMethod::SquareRoot, UpdateMethod::Auto}) {
+    onlinekf::OnlinePredictorOptions o;
+    o.method = method;
+    INFO("method " << onlinekf::to_string(method));
+    onlinekf_test::check_restore_around_refits<Case>(s, 1, o);
   }
 }
 
@@ -351,10 +334,10 @@ TEST_CASE("predictor: state images with a valid checksum but an impossible state
   for (Eigen::Index k = 0; k < Y.cols(); ++k) a.update(Y.col(k));
   REQUIRE(a.epoch() == 3);  // default T_init = 6: epochs start at 6, 12, 24
   REQUIRE(a.active_method() == UpdateMethod::ShermanMorrison);
-  const onlinekf::StateReader good(a.serialize(), "OnlinePredictor", 1);
+  const onlinekf::StateReader good(a.serialize(), "OnlinePredictor", 2);
   // Copies every record of `good`, replacing the one named `field` by `value`.
   auto rewrite = [&](const std::string& field, auto value) {
-    onlinekf::StateWriter w("OnlinePredictor", 1);
+    onlinekf::StateWriter w("OnlinePredictor", 2);
     for (const std::string& name : good.names()) {
       if (name == field) {
         using V = decltype(value);

@@ -10,11 +10,13 @@
 
 #include <cmath>
 #include <cstdint>
+#include <initializer_list>
 #include <limits>
 #include <random>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
+#include <vector>
 
 #include "onlinekf/error.hpp"
 #include "onlinekf/example_systems.hpp"
@@ -504,5 +506,222 @@ TEST_CASE("riccati: stabilizability and detectability of a complex pair of unsta
         [&] { solve_dare(A, MatrixXd::Identity(3, 3), MatrixXd(C.transpose() * C), MatrixXd::Identity(3, 3)); });
     CHECK(d.reason() == DareFailure::NotDetectable);
     CHECK_THAT(std::string(d.what()), Catch::Matchers::Contains("is unobservable"));
+  }
+}
+
+// ---------------------------------------------------------------------------
+// A stable mode close to the unit circle with a tiny input column.  The PBH
+// test with its sqrt(eps) eigenvalue and rank tolerances used to refuse this
+// as "(A, B) is not stabilizable: the mode lambda = (1,0) is uncontrollable";
+// the problem is stabilizable (the mode is stable) and has the closed-form
+// solution of the scalar DARE.
+// ---------------------------------------------------------------------------
+TEST_CASE("riccati: a stable mode close to the unit circle with a tiny input is solved, not refused",
+          "[riccati]") {
+  for (const double gap : {1e-9, 1e-12}) {
+    for (const double b : {1e-10, 1e-14}) {
+      INFO("a = 1 - " << gap << ", b = " << b);
+      const double a = 1.0 - gap;
+      MatrixXd A(1, 1), B(1, 1), Q(1, 1), R(1, 1);
+      A << a;
+      B << b;
+      Q << 1;
+      R << 1;
+      // The closed form with 1 - a^2 = d (2 - d), d = 1 - a exact (Sterbenz),
+      // written without cancellation: x = 2 q r / (c + sqrt(c^2 + 4 b^2 q r)).
+      const double d = 1.0 - a;
+      const double c = d * (2.0 - d) - b * b;
+      const double expected = 2.0 / (c + std::sqrt(c * c + 4.0 * b * b));
+      const MatrixXd X = solve_dare(A, B, Q, R);
+      CHECK(X(0, 0) == Approx(expected).epsilon(1e-6));
+      CHECK(spectral_radius_of(closed_loop(A, B, R, X)) < 1.0);
+    }
+  }
+  // The nearest wrong problems are still refused with their reasons: the
+  // mode on the unit circle and uncontrollable, and unstable and unobservable.
+  MatrixXd A(2, 2), B(2, 1), Q = MatrixXd::Identity(2, 2), R = MatrixXd::Identity(1, 1);
+  A << 1.0, 0.0, 0.0, 0.5;
+  B << 0.0, 1.0;
+  CHECK(expect_dare_error([&] { solve_dare(A, B, Q, R); }).reason() == DareFailure::NotStabilizable);
+  A(0, 0) = 1.0 + 1e-6;
+  CHECK(expect_dare_error([&] { solve_dare(A, B, Q, R); }).reason() == DareFailure::NotStabilizable);
+  MatrixXd Qs(2, 2);
+  Qs << 0, 0, 0, 1;
+  const MatrixXd Bf = MatrixXd::Identity(2, 2);
+  A(0, 0) = 1.0;  // marginal and unobservable: no stabilizing solution
+  CHECK(expect_dare_error([&] { solve_dare(A, Bf, Qs, MatrixXd::Identity(2, 2)); }).reason() ==
+        DareFailure::NotDetectable);
+  A(0, 0) = 1.0 + 1e-6;  // unstable and unobservable: a stabilizing X exists, refused as documented
+  CHECK(expect_dare_error([&] { solve_dare(A, Bf, Qs, MatrixXd::Identity(2, 2)); }).reason() ==
+        DareFailure::NotDetectable);
+  A(0, 0) = 1.0 - 1e-12;  // stable and unobservable: detectable, X(0, 0) = 0
+  const MatrixXd X = solve_dare(A, Bf, Qs, MatrixXd::Identity(2, 2));
+  CHECK(std::abs(X(0, 0)) <= 1e-12);
+}
+
+// ---------------------------------------------------------------------------
+// The DAREX collection: P. Benner, A. J. Laub, V. Mehrmann, "A collection of
+// benchmark examples for the numerical solution of algebraic Riccati
+// equations II: discrete-time case", Tech. Rep. SPC 95_23, TU Chemnitz-Zwickau,
+// 1995, examples 1 ... 15, with the data (and example 4 without its cross term
+// S) as carried by scipy's test suite, scipy/linalg/tests/test_solvers.py,
+// TestSolveDiscreteAre.cases[4:19].  The tolerance of each example is the one
+// scipy's test asserts on max |residual entry| (its max_tol, with its relaxed
+// values for examples 8, 12 and 13).
+//
+// Residuals, max |A^T X A - X + Q - A^T X B (R + B^T X B)^{-1} B^T X A|, of
+// scipy 1.17.1 (numpy 2.4.6, OpenBLAS; a one-off script that imports the
+// cases from scipy's tests) and of solve_dare here (g++ 12 -O2, x86-64 Linux;
+// the INFO of a failing check prints it):
+//
+//   example  n    R>0  Q>=0  tolerance  scipy     onlinekf  here
+//   1        2    yes  yes   1.5e-13    1.24e-14  1.69e-14  solved
+//   2        2    yes  yes   1.5e-16    1.73e-17  3.47e-18  solved
+//   3        2    no   yes   1.5e-18    0         -         RNotPositiveDefinite
+//   4        2    no   no    1.5e-14    1.55e-15  -         RNotPositiveDefinite
+//   5        2    yes  yes   1.5e-14    4.44e-16  6.66e-16  solved
+//   6        4    yes  yes   1.5e-13    6.92e-14  2.22e-15  solved
+//   7        4    yes  yes   1.5e-14    1.38e-15  9.37e-16  solved
+//   8        4    yes  yes   2.5e-13    7.11e-15  7.11e-15  solved
+//   9        5    yes  yes   1.5e-13    5.86e-14  7.99e-15  solved
+//   10       6    yes  yes   1.5e-14    6.66e-16  1.11e-16  solved
+//   11       9    yes  yes   1.5e-12    2.20e-13  7.82e-14  solved
+//   12       2    yes  yes   2.0e-2     8.54e-4   0         solved
+//   13       3    yes  yes   2.0e-4     1.61e-6   5.59e-9   solved
+//   14       4    yes  yes   1.5e-6     2.47e-8   1.32e-10  solved (refused before: "not stabilizable")
+//   15       100  yes  yes   1.5e-10    5.78e-12  0         solved
+//
+// onlinekf's residual is at most scipy's on 11 of the 13 solved examples and
+// within a factor 1.5 on the other two (1 and 5).
+//
+// (Example 3 has R = 0 and example 4 the singular R = [9 3; 3 1] and an
+// indefinite Q: both outside the problem class; scipy solves them anyway.)
+// ---------------------------------------------------------------------------
+namespace {
+
+struct Darex {
+  int number;
+  MatrixXd A, B, Q, R;
+  double tolerance;
+  DareFailure refused;  // InvalidArgument: must be solved
+};
+
+MatrixXd mat(Eigen::Index r, Eigen::Index c, std::initializer_list<double> v) {
+  MatrixXd M(r, c);
+  auto it = v.begin();
+  for (Eigen::Index i = 0; i < r; ++i)
+    for (Eigen::Index j = 0; j < c; ++j) M(i, j) = *it++;
+  return M;
+}
+
+std::vector<Darex> darex_cases() {
+  std::vector<Darex> out;
+  const DareFailure solve = DareFailure::InvalidArgument;
+  out.push_back({1, mat(2, 2, {4, 3, -4.5, -3.5}), mat(2, 1, {1, -1}), mat(2, 2, {9, 6, 6, 4}), mat(1, 1, {1}),
+                 1.5e-13, solve});
+  out.push_back({2, mat(2, 2, {0.9512, 0, 0, 0.9048}), mat(2, 2, {4.877, 4.877, -1.1895, 3.569}),
+                 mat(2, 2, {0.005, 0, 0, 0.02}), mat(2, 2, {1.0 / 3.0, 0, 0, 3}), 1.5e-16, solve});
+  out.push_back({3, mat(2, 2, {2, -1, 1, 0}), mat(2, 1, {1, 0}), mat(2, 2, {0, 0, 0, 1}), mat(1, 1, {0}), 1.5e-18,
+                 DareFailure::RNotPositiveDefinite});
+  out.push_back({4, mat(2, 2, {0, 1, 0, -1}), mat(2, 2, {1, 0, 2, 1}),
+                 mat(2, 2, {-4.0 / 11, -4.0 / 11, -4.0 / 11, 7.0 / 11}), mat(2, 2, {9, 3, 3, 1}), 1.5e-14,
+                 DareFailure::RNotPositiveDefinite});
+  out.push_back({5, mat(2, 2, {0, 1, 0, 0}), mat(2, 1, {0, 1}), mat(2, 2, {1, 2, 2, 4}), mat(1, 1, {1}), 1.5e-14,
+                 solve});
+  out.push_back({6,
+                 mat(4, 4, {0.998, 0.067, 0, 0, -.067, 0.998, 0, 0, 0, 0, 0.998, 0.153, 0, 0, -.153, 0.998}),
+                 mat(4, 2, {0.0033, 0.0200, 0.1000, -.0007, 0.0400, 0.0073, -.0028, 0.1000}),
+                 mat(4, 4, {1.87, 0, 0, -0.244, 0, 0.744, 0.205, 0, 0, 0.205, 0.589, 0, -0.244, 0, 0, 1.048}),
+                 MatrixXd::Identity(2, 2), 1.5e-13, solve});
+  out.push_back({7,
+                 mat(4, 4, {0.984750, -.079903, 0.0009054, -.0010765, 0.041588, 0.998990, -.0358550, 0.0126840,
+                            -.546620, 0.044916, -.3299100, 0.1931800, 2.662400, -.100450, -.9245500, -.2632500}),
+                 mat(4, 2, {0.0037112, 0.0007361, -.0870510, 9.3411e-6, -1.198440, -4.1378e-4, -3.192700, 9.2535e-4}),
+                 1e-2 * MatrixXd::Identity(4, 4), MatrixXd::Identity(2, 2), 1.5e-14, solve});
+  out.push_back({8,
+                 mat(4, 4, {-0.6, -2.2, -3.6, -5.400018, 1.0, 0.6, 0.8, 3.399982, 0.0, 1.0, 1.8, 3.799982, 0.0, 0.0,
+                            0.0, -0.999982}),
+                 mat(4, 4, {1, -1, -1, -1, 0, 1, -1, -1, 0, 0, 1, -1, 0, 0, 0, 1}),
+                 mat(4, 4, {2, 1, 3, 6, 1, 2, 2, 5, 3, 2, 6, 11, 6, 5, 11, 22}), MatrixXd::Identity(4, 4), 2.5e-13,
+                 solve});
+  out.push_back({9,
+                 0.01 * mat(5, 5, {95.4070, 1.9643, 0.3597, 0.0673, 0.0190, 40.8490, 41.3170, 16.0840, 4.4679,
+                                   1.1971, 12.2170, 26.3260, 36.1490, 15.9300, 12.3830, 4.1118, 12.8580, 27.2090,
+                                   21.4420, 40.9760, 0.1305, 0.5808, 1.8750, 3.6162, 94.2800}),
+                 0.01 * mat(5, 2, {0.0434, -0.0122, 2.6606, -1.0453, 3.7530, -5.5100, 3.6076, -6.6000, 0.4617,
+                                   -0.9148}),
+                 MatrixXd::Identity(5, 5), MatrixXd::Identity(2, 2), 1.5e-13, solve});
+  {
+    // Example 10: A = I_2 (x) J_3 (J_3 the 3x3 shift with ones above the
+    // diagonal), B = I_2 (x) e_3.
+    MatrixXd A = MatrixXd::Zero(6, 6), B = MatrixXd::Zero(6, 2);
+    A(0, 1) = A(1, 2) = A(3, 4) = A(4, 5) = 1;
+    B(2, 0) = B(5, 1) = 1;
+    const MatrixXd Q = mat(6, 6, {1, 1, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                                  0, 0, 0, 1, -1, 0, 0, 0, 0, -1, 1, 0, 0, 0, 0, 0, 0, 0});
+    out.push_back({10, A, B, Q, mat(2, 2, {3, 0, 0, 1}), 1.5e-14, solve});
+  }
+  out.push_back(
+      {11,
+       0.001 * mat(9, 9, {870.1,  135.0,  11.59,  .5014,  -37.22, .3484, 0,     4.242, 7.249,   // row 1
+                          76.55,  897.4,  12.72,  0.5504, -40.16, .3743, 0,     4.53,  7.499,   // row 2
+                          -127.2, 357.5,  817,    1.455,  -102.8, .987,  0,     11.85, 18.72,   // row 3
+                          -363.5, 633.9,  74.91,  796.6,  -273.5, 2.653, 0,     31.72, 48.82,   // row 4
+                          -960,   1645.9, -128.9, -5.597, 71.42,  7.108, 0,     84.52, 125.9,   // row 5
+                          -664.4, 112.96, -88.89, -3.854, 84.47,  13.6,  0,     144.3, 101.6,   // row 6
+                          -410.2, 693,    -54.71, -2.371, 66.49,  12.49, .1063, 99.97, 69.67,   // row 7
+                          -179.9, 301.7,  -23.93, -1.035, 60.59,  22.16, 0,     213.9, 35.54,   // row 8
+                          -345.1, 580.4,  -45.96, -1.989, 105.6,  19.86, 0,     219.1, 215.2}),  // row 9
+       0.001 * mat(9, 3, {4.7600, -0.5701, -83.6800, 0.8790, -4.7730, -2.7300, 1.4820, -13.1200, 8.8760,
+                          3.8920, -35.1300, 24.8000, 10.3400, -92.7500, 66.8000, 7.2030, -61.5900, 38.3400,
+                          4.4540, -36.8300, 20.2900, 1.9710, -15.5400, 6.9370, 3.7730, -30.2800, 14.6900}),
+       MatrixXd(Eigen::VectorXd((Eigen::VectorXd(9) << 50, 0, 0, 0, 50, 0, 0, 0, 0).finished()).asDiagonal()),
+       MatrixXd::Identity(3, 3), 1.5e-12, solve});
+  out.push_back({12, mat(2, 2, {0, 1e6, 0, 0}), mat(2, 1, {0, 1}), MatrixXd::Identity(2, 2), mat(1, 1, {1}), 2.0e-2,
+                 solve});
+  out.push_back({13, (1.0 / 9.0) * mat(3, 3, {16, 10, -2, 10, 13, -8, -2, -8, 7}), MatrixXd::Identity(3, 3),
+                 1e6 * MatrixXd::Identity(3, 3), 1e6 * MatrixXd::Identity(3, 3), 2.0e-4, solve});
+  out.push_back({14, mat(4, 4, {1 - 1 / 1e8, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0}),
+                 mat(4, 1, {1e-08, 0, 0, 0}), mat(4, 4, {0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1}),
+                 mat(1, 1, {0.25}), 1.5e-6, solve});
+  {
+    // Example 15: A = the 100 x 100 shift with ones above the diagonal, B =
+    // e_100, Q = I, R = 1.
+    MatrixXd A = MatrixXd::Zero(100, 100), B = MatrixXd::Zero(100, 1);
+    for (Eigen::Index i = 0; i + 1 < 100; ++i) A(i, i + 1) = 1;
+    B(99, 0) = 1;
+    out.push_back({15, A, B, MatrixXd::Identity(100, 100), mat(1, 1, {1}), 1.5e-10, solve});
+  }
+  return out;
+}
+
+// max |entry| of A^T X A - X + Q - A^T X B (R + B^T X B)^{-1} B^T X A, the
+// residual scipy's test bounds, with an LU solve (as scipy.linalg.solve).
+double darex_residual(const Darex& c, const MatrixXd& X) {
+  const MatrixXd S = c.R + c.B.transpose() * X * c.B;
+  const MatrixXd BtXA = c.B.transpose() * X * c.A;
+  const MatrixXd res =
+      c.A.transpose() * X * c.A - X + c.Q - BtXA.transpose() * S.partialPivLu().solve(BtXA);
+  return res.cwiseAbs().maxCoeff();
+}
+
+}  // namespace
+
+TEST_CASE("riccati: the DAREX benchmark collection (Benner, Laub & Mehrmann) within its tolerances",
+          "[riccati][darex]") {
+  for (const Darex& c : darex_cases()) {
+    INFO("DAREX example " << c.number);
+    if (c.refused != DareFailure::InvalidArgument) {
+      CHECK(expect_dare_error([&] { solve_dare(c.A, c.B, c.Q, c.R); }).reason() == c.refused);
+      continue;
+    }
+    MatrixXd X;
+    REQUIRE_NOTHROW(X = solve_dare(c.A, c.B, c.Q, c.R));
+    const double res = darex_residual(c, X);
+    UNSCOPED_INFO("DAREX " << c.number << ": max |residual| = " << res << " (tolerance " << c.tolerance << ")");
+    CHECK(res <= c.tolerance);
+    // Stabilizing: the closed loop, computed here, is stable.
+    CHECK(spectral_radius_of(closed_loop(c.A, c.B, c.R, X)) < 1.0);
+    CHECK((X - X.transpose()).norm() <= 1e-12 * X.norm());
   }
 }

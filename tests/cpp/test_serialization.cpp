@@ -8,6 +8,8 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
+#include <atomic>
 #include <cstdint>
 #include <cstring>
 #include <filesystem>
@@ -16,6 +18,7 @@
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace {
@@ -529,4 +532,109 @@ TEST_CASE("serialization: save_state_file and load_state_file round trip and rep
   CHECK_THROWS_WITH(onlinekf::load_state_file(missing), Catch::Contains(missing) && Catch::Contains("cannot open"));
   CHECK_THROWS_WITH(onlinekf::save_state_file(missing, file), Catch::Contains(missing));
   CHECK_FALSE(std::filesystem::exists(missing));
+}
+
+/// Regular files in `dir` whose name starts with `prefix` (the target file and
+/// any temporary file a save left next to it).
+inline std::vector<std::string> files_starting_with(const std::filesystem::path& dir, const std::string& prefix) {
+  std::vector<std::string> out;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    if (name.compare(0, prefix.size(), prefix) == 0) out.push_back(name);
+  }
+  return out;
+}
+
+TEST_CASE("serialization: save_state_file leaves a user's '<path>.tmp' and no temporary file behind",
+          "[serialization]") {
+  // The nearest wrong behaviour: a fixed temporary name "<path>.tmp", which
+  // overwrites (and then renames away) a file of the user's of that name.
+  const std::string path = temp_path("user_tmp");
+  const std::string user_tmp = path + ".tmp";
+  {
+    std::ofstream out(user_tmp, std::ios::binary);
+    out << "the user's own file";
+  }
+  onlinekf::save_state_file(path, sample_file());
+  onlinekf::save_state_file(path, "second");
+  CHECK(onlinekf::load_state_file(path) == "second");
+  REQUIRE(std::filesystem::exists(user_tmp));
+  CHECK(onlinekf::load_state_file(user_tmp) == "the user's own file");
+  // Exactly the target and the user's file: no temporary file is left.
+  const std::filesystem::path p(path);
+  auto names = files_starting_with(p.parent_path(), p.filename().string());
+  std::sort(names.begin(), names.end());
+  CHECK(names == std::vector<std::string>{p.filename().string(), p.filename().string() + ".tmp"});
+  std::filesystem::remove(path);
+  std::filesystem::remove(user_tmp);
+}
+
+TEST_CASE("serialization: a failed save_state_file keeps the old file and removes its temporary file",
+          "[serialization]") {
+  // The rename fails (the target is a nonempty directory): the error names
+  // the path, and the directory holds nothing new afterwards.
+  const std::filesystem::path dir(temp_path("failed_dir"));
+  std::filesystem::create_directory(dir);
+  const std::filesystem::path target = dir / "target";
+  std::filesystem::create_directory(target);
+  { std::ofstream(target / "inside") << "x"; }
+  CHECK_THROWS_WITH(onlinekf::save_state_file(target.string(), sample_file()),
+                    Catch::Contains(target.string()) && Catch::Contains("replace"));
+  CHECK(files_starting_with(dir, "").size() == 1);  // only "target"
+  CHECK(std::filesystem::is_directory(target));
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("serialization: concurrent save_state_file calls on one path never leave a file that fails to load",
+          "[serialization]") {
+  // Two writers save different images to the same path while a reader loads
+  // it.  With a fixed temporary name the writers truncate each other's
+  // temporary file and one renames the other's half-written file into place
+  // (or fails with "No such file or directory" on the rename).
+  const std::string path = temp_path("concurrent");
+  StateWriter wa("OnlinePredictor", 1);
+  StateWriter wb("OnlinePredictor", 1);
+  const Eigen::MatrixXd big_a = Eigen::MatrixXd::Constant(64, 64, 1.0);
+  const Eigen::MatrixXd big_b = Eigen::MatrixXd::Constant(64, 64, 2.0);
+  wa.put_array("m", big_a);
+  wb.put_array("m", big_b);
+  const std::string a = wa.bytes();
+  const std::string b = wb.bytes();
+  onlinekf::save_state_file(path, a);
+  std::atomic<int> writer_errors{0};
+  std::atomic<int> writers_done{0};
+  auto writer = [&](const std::string& image) {
+    for (int i = 0; i < 150; ++i) {
+      try {
+        onlinekf::save_state_file(path, image);
+      } catch (const std::exception&) {
+        ++writer_errors;
+      }
+    }
+    ++writers_done;
+  };
+  std::thread t1(writer, std::cref(a));
+  std::thread t2(writer, std::cref(b));
+  int bad_loads = 0;
+  int loads = 0;
+  while (writers_done.load() < 2) {
+    std::string got;
+    try {
+      got = onlinekf::load_state_file(path);
+    } catch (const std::exception&) {
+      got.clear();
+    }
+    ++loads;
+    if (got != a && got != b) ++bad_loads;
+  }
+  t1.join();
+  t2.join();
+  CHECK(writer_errors.load() == 0);
+  CHECK(bad_loads == 0);
+  CHECK(loads > 0);
+  const std::string last = onlinekf::load_state_file(path);
+  CHECK((last == a || last == b));
+  const std::filesystem::path p(path);
+  CHECK(files_starting_with(p.parent_path(), p.filename().string()).size() == 1);
+  std::filesystem::remove(path);
 }

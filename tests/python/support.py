@@ -132,7 +132,56 @@ def loglog_slope(regret: np.ndarray, t_init: int, n_small: int, n_large: int):
 #: One threshold separates the two growth laws: from N = 1e3 to 1e5, log^2
 #: growth multiplies the regret by (ln 1e5 / ln 1e3)^2 = 2.78 (slope 0.22),
 #: linear growth by 100 (slope 1); 0.6 is the slope of their geometric
-#: midpoint, 16.7.  The tests ask slope + 5 se < 0.6 for polylog regret and
-#: slope - 5 se > 0.6 for linear regret: a 5-se margin makes a false failure
-#: less likely than 3e-7 per check if the CLT applies to the run means.
+#: midpoint, 16.7.  The tests ask slope + k se < 0.6 for polylog regret and
+#: slope - k se > 0.6 for linear regret.  The false-failure rate of a k-se
+#: margin is that of Student's t with runs - 1 degrees of freedom (the se is
+#: estimated from the runs), not the normal one: for k = 5 it is 2.1e-3 with
+#: 6 runs (5 dof), 7.8e-4 with 8 runs (7 dof), 1.3e-5 with 30 runs and 6.3e-7
+#: with 200 runs (normal: 2.9e-7).  Use t_margin(runs) for the margin of a
+#: stated false-failure rate.
 SLOPE_THRESHOLD = 0.6
+
+#: The false-failure rate every statistical check of the suite is held to.
+FALSE_FAILURE_RATE = 1e-6
+
+
+def t_margin(runs: int, false_failure: float = FALSE_FAILURE_RATE) -> float:
+    """Margin k, in standard errors, of a one-sided check "mean + k se < bound"
+    on the mean of `runs` independent runs whose se is estimated from the
+    runs: the upper `false_failure` quantile of Student's t with runs - 1
+    degrees of freedom (4.90 for 200 runs at 1e-6, 24.8 for 6 runs)."""
+    from scipy.stats import t
+
+    if runs < 2:
+        raise ValueError(f"runs must be >= 2, got {runs}")
+    return float(t.isf(false_failure, runs - 1))
+
+
+def increment_ratio_statistic(regret: np.ndarray, t_init: int, first: tuple, last: tuple, c: float):
+    """Per-run x = (R_{last[1]} - R_{last[0]}) - c (R_{first[1]} - R_{first[0]})
+    (R_t the cumulative regret after t observations, regret as in
+    loglog_slope), its mean and standard error over the runs, and the mean
+    increments.  With c between the increment ratios two growth laws predict,
+    the sign of E x tells them apart."""
+
+    def at(t: int) -> np.ndarray:
+        return regret[:, t - 1 - t_init]
+
+    d_first = at(first[1]) - at(first[0])
+    d_last = at(last[1]) - at(last[0])
+    x = d_last - c * d_first
+    return float(x.mean()), float(x.std(ddof=1) / math.sqrt(len(x))), float(d_first.mean()), float(d_last.mean())
+
+
+def polylog_increment_ratio(first: tuple, last: tuple) -> float:
+    """Ratio of the increments of (ln t)^2 over `last` and over `first`
+    (t-intervals (a, b)): the prediction of R_t = a + b (ln t)^2."""
+    f = math.log(first[1]) ** 2 - math.log(first[0]) ** 2
+    g = math.log(last[1]) ** 2 - math.log(last[0]) ** 2
+    return g / f
+
+
+def power_increment_ratio(first: tuple, last: tuple, alpha: float) -> float:
+    """Ratio of the increments of t^alpha over `last` and over `first`: the
+    prediction of R_t = a + c t^alpha."""
+    return (last[1] ** alpha - last[0] ** alpha) / (first[1] ** alpha - first[0] ** alpha)

@@ -4,16 +4,18 @@ Expected values: numpy cumulative sums of the squared errors (eq. 4 and
 eq. 16), numpy mean / std(ddof=1) over runs, a reproduction of single runs
 from Python (LinearSystem.simulate with the documented per-run seed,
 OnlinePredictor.predict_sequence, SteadyStateKalmanFilter.predict_sequence and
-the eq. 4 sum), and for Fig. 1 the growth laws of log vs linear regret with a
-5-standard-error band estimated from the runs.
+the eq. 4 sum), and for Fig. 1 the growth laws (log^2 against t^0.25, linear
+against log^2) with a Student-t band from the standard error over the runs.
 """
 
 from __future__ import annotations
 
+import math
 import re
 
 import numpy as np
 import pytest
+import support
 from support import derive_seed  # run r's seed, as documented in monte_carlo.hpp
 
 import onlinekf
@@ -172,15 +174,6 @@ def test_monte_carlo_is_bit_identical_across_threads_and_chunks():
     assert all(t == 45 for _, t in calls)
     assert 2 <= len(calls) - 1 <= 21
     assert all(b - a >= 2 for a, b in zip(done[:-2], done[1:-1]))
-
-
-def test_monte_carlo_progress_true_prints_to_stderr(capsys):
-    res = onlinekf.monte_carlo(onlinekf.paper_system(), 50, 6, {"a": {"t_init": 20}}, seed=2, threads=2, progress=True)
-    ref = onlinekf.monte_carlo(onlinekf.paper_system(), 50, 6, {"a": {"t_init": 20}}, seed=2, threads=1)
-    assert np.array_equal(res.regret["a"], ref.regret["a"])
-    err = capsys.readouterr().err
-    assert "[onlinekf] runs 0/6" in err
-    assert err.rstrip("\n").split("\r")[-1] == "[onlinekf] runs 6/6"
 
 
 def test_monte_carlo_mean_std_and_table_match_numpy():
@@ -352,45 +345,37 @@ def test_monte_carlo_names_a_system_of_the_wrong_type():
 
 
 # ---------------------------------------------------------------------------
-# Fig. 1 of the paper: logarithmic vs linear regret
+# Fig. 1 of the paper: polylogarithmic vs t^0.25 vs linear regret
 #
-# Statistic (as in tests/cpp/test_paper_results.cpp, over two doublings): for
-# each run the regret increments d1 = R_320 - R_160 and d3 = R_1280 - R_640
-# (R_t = regret after t observations, i.e. column t - 1 - T_init).  Regret
-# growing like log t gives d3 ~ d1, like log^2 t gives d3 ~ 1.26 d1
-# ((ln^2 1280 - ln^2 640) / (ln^2 320 - ln^2 160)), and linear regret gives
-# d3 ~ 4 d1.  The runs are independent, so x_r = d3 - c d1 are iid and by the
-# CLT mean(x) has standard error se = sd(x) / sqrt(runs) (sd estimated with
-# ddof = 1).  A 5-se margin makes a false failure less likely than 3e-7.
+# Statistic (as in tests/cpp/test_paper_results.cpp): for each run the regret
+# increments d_first = R_320 - R_160 and d_last = R_5120 - R_2560, four
+# doublings later (R_t = regret after t observations, i.e. column t - 1 -
+# T_init).  The growth laws predict E d_last / E d_first (support.py):
+#   R_t = a + b (ln t)^2:  1.511     R_t = a + c t^0.25:  2     R_t = a + c t:  16
+# With c the geometric mean of two of them, x_r = d_last - c d_first has a
+# negative mean under the slower law and a positive one under the faster, so
+# the sign of mean(x), with a margin of k standard errors, tells the laws
+# apart: c = 1.738 separates polylog from t^0.25, c = 4.92 linear from
+# polylog.  The runs are independent, se = sd(x) / sqrt(runs) is estimated
+# from them, and k = support.t_margin(runs) is the upper 1e-6 quantile of
+# Student's t with runs - 1 degrees of freedom (4.85 for 300 runs): the
+# false-failure rate is 1e-6 per check.
 #
 # Measured when the test was written (paper_system, T_init = 20, lambda = 1,
-# seed 1, 200 runs, n_steps 1280):
-#   beta = 1: mean d1 =  90.9, mean d3 =   87.7  (d3 / d1 = 0.96);
-#             x = d3 - 2 d1: mean  -94.1, se  9.7
-#   beta = 2: mean d1 = 129.0, mean d3 =  128.4  (0.995); x: mean -129.6, se 11.1
-#   p = 4:    mean d1 = 345.7, mean d3 = 1188.0  (3.44);  x = d3 - 2 d1: mean 496.5,
-#             se 30.7;  x = d3 - 3 d1: mean 150.8, se 40.2
-# With 200 runs the "d3 > 3 d1" check of the issue has mean - 5 se = -50 < 0
-# (seed 0 gave mean 69.9, se 38.3): it cannot pass with a 5-se margin.  The
-# 200-run experiment therefore checks d3 < 2 d1 (beta = 1, 2) and d3 > 2 d1
-# (p = 4), 2 being the geometric midpoint between the log (1) and linear (4)
-# laws; the stricter d3 > 3 d1 for p = 4 is checked on 2000 runs, where
-# (seed 1) mean(d3 - 3 d1) = 140.6, se 12.1 (seeds 2, 3: 129.0 / 11.8,
-# 144.3 / 11.8; 3000 runs, seed 7: d3 / d1 = 3.40).
+# seed 1, 300 runs, n_steps 5120; mean(x) + 4.85 se for the polylog checks,
+# mean(x) - 4.85 se for the linear one):
+#   beta = 1:  d_first =  91.0, d_last =   90.4 (ratio 0.99), c = 1.738: x  -67.9, se  6.6 -> -35.7
+#   beta = 2:  d_first = 128.2, d_last =  150.4 (ratio 1.17), c = 1.738: x  -72.5, se  8.2 -> -32.9
+#   p = 4:     d_first = 345.8, d_last = 4639.4 (ratio 13.4), c = 4.92:  x 2939.1, se 54.4 -> 2675.4
+# and the check refuses a too-slow horizon: beta = 0.5 (p = 4 by T = 2560)
+# has ratio 7.2 and mean(x) - 4.85 se = 3324.8 > 0 against c = 1.738.
 
-FIG1_STEPS = 1280
+FIG1_STEPS = 5120
+FIG1_RUNS = 300
 FIG1_T_INIT = 20
 FIG1_SEED = 1
-
-
-def _increment_statistic(regret: np.ndarray, c: float):
-    def at(t):
-        return regret[:, t - 1 - FIG1_T_INIT]
-
-    d1 = at(320) - at(160)
-    d3 = at(1280) - at(640)
-    x = d3 - c * d1
-    return float(x.mean()), float(x.std(ddof=1) / np.sqrt(len(x))), float(d1.mean()), float(d3.mean())
+FIG1_FIRST = (160, 320)
+FIG1_LAST = (2560, 5120)
 
 
 @pytest.fixture(scope="module")
@@ -400,25 +385,27 @@ def fig1_result():
         "beta=2": {"beta": 2.0, "lam": 1.0, "t_init": FIG1_T_INIT},
         "p=4": {"past_horizon": 4, "lam": 1.0, "t_init": FIG1_T_INIT},
     }
-    return onlinekf.monte_carlo(onlinekf.paper_system(), FIG1_STEPS, 200, predictors, seed=FIG1_SEED)
+    return onlinekf.monte_carlo(onlinekf.paper_system(), FIG1_STEPS, FIG1_RUNS, predictors, seed=FIG1_SEED)
+
+
+def _fig1_statistic(result, name, c):
+    return support.increment_ratio_statistic(result.regret[name], FIG1_T_INIT, FIG1_FIRST, FIG1_LAST, c)
 
 
 @pytest.mark.parametrize("name", ["beta=1", "beta=2"])
-def test_fig1_log_horizon_regret_increments_stay_bounded(fig1_result, name):
+def test_fig1_log_horizon_regret_is_polylogarithmic_not_a_power(fig1_result, name):
     assert fig1_result.t_init[name] == FIG1_T_INIT
-    mean, se, d1, d3 = _increment_statistic(fig1_result.regret[name], 2.0)
-    assert d1 > 0  # the learner does pay regret over [160, 320]
-    assert mean + 5 * se < 0, (name, mean, se, d1, d3)
+    rho_log = support.polylog_increment_ratio(FIG1_FIRST, FIG1_LAST)
+    rho_pow = support.power_increment_ratio(FIG1_FIRST, FIG1_LAST, 0.25)
+    assert (round(rho_log, 3), rho_pow) == (1.511, 2.0)
+    mean, se, d_first, d_last = _fig1_statistic(fig1_result, name, math.sqrt(rho_log * rho_pow))
+    assert d_first > 0  # the learner does pay regret over [160, 320]
+    assert mean + support.t_margin(FIG1_RUNS) * se < 0, (name, mean, se, d_first, d_last)
 
 
-def test_fig1_constant_horizon_regret_grows_linearly(fig1_result):
-    mean, se, d1, d3 = _increment_statistic(fig1_result.regret["p=4"], 2.0)
-    assert mean - 5 * se > 0, (mean, se, d1, d3)
-
-
-def test_fig1_constant_horizon_increment_more_than_triples_over_two_doublings():
-    res = onlinekf.monte_carlo(
-        onlinekf.paper_system(), FIG1_STEPS, 2000, {"p=4": {"past_horizon": 4, "t_init": FIG1_T_INIT}}, seed=FIG1_SEED
-    )
-    mean, se, d1, d3 = _increment_statistic(res.regret["p=4"], 3.0)
-    assert mean - 5 * se > 0, (mean, se, d1, d3)
+def test_fig1_constant_horizon_regret_is_linear_not_polylogarithmic(fig1_result):
+    rho_log = support.polylog_increment_ratio(FIG1_FIRST, FIG1_LAST)
+    rho_lin = support.power_increment_ratio(FIG1_FIRST, FIG1_LAST, 1.0)
+    assert rho_lin == 16.0
+    mean, se, d_first, d_last = _fig1_statistic(fig1_result, "p=4", math.sqrt(rho_log * rho_lin))
+    assert mean - support.t_margin(FIG1_RUNS) * se > 0, (mean, se, d_first, d_last)

@@ -10,6 +10,7 @@ bitwise.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -253,7 +254,6 @@ def test_paper_system_streaming_equals_batch_long_run():
     p = onlinekf.OnlinePredictor(1, beta=2.0, t_init=20)
     batch = p.predict_sequence(Y)
     assert np.array_equal(batch, _stream(onlinekf.OnlinePredictor(1, beta=2.0, t_init=20), Y), equal_nan=True)
-    assert p.active_method in ("square_root", "sherman_morrison")
 
 
 # ---------------------------------------------------------------------------
@@ -369,24 +369,32 @@ def test_predict_sequence_rejects_bad_input_and_changes_nothing(bad):
     assert np.array_equal(p.predict(), before)
 
 
-def test_update_that_overflows_raises_or_keeps_a_usable_state():
-    """C++ OnlinePredictor::update: "Throws std::domain_error if the update
-    would overflow; ... nothing changes" (online_predictor.hpp).  An
-    observation of 1e160 is finite, but its square overflows double.  After
-    it, every further update must either raise ValueError (the binding's
-    mapping of domain_error) leaving n_observed unchanged, or be accepted and
-    leave a state whose prediction is not NaN.
+def test_update_at_the_magnitude_bound_is_accepted_and_above_it_refused():
+    """C++ OnlinePredictor::update accepts |y| <= max_observation() =
+    sqrt(DBL_MAX) * 1e-6 (every square in the updates and re-fits then stays
+    finite) and refuses larger entries with std::domain_error (ValueError
+    here), changing nothing.  At the bound the update is accepted, and the
+    state stays finite through the following updates and the next re-fit
+    (k = 40); one ulp above it, the update is refused and the state is
+    byte-for-byte what it was.
     """
-    Y = onlinekf.paper_system().simulate(40, seed=1)
-    for method in ("sherman_morrison", "square_root"):
+    bound = math.sqrt(sys.float_info.max) * 1e-6  # the same IEEE operations as the C++
+    Y = onlinekf.paper_system().simulate(60, seed=1)
+    for method in ("sherman_morrison", "square_root", "auto"):
         p = onlinekf.OnlinePredictor(1, beta=1.0, t_init=20, method=method)
         p.predict_sequence(Y[:30])
-        for v in (1e160, *Y[30:34, 0]):
-            k = p.n_observed
-            try:
-                p.update([v])
-            except ValueError:
-                assert p.n_observed == k
-            else:
-                assert p.n_observed == k + 1
-                assert not np.isnan(p.predict()).any(), (method, k)
+        before = p.to_bytes()
+        with pytest.raises(ValueError):
+            p.update([math.nextafter(bound, math.inf)])
+        with pytest.raises(ValueError):
+            p.update([-math.nextafter(bound, math.inf)])
+        assert p.n_observed == 30
+        assert p.to_bytes() == before
+        p.update([bound])
+        assert p.n_observed == 31
+        for k in range(31, 60):
+            pred = p.predict()
+            assert np.isfinite(pred).all(), (method, k)
+            p.update(Y[k])
+        assert p.epoch == 2  # the re-fit at k = 40 has run with the bound in its data
+        assert np.isfinite(p.predict()).all(), method

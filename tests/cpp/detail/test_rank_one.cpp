@@ -173,3 +173,43 @@ TEST_CASE("rank_one: the square-root factor satisfies R^T R = V_bar and R^T S = 
     REQUIRE((R.transpose() * S - B).cwiseAbs().maxCoeff() <= 1e-12 * V.cwiseAbs().maxCoeff());
   }
 }
+
+TEST_CASE("rank_one: square-root steps with exact zeros in the regressor (b == 0) track the exact solve",
+          "[rank_one]") {
+  // A Givens step skips the rotation of column j when the entry it would
+  // annihilate is exactly zero (b == 0): then R'_jj = R_jj and only the
+  // prediction's back substitution runs.  With the leading k entries of z_t
+  // exactly zero, columns 0 ... k - 1 take that branch (the rotations of
+  // earlier columns have not touched x yet); z_t = 0 takes it for every
+  // column.  Reference: the long-double normal equations (exact_prediction).
+  for (Eigen::Index d : {3, 6, 20}) {  // fixed-size and dynamic kernels
+    const Eigen::Index m = 2, n0 = 3 * d + 10, steps = 40;
+    const double lambda = 0.5;
+    RegressionStream s = regression_stream(d, m, n0 + steps + 1, 300 + static_cast<std::uint64_t>(d));
+    for (Eigen::Index t = n0; t <= n0 + steps; ++t) {
+      const Eigen::Index k = t % 4 == 0 ? d : (t % 4 == 1 ? 1 : (t % 4 == 2 ? d - 1 : 0));  // zeros in front
+      s.Z.col(t).head(k).setZero();
+    }
+    const auto f = batch_factor(s, n0, lambda);
+    onlinekf::detail::SquareRootState<double> st;
+    Eigen::VectorXd z = s.Z.col(n0);
+    st.assign(f.R(), f.S(), z.data());
+    double worst = 0.0;
+    for (Eigen::Index t = n0; t <= n0 + steps; ++t) {
+      const Eigen::VectorXd exact = exact_prediction(s, t, lambda, s.Z.col(t));
+      const double scale = std::max(1.0, exact.cwiseAbs().maxCoeff());
+      worst = std::max(worst, (st.prediction() - exact).cwiseAbs().maxCoeff() / scale);
+      if (t == n0 + steps) break;
+      const Eigen::VectorXd zt = s.Z.col(t), yt = s.Y.col(t), zn = s.Z.col(t + 1);
+      const Eigen::MatrixXd before = st.factor();
+      REQUIRE(st.update(zt.data(), yt.data(), zn.data()));
+      if (zt.isZero(0.0)) {
+        // z = 0 adds nothing to V_bar = R^T R or to Z Y^T = R^T S: the factor
+        // is bit-for-bit unchanged.
+        CHECK((st.factor().array() == before.array()).all());
+      }
+    }
+    INFO("d = " << d << ", worst relative error " << worst);
+    CHECK(worst < 1e-11);
+  }
+}
