@@ -36,12 +36,24 @@ if(ONLINEKF_TEST_SPEC)
   set(_onlinekf_spec_args TEST_SPEC "${ONLINEKF_TEST_SPEC}")
 endif()
 
+# ONLINEKF_TEST_PRECOMPILED (ON by default): the test executables link
+# onlinekf::precompiled, so the double instantiations of the models and the
+# predictors are compiled once (src/) instead of once per test file.  OFF
+# tests the header-only library alone; the asan preset does that, and the
+# README example and the consumers always use the headers alone.
+option(ONLINEKF_TEST_PRECOMPILED "Link the C++ tests against onlinekf::precompiled" ON)
+if(ONLINEKF_TEST_PRECOMPILED AND TARGET onlinekf::precompiled)
+  set(ONLINEKF_TEST_LIBRARY onlinekf::precompiled)
+else()
+  set(ONLINEKF_TEST_LIBRARY onlinekf::onlinekf)
+endif()
+
 add_custom_target(onlinekf_tests)
 foreach(_onlinekf_src IN LISTS ONLINEKF_TEST_SOURCES)
   get_filename_component(_onlinekf_name "${_onlinekf_src}" NAME_WE)
   add_executable(${_onlinekf_name} "cpp/${_onlinekf_src}")
   target_link_libraries(${_onlinekf_name} PRIVATE
-    Catch2::Catch2WithMain onlinekf::onlinekf onlinekf_warnings)
+    Catch2::Catch2WithMain ${ONLINEKF_TEST_LIBRARY} onlinekf_warnings)
   # The no-malloc tests call Eigen::internal::set_is_malloc_allowed(false).
   if(_onlinekf_src MATCHES "^nomalloc/")
     target_compile_definitions(${_onlinekf_name} PRIVATE EIGEN_RUNTIME_NO_MALLOC)
@@ -147,6 +159,19 @@ configure_file("${CMAKE_CURRENT_BINARY_DIR}/readme_example.cpp.tmp"
 add_executable(readme_example "${CMAKE_CURRENT_BINARY_DIR}/readme_example.cpp")
 target_link_libraries(readme_example PRIVATE onlinekf::onlinekf onlinekf_warnings)
 add_test(NAME readme_example COMMAND readme_example)
+
+# ---------------------------------------------------------------------------
+# paper_regret_table (bench/, defined by the top-level CMakeLists.txt with the
+# examples or the benchmarks): a small run must print the table that the
+# Python package's monte_carlo() prints for the same seed
+# (tests/bench/paper_regret_table_check.cmake).
+# ---------------------------------------------------------------------------
+if(ONLINEKF_BUILD_EXAMPLES OR ONLINEKF_BUILD_BENCHMARKS)
+  add_test(NAME paper_regret_table_matches_python
+    COMMAND "${CMAKE_COMMAND}" "-DPROGRAM=$<TARGET_FILE:paper_regret_table>"
+            "-DEXPECTED=${CMAKE_CURRENT_SOURCE_DIR}/bench/paper_regret_table_small.txt"
+            -P "${CMAKE_CURRENT_SOURCE_DIR}/bench/paper_regret_table_check.cmake")
+endif()
 
 # ---------------------------------------------------------------------------
 # Downstream consumption of the library (tests/consumer):
