@@ -185,14 +185,17 @@ if((ONLINEKF_BUILD_EXAMPLES OR ONLINEKF_BUILD_BENCHMARKS)
   add_executable(long_run_accuracy EXCLUDE_FROM_ALL bench/long_run_accuracy.cpp)
   target_link_libraries(long_run_accuracy PRIVATE onlinekf::onlinekf onlinekf_warnings)
 endif()
-# soak : long runs (N = 1e7 and more) against an exact ridge solve kept from
-# lag sums, recoveries and memory at checkpoints; not part of `all`:
-# `cmake --build <dir> --target soak`.
-if((ONLINEKF_BUILD_EXAMPLES OR ONLINEKF_BUILD_BENCHMARKS)
-   AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/bench/soak.cpp")
-  add_executable(soak EXCLUDE_FROM_ALL bench/soak.cpp)
-  target_link_libraries(soak PRIVATE onlinekf::onlinekf onlinekf_warnings)
-endif()
+# soak (long runs against an exact ridge solve kept from lag sums),
+# refit_latency (per-step latency of the two re-fit schedules) and
+# memory_bound (state image and peak RSS with max_past_horizon): plain
+# programs, not part of `all`: `cmake --build <dir> --target soak`.
+foreach(_onlinekf_program IN ITEMS soak refit_latency memory_bound)
+  if((ONLINEKF_BUILD_EXAMPLES OR ONLINEKF_BUILD_BENCHMARKS)
+     AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/bench/${_onlinekf_program}.cpp")
+    add_executable(${_onlinekf_program} EXCLUDE_FROM_ALL bench/${_onlinekf_program}.cpp)
+    target_link_libraries(${_onlinekf_program} PRIVATE onlinekf::onlinekf onlinekf_warnings)
+  endif()
+endforeach()
 
 if(ONLINEKF_BUILD_BENCHMARKS)
   add_subdirectory(bench)

@@ -2,6 +2,7 @@
 // and the engine under it (epochs and re-fits, the ridge factor, both
 // rank-one forms).  An explicit instantiation of a class does not
 // instantiate its base classes, so each level is listed.
+#include "onlinekf/aggregated_predictor.hpp"
 #include "onlinekf/detail/epoch_regression.hpp"
 #include "onlinekf/detail/rank_one.hpp"
 #include "onlinekf/detail/ridge_refit.hpp"
@@ -25,5 +26,6 @@ template class Predictor<InputPredictor<double>>;
 template class OnlinePredictor<double>;
 template class MultiStepPredictor<double>;
 template class InputPredictor<double>;
+template class AggregatedPredictor<double>;
 
 }  // namespace onlinekf

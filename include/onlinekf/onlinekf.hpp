@@ -21,5 +21,6 @@
 #include "onlinekf/online_predictor.hpp"
 #include "onlinekf/multi_step_predictor.hpp"
 #include "onlinekf/input_predictor.hpp"
+#include "onlinekf/aggregated_predictor.hpp"
 #include "onlinekf/regret.hpp"
 #include "onlinekf/monte_carlo.hpp"

@@ -24,6 +24,21 @@ inline const char* to_string(UpdateMethod method) {
   return "unknown";
 }
 
+/// When the batch ridge re-fit of eq. (10) for a new epoch is computed.
+enum class RefitSchedule {
+  AtEpochStart,  ///< all at once inside the update that starts the epoch (default)
+  Spread         ///< built during the previous epoch, a bounded amount of work per step
+};
+
+/// Name of a RefitSchedule ("epoch_start", "spread").
+inline const char* to_string(RefitSchedule schedule) {
+  switch (schedule) {
+    case RefitSchedule::AtEpochStart: return "epoch_start";
+    case RefitSchedule::Spread: return "spread";
+  }
+  return "unknown";
+}
+
 /// Settings of OnlinePredictor, MultiStepPredictor and InputPredictor
 /// (Algorithm 1's inputs beta, lambda, T_init).
 struct OnlinePredictorOptions {
@@ -44,6 +59,13 @@ struct OnlinePredictorOptions {
   /// of the epoch exceeds this; 0 selects default_condition_threshold(),
   /// 0.01 / eps of the Scalar type.
   double auto_condition_threshold = 0.0;
+  /// A cap P on the beta ln T schedule: p_i = min(max(1, ceil(beta ln T_i)), P).
+  /// Once p_i reaches P (and always with a constant past_horizon) an epoch
+  /// start needs no re-fit and the history older than the regressors need is
+  /// released: memory O(d^2 + p m) instead of O(N m).  Not with past_horizon.
+  std::optional<std::size_t> max_past_horizon{};
+  /// When the re-fit for a new epoch is computed (see RefitSchedule).
+  RefitSchedule refit = RefitSchedule::AtEpochStart;
 };
 
 }  // namespace onlinekf

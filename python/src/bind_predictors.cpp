@@ -38,7 +38,7 @@ void bind_predictors(py::module_& m) {
 Algorithm 1 of Tsiamis & Pappas: online prediction of y_k from y_0 ... y_{k-1} by ridge regression
 on the past p outputs (eqs. 7, 10, 11), with doubling epochs T_i = 2^{i-1} T_init and past horizon
 p_i = max(1, ceil(beta ln T_i)).  It knows nothing of A, C, Q, R or n.  m: the number of outputs.
-)doc", kOptionsDoc}), "Returns (N, m) float64: row k predicts y_k; NaN in the warm-up k < t_init.\n",
+)doc", kOptionsDoc, kScheduleOptionsDoc}), "Returns (N, m) float64: row k predicts y_k; NaN in the warm-up k < t_init.\n",
                  &make_online, py::arg("m"));
 
   bind_predictor(m, docstring({R"doc(
@@ -47,7 +47,7 @@ from Z_k = [y_{k-p}; ...; y_{k-1}] (eq. 7), G~ the ridge regression (eq. 10) of 
 t = p ... k - 1 - f.  The epochs and updates of OnlinePredictor, which it is, bit for bit, with
 horizon = 0.  Its oracle: SteadyStateKalmanFilter.predict_sequence(Y, horizon=f).  m: the number
 of outputs; horizon: f >= 0 (every epoch needs p_i + f < T_i).
-)doc", kOptionsDoc}),
+)doc", kOptionsDoc, kScheduleOptionsDoc}),
                  "Returns (N, f + 1, m) float64: [k, j] predicts y_{k+j} from y_0 ... y_{k-1} (beyond row N - 1:\n"
                  "forecasts past the end of Y); NaN in the warm-up k < t_init.\n",
                  &make_multi_step, py::arg("m"), py::arg("horizon"))
@@ -59,7 +59,7 @@ Section VI's predictor with exogenous inputs: y~_k = [G~_p  G~_p^in] Z^c_k, the 
 for x_{k+1} = A x_k + B u_k + w_k with B unknown.  The epochs and updates of OnlinePredictor.
 The inputs may be open or closed loop (u_k a function of y_0 ... y_{k-1} plus an excitation).
 m, q: the numbers of outputs and inputs.
-)doc", kOptionsDoc}), "Returns (N, m) float64: row k predicts y_k; NaN in the warm-up k < t_init.\n",
+)doc", kOptionsDoc, kScheduleOptionsDoc}), "Returns (N, m) float64: row k predicts y_k; NaN in the warm-up k < t_init.\n",
                  &make_input, py::arg("m"), py::arg("q"))
       .def_property_readonly("q", &WithInputs::q, "Number of inputs q.")
       .def_property_readonly("G_out", &WithInputs::output_coefficients,

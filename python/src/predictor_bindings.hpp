@@ -27,17 +27,74 @@ inline const char* docstring(std::initializer_list<const char*> parts) {
   return store.emplace_back(std::move(text)).c_str();
 }
 
+/// A vector argument of `size` finite entries (update()'s y and u).  The streaming fast path
+/// copies and allocates nothing: a Python float (size 1) or a C-contiguous float64 ndarray of
+/// shape (size,) is read in place; anything else goes through to_vector(), whose ValueErrors
+/// name the argument.  The same check_finite() runs on both paths, so the messages agree.
+class VectorArg {
+ public:
+  VectorArg(py::handle obj, const char* name, Eigen::Index size) : size_(size) {
+    if (size == 1 && PyFloat_Check(obj.ptr())) {
+      scalar_ = PyFloat_AS_DOUBLE(obj.ptr());
+      data_ = &scalar_;
+    } else if (py::isinstance<CArray>(obj) && is_flat(obj, size)) {
+      data_ = reinterpret_cast<const double*>(py::detail::array_proxy(obj.ptr())->data);
+    } else {
+      copy_ = to_vector(obj, name, size);  // the general path: any array_like, checked
+      data_ = copy_.data();
+      return;
+    }
+    check_finite(data_, size, name);
+  }
+  VectorArg(const VectorArg&) = delete;
+  VectorArg& operator=(const VectorArg&) = delete;
+  /// The entries, valid while the argument is alive (the call).
+  Eigen::Map<const Eigen::VectorXd> map() const { return {data_, size_}; }
+
+ private:
+  static bool is_flat(py::handle obj, Eigen::Index size) {
+    const auto* a = py::detail::array_proxy(obj.ptr());
+    return a->nd == 1 && a->dimensions[0] == size;  // C-contiguous: checked by isinstance<CArray>
+  }
+  Eigen::Index size_;
+  double scalar_ = 0.0;
+  Eigen::VectorXd copy_;  // empty (no allocation) on the fast path
+  const double* data_ = nullptr;
+};
+
+/// The Python names of RefitSchedule (the refit= argument).
+template <>
+struct Names<onlinekf::RefitSchedule> {
+  static constexpr const char* arg = "refit";
+  static constexpr std::pair<const char*, onlinekf::RefitSchedule> values[] = {
+      {"epoch_start", onlinekf::RefitSchedule::AtEpochStart}, {"spread", onlinekf::RefitSchedule::Spread}};
+};
+
 /// The options of the three predictors, converted from Python (the C++ constructors check them).
 inline onlinekf::OnlinePredictorOptions make_options(py::handle beta, py::handle lam, py::handle t_init,
-                                                     py::handle past_horizon, py::handle method) {
+                                                     py::handle past_horizon, py::handle method,
+                                                     py::handle max_past_horizon = py::none(),
+                                                     py::handle refit = py::none()) {
   onlinekf::OnlinePredictorOptions o;
   o.beta = to_real(beta, "beta");
   o.lambda = to_real(lam, "lam");
   if (!t_init.is_none()) o.t_init = to_count(t_init, "t_init");
   if (!past_horizon.is_none()) o.past_horizon = to_count(past_horizon, "past_horizon");
   o.method = to_enum<onlinekf::UpdateMethod>(method);
+  if (!max_past_horizon.is_none()) o.max_past_horizon = to_count(max_past_horizon, "max_past_horizon");
+  if (!refit.is_none()) o.refit = to_enum<onlinekf::RefitSchedule>(refit);
   return o;
 }
+
+/// Docstring of the options every predictor shares (after beta, lam, t_init, past_horizon, method).
+inline constexpr const char* kScheduleOptionsDoc = R"doc(max_past_horizon : int, optional
+    Cap P on the schedule, p_i = min(ceil(beta ln T_i), P).  Once p is final (P reached, or a
+    constant past_horizon) no epoch start re-fits and the history the regressors no longer need
+    is released: memory O(d^2 + p m) instead of O(N m).
+refit : {"epoch_start", "spread"}, default "epoch_start"
+    "spread" builds the next epoch's re-fit during the current epoch, a bounded amount of work
+    per step, instead of all at once in the update that starts the epoch.
+)doc";
 
 /// Docstring parts of every predict_sequence.
 inline constexpr const char* kMissingDoc = R"doc(missing : {"error", "skip"}, default "error"
@@ -131,16 +188,36 @@ py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* doc, const 
                 "when Y or U has a NaN in it.\n" : "", kMissingDoc, returns, kRaisesDoc});
   py::class_<Bound> cls(mod, Traits::kName, doc);
   cls.def(py::init([make](Lead... lead, py::handle beta, py::handle lam, py::handle t_init, py::handle past_horizon,
-                          py::handle method) {
-            return Bound(make(make_options(beta, lam, t_init, past_horizon, method), lead...));
+                          py::handle method, py::handle max_past_horizon, py::handle refit) {
+            return Bound(make(make_options(beta, lam, t_init, past_horizon, method, max_past_horizon, refit), lead...));
           }), lead_args..., py::arg("beta") = 2.0, py::arg("lam") = 1.0, py::arg("t_init") = py::none(),
-          py::arg("past_horizon") = py::none(), py::arg("method") = "auto")
-      .def("predict", [=](const Bound& p) -> py::object {
-        CArray out = kStacked ? CArray({width(p), p.m()}) : CArray(py::ssize_t(p.m()));
-        if (!predict_into(p, Eigen::Map<Eigen::MatrixXd>(out.mutable_data(), p.m(), width(p)))) return py::none();
-        return std::move(out);
-      }, kStacked ? "Predictions of y_k ... y_{k+f}, (f + 1, m) (row j predicts y_{k+j}), or None in the warm-up."
-                  : "Prediction y~_k of the next observation (eq. 11), shape (m,), or None in the warm-up.")
+          py::arg("past_horizon") = py::none(), py::arg("method") = "auto", py::arg("max_past_horizon") = py::none(),
+          py::arg("refit") = "epoch_start")
+      .def("predict", [=](const Bound& p, py::handle out) -> py::object {
+        if (out.is_none()) {
+          CArray fresh = kStacked ? CArray({width(p), p.m()}) : CArray(py::ssize_t(p.m()));
+          if (!predict_into(p, Eigen::Map<Eigen::MatrixXd>(fresh.mutable_data(), p.m(), width(p)))) return py::none();
+          return std::move(fresh);
+        }
+        // The reusable output: written in place, no allocation (the streaming fast path).
+        const py::ssize_t rows = kStacked ? py::ssize_t(width(p)) : py::ssize_t(p.m()), cols = kStacked ? p.m() : 0;
+        const auto* a = py::detail::array_proxy(out.ptr());
+        const bool fits = py::isinstance<CArray>(out) && (a->flags & py::detail::npy_api::NPY_ARRAY_WRITEABLE_) &&
+                          a->nd == (kStacked ? 2 : 1) && a->dimensions[0] == rows && (!kStacked || a->dimensions[1] == cols);
+        if (!fits)
+          value_error("out must be a writeable C-contiguous float64 array of shape (" + std::to_string(rows) +
+                      (kStacked ? ", " + std::to_string(cols) + ")" : ",)") + ", got " + std::string(py::repr(out)));
+        Eigen::Map<Eigen::MatrixXd> block(reinterpret_cast<double*>(a->data), p.m(), width(p));
+        if (predict_into(p, block)) return py::reinterpret_borrow<py::object>(out);
+        block.setConstant(std::numeric_limits<double>::quiet_NaN());
+        return py::none();
+      }, py::arg("out") = py::none(),
+         kStacked ? "Predictions of y_k ... y_{k+f}, (f + 1, m) (row j predicts y_{k+j}), or None in the warm-up.\n"
+                    "out: optional float64 C-contiguous array of that shape, written in place and returned (NaN and\n"
+                    "None in the warm-up), so that a streaming loop allocates nothing."
+                  : "Prediction y~_k of the next observation (eq. 11), shape (m,), or None in the warm-up.\n"
+                    "out: optional float64 C-contiguous array of shape (m,), written in place and returned (NaN and\n"
+                    "None in the warm-up), so that a streaming loop allocates nothing.")
       .def_property_readonly("G", &P::coefficients, kStacked ? "Current estimate G~ (m (f + 1) x m p), block row j "
                              "predicting y_{k+j}, columns oldest lag first." : kInputs ? "Current estimate [G~_p  "
                              "G~_p^in] (m x p (m + q)): the p output lags, then the p input lags, each oldest first."
@@ -157,6 +234,9 @@ py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* doc, const 
       .def_property_readonly("active_method", [](const Bound& p) { return onlinekf::to_string(p.active_method()); },
                              "The update method of the current epoch.")
       .def_property_readonly("condition_estimate", &P::condition_estimate, "Estimated cond(V_bar) at the last re-fit.")
+      .def_property_readonly("auto_condition_threshold", &P::condition_threshold,
+                             "The threshold on cond(V_bar) above which method 'auto' uses the square-root update: the\n"
+                             "option auto_condition_threshold, or 0.01 / machine epsilon when it is 0 (the default).")
       .def_property_readonly("recoveries", &P::recoveries, "Sherman-Morrison breakdowns repaired by a re-fit.")
       .def("__repr__", [](const Bound& p) {
         std::string extra;
@@ -168,12 +248,13 @@ py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* doc, const 
       });
   if constexpr (kInputs) {
     cls.def("update", [](Bound& p, py::handle y, py::handle u) {
-      const Eigen::VectorXd yv = to_vector(y, "y", p.m());  // y is checked first
-      p.update(yv, to_vector(u, "u", p.q()));
+      const VectorArg yv(y, "y", p.m());  // y is checked first
+      const VectorArg uv(u, "u", p.q());
+      p.update(yv.map(), uv.map());
     }, py::arg("y"), py::arg("u"), "Consume y_k and the input u_k; ValueError (changing nothing) for a bad one.")
         .def("predict_sequence", sequence, py::arg("Y"), py::arg("U"), py::arg("missing") = "error", sequence_doc);
   } else {
-    cls.def("update", [](Bound& p, py::handle y) { p.update(to_vector(y, "y", p.m())); }, py::arg("y"),
+    cls.def("update", [](Bound& p, py::handle y) { p.update(VectorArg(y, "y", p.m()).map()); }, py::arg("y"),
             "Consume y_k; ValueError (changing nothing) for a wrong shape or a NaN/Inf.")
         .def("predict_sequence", [sequence](Bound& p, py::handle Y, py::handle missing) {
           return sequence(p, Y, py::none(), missing);

@@ -46,6 +46,34 @@
 //     0.001 sqrt(R_bar) up to cond(V_bar) ~ 3.5e14 in double (~0.04 / eps in
 //     float as well), about 0.01-0.02 cond eps, far below the worst case
 //     cond * eps; 0.01 / eps leaves a factor ~8 for the extrapolation.
+//   * once p is final (a constant past_horizon, or the schedule has reached
+//     max_past_horizon; EpochSchedule::horizon_is_final) the re-fit at the
+//     first such epoch start is the last one: at every later epoch start p
+//     does not change, and the rank-one state already is the ridge fit of
+//     eq. (10) over t = p ... T_i - 1 - f (the recursion after eq. (11) adds
+//     exactly those samples), so nothing is re-fitted and the history older
+//     than the next regressors (records k - f - p ... k - 1) is released:
+//     memory O(d^2 + (p + f) (m + q)) instead of O(N (m + q)).  Auto then
+//     moves to the square-root form for good, because (a) without the
+//     history a Sherman-Morrison breakdown can no longer be repaired by a
+//     re-fit, and switching later would need the factor of V_bar, which P
+//     only gives through an inversion; (b) no further re-fit resets
+//     Sherman-Morrison's rounding error, which grows like cond(V_bar) eps
+//     while cond(V_bar) keeps growing on marginally stable systems; the
+//     square-root form never breaks down and its error grows like
+//     sqrt(cond(V_bar)) eps.  The price is its per-step cost (about 1.5-2x
+//     Sherman-Morrison at small d).  An explicit ShermanMorrison keeps the
+//     old behaviour (a re-fit every epoch, the whole history kept) for the
+//     same two reasons.
+//   * RefitSchedule::Spread builds the factor of the next epoch's re-fit
+//     during the current epoch, two Givens-rotated rows per step (SpreadFit
+//     below), so that no update does O(T) work; the update that starts the
+//     epoch does only Auto's two condition estimates (O(d^2) iterations) and
+//     the chosen form's assignment (O(d^3) for Sherman-Morrison), both
+//     independent of T.  Same samples, same split point for Auto, so the
+//     predictions equal AtEpochStart's up to rounding (Givens instead of
+//     Householder).  The first epoch's fit (at T_init, during the warm-up)
+//     and the repair of a Sherman-Morrison breakdown stay batch re-fits.
 #pragma once
 
 #include <Eigen/Core>
@@ -135,9 +163,15 @@ class EpochRegression {
   /// definiteness to rounding, or overflowed) and the epoch was re-fitted
   /// from the stored history instead.
   std::size_t recoveries() const { return recoveries_; }
-  /// The stored records (y_t, or [y_t; u_t] with inputs) of t = 0 ... k - 1,
-  /// flattened.
+  /// The stored records (y_t, or [y_t; u_t] with inputs) of
+  /// t = history_begin() ... k - 1, flattened.
   const std::vector<Scalar>& history() const { return history_; }
+  /// Time of the first stored record: 0 until p is final (see the header
+  /// comment), then the oldest record the next regressors need.
+  std::size_t history_begin() const { return base_; }
+  /// Whether p is final and the history is released: no epoch start
+  /// re-fits any more (see the header comment).
+  bool history_released() const { return steady_; }
 
  protected:
   /// Validates the options for `layout` (messages start with `who`) and
@@ -148,7 +182,9 @@ class EpochRegression {
   const RegressionLayout& layout() const { return layout_; }
 
   /// Payload version of the predictors' state files (serialization.hpp).
-  static constexpr std::uint32_t kStateVersion = 1;
+  /// Version 2 adds max_past_horizon, refit, the released history's start
+  /// and the spread re-fit in progress; version 1 files still load.
+  static constexpr std::uint32_t kStateVersion = 2;
 
   /// Settings stored in a state file: the layout and the options.
   struct StoredSettings {
@@ -213,7 +249,10 @@ class EpochRegression {
   /// reserves its whole epoch), so that append() cannot throw half-way.
   void reserve_record() {
     const std::size_t r = static_cast<std::size_t>(layout_.record());
-    if (history_.capacity() < history_.size() + r)
+    if (history_.capacity() >= history_.size() + r) return;
+    if (steady_)
+      compact();  // released history: the window's capacity is fixed, nothing allocates
+    else
       history_.reserve(std::max(2 * history_.capacity(), history_.size() + r));
   }
 
@@ -235,7 +274,7 @@ class EpochRegression {
   /// t - p ... t - 1 of the history, oldest first (d = p (m + q) entries;
   /// the sample's target follows it).  A pointer into the history, no copy.
   const Scalar* regressor(std::size_t t, std::size_t p) const {
-    return history_.data() + (t - p) * static_cast<std::size_t>(layout_.record());
+    return history_.data() + (t - p - base_) * static_cast<std::size_t>(layout_.record());
   }
 
   /// The prediction (m (f + 1) entries) for the regressor Z_k, formed by the
@@ -264,6 +303,82 @@ class EpochRegression {
   // ShermanMorrison rebuilds P).  Builds everything into locals and commits
   // with non-throwing swaps.
   void refit(std::size_t T, std::size_t p, bool new_epoch);
+  // Starts epoch T (new_epoch) or repairs the current one from the factor
+  // [R | S] of its samples and Auto's two condition estimates: chooses the
+  // update form, assigns it, releases the history after the last re-fit,
+  // starts the spread fit of the next epoch; commits with non-throwing swaps.
+  void install(const RowMatrix<Scalar>& RS, Scalar cond_half, Scalar cond, std::size_t T, std::size_t p,
+               bool new_epoch);
+  // Whether the re-fit that starts epoch T is the last one (see the header comment).
+  bool last_refit(std::size_t T) const;
+
+  // RefitSchedule::Spread: the fit of the next epoch, which starts at
+  // T' = 2 T_i with p' = p(T') and uses the samples t = p' ... T' - 1 - f,
+  // built during epoch i by Givens rotations (the square-root form's kernel,
+  // SquareRootState::update), in order of t, kRowsPerStep = 2 samples per
+  // step: the backlog of T_i - f - p' stored samples gains one sample a step
+  // on the newest, so it catches up p' + f steps before the epoch ends, and
+  // every step costs about the same (the update plus two rows).  Auto's first-half
+  // estimate cond(V_bar) over t < (T' - f) / 2 is taken when the cursor
+  // passes that point (a copy of the factor), as the batch re-fit does; both
+  // estimates and the chosen form's assignment (O(d^2) iterations and an
+  // O(d^3) conversion, independent of T) run in the update that starts the
+  // epoch.
+  struct SpreadFit {
+    static constexpr std::size_t kRowsPerStep = 2;
+    bool active = false;
+    std::size_t T = 0, p = 0, cursor = 0, half = 0;
+    bool choose = false, have_half = false;
+    RowMatrix<Scalar> half_RS;  // the factor at the split point (Auto only)
+    SquareRootState<Scalar> factor;
+    // Prepares the fit of the epoch starting at T (allocates).
+    void start(const EpochRegression& e, std::size_t next_T) {
+      T = next_T;
+      p = e.horizon_for(T);
+      const Eigen::Index d = static_cast<Eigen::Index>(p) * e.layout_.record(), m = e.layout_.targets();
+      RowMatrix<Scalar> RS = RowMatrix<Scalar>::Zero(d, d + m);
+      RS.leftCols(d).diagonal().setConstant(std::sqrt(static_cast<Scalar>(e.options_.lambda)));
+      const Vector zero = Vector::Zero(d);
+      factor.assign_factor(RS, m, zero.data());
+      cursor = p;
+      const std::size_t end = T - e.layout_.lead;
+      choose = e.options_.method == UpdateMethod::Auto && !e.last_refit(T);
+      half = choose ? std::clamp(end / 2, p, end) : p;
+      have_half = false;
+      if (choose) half_RS = RS;
+      active = true;
+    }
+  };
+  // Copies up to `records` more records of the history into shadow_ (the
+  // Spread schedule's next history buffer, see install()); no allocation.
+  void fill_shadow(std::size_t records) {
+    if (shadow_.capacity() == 0 || shadow_.size() >= history_.size()) return;
+    const std::size_t n =
+        std::min(records * static_cast<std::size_t>(layout_.record()), history_.size() - shadow_.size());
+    if (shadow_.size() + n > shadow_.capacity()) return;  // not sized for this history: install() reserves
+    const auto from = history_.begin() + static_cast<std::ptrdiff_t>(shadow_.size());
+    shadow_.insert(shadow_.end(), from, from + static_cast<std::ptrdiff_t>(n));
+  }
+  // Adds the samples t = cursor ... min(newest, cursor + budget - 1) to the
+  // spread fit (newest = k - f after record k is stored); no allocation.
+  void spread_rows(std::size_t newest, std::size_t budget);
+
+  // Released history: the window holds the records from k - f - p on
+  // (what the next update and prediction read) and room for more; its
+  // capacity, fixed when the history is released, is O(p + f) records.
+  static std::size_t window_capacity(std::size_t p, std::size_t f, std::size_t r) {
+    return (2 * (p + f + 1) + 64) * r;
+  }
+  // Drops the records older than k - f - p (before record k is appended):
+  // an O((p + f) (m + q)) move, no allocation, once every ~64 + p + f steps.
+  void compact() {
+    const std::size_t r = static_cast<std::size_t>(layout_.record());
+    const std::size_t keep_from = k_ - layout_.lead - p_;
+    const std::size_t drop = (keep_from - base_) * r;
+    std::copy(history_.begin() + static_cast<std::ptrdiff_t>(drop), history_.end(), history_.begin());
+    history_.resize(history_.size() - drop);
+    base_ = keep_from;
+  }
 
   const char* who_;  // class name for messages (a string literal)
   RegressionLayout layout_;
@@ -271,6 +386,8 @@ class EpochRegression {
   std::size_t t_init_;
   Scalar threshold_{};
   std::vector<Scalar> history_;
+  std::size_t base_ = 0;    // time of the first stored record
+  bool steady_ = false;     // p final, history released, no more re-fits
   std::size_t k_ = 0;
   std::size_t epoch_ = 0;
   std::size_t T_ = 0;
@@ -281,6 +398,8 @@ class EpochRegression {
   std::size_t recoveries_ = 0;
   detail::ShermanMorrisonState<Scalar> sm_;
   detail::SquareRootState<Scalar> sr_;
+  SpreadFit spread_;
+  std::vector<Scalar> shadow_;  // Spread: the next epoch's history buffer, being filled
 };
 
 template <typename Scalar_>
@@ -307,6 +426,16 @@ void EpochRegression<Scalar_>::write_state(StateWriter& w) const {
       .put("past_horizon", static_cast<std::uint64_t>(options_.past_horizon.value_or(0)));
   w.put("method", static_cast<std::uint64_t>(options_.method));
   w.put("auto_condition_threshold", options_.auto_condition_threshold);
+  w.put("has_max_past_horizon", bool(options_.max_past_horizon))
+      .put("max_past_horizon", static_cast<std::uint64_t>(options_.max_past_horizon.value_or(0)));
+  w.put("refit", static_cast<std::uint64_t>(options_.refit));
+  w.put("history_begin", static_cast<std::uint64_t>(base_)).put("steady", steady_);
+  w.put("spread_active", spread_.active);
+  if (spread_.active) {
+    w.put("spread_cursor", static_cast<std::uint64_t>(spread_.cursor)).put("spread_have_half", spread_.have_half);
+    w.put_array("spread_RS", spread_.factor.factor());
+    if (spread_.have_half) w.put_array("spread_half_RS", spread_.half_RS);
+  }
   w.put("k", static_cast<std::uint64_t>(k_))
       .put("epoch", static_cast<std::uint64_t>(epoch_))
       .put("T", static_cast<std::uint64_t>(T_))
@@ -345,6 +474,14 @@ auto EpochRegression<Scalar_>::read_settings(const StateReader& r) -> StoredSett
     detail::throw_state_format_error("state file: record 'method' = " + std::to_string(method) + " is not a method");
   s.options.method = static_cast<UpdateMethod>(method);
   s.options.auto_condition_threshold = r.get_f64("auto_condition_threshold");
+  if (r.payload_version() >= 2) {  // version 1 files have neither (no cap, AtEpochStart)
+    if (r.get_bool("has_max_past_horizon"))
+      s.options.max_past_horizon = static_cast<std::size_t>(count("max_past_horizon"));
+    const std::uint64_t refit = r.get_u64("refit");
+    if (refit > static_cast<std::uint64_t>(RefitSchedule::Spread))
+      detail::throw_state_format_error("state file: record 'refit' = " + std::to_string(refit) + " is not a schedule");
+    s.options.refit = static_cast<RefitSchedule>(refit);
+  }
   return s;
 }
 
@@ -384,7 +521,23 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
     if (!(cond >= 0.0) || recoveries > k) fail("inconsistent records 'cond' / 'recoveries'");
   }
   if (k > kMaxHistoryEntries / rec) fail("k = " + std::to_string(k) + " is out of range");
-  const Matrix hist = detail::read_finite_array<Scalar>(r, "history", static_cast<Eigen::Index>(k * rec), 1);
+  // Version 2: the released history starts at history_begin (version 1
+  // always stored all of it).
+  const std::uint64_t begin = r.payload_version() >= 2 ? r.get_u64("history_begin") : 0;
+  const bool steady = r.payload_version() >= 2 && r.get_bool("steady");
+  if (begin > k) fail("history_begin = " + std::to_string(begin) + " is beyond k = " + std::to_string(k));
+  if (!steady && begin != 0) fail("history_begin = " + std::to_string(begin) + " without a released history");
+  if (steady) {
+    // A released history is reachable only once p is final, in the square-root
+    // form, with the records the next update reads (k - f - p ... k - 1).
+    if (epoch == 0 || !EpochSchedule::horizon_is_final(options_, static_cast<std::size_t>(T)) ||
+        active != static_cast<std::uint64_t>(UpdateMethod::SquareRoot) ||
+        options_.method == UpdateMethod::ShermanMorrison || k - begin < p + layout_.lead)
+      fail("inconsistent released history (history_begin = " + std::to_string(begin) + ", k = " +
+           std::to_string(k) + ")");
+  }
+  const Matrix hist =
+      detail::read_finite_array<Scalar>(r, "history", static_cast<Eigen::Index>((k - begin) * rec), 1);
   if (hist.size() > 0 && !(hist.cwiseAbs().maxCoeff() <= max_observation()))
     fail("record 'history' has an entry larger than max_observation()");
   detail::ShermanMorrisonState<Scalar> sm;
@@ -397,9 +550,37 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
     else
       sm.read(r, d, layout_.targets());
   }
+  // The spread fit in progress (version 2): its settings follow from the
+  // epoch (start() recomputes them); the stored part is the cursor and the
+  // factors, checked like a square-root state.
+  SpreadFit spread;
+  if (r.payload_version() >= 2 && r.get_bool("spread_active")) {
+    if (epoch == 0 || steady || options_.refit != RefitSchedule::Spread)
+      fail("a spread re-fit in progress where none can be");
+    spread.start(*this, 2 * static_cast<std::size_t>(T));
+    const std::uint64_t cursor = r.get_u64("spread_cursor");
+    const bool have_half = r.get_bool("spread_have_half");
+    if (cursor < spread.p || cursor + layout_.lead > k || (have_half && (!spread.choose || cursor < spread.half)) ||
+        (!have_half && spread.choose && cursor > spread.half))
+      fail("inconsistent spread re-fit (cursor = " + std::to_string(cursor) + ")");
+    const Eigen::Index dn = static_cast<Eigen::Index>(spread.p) * layout_.record();
+    auto read_factor = [&](const char* name) {
+      RowMatrix<Scalar> RS = detail::read_finite_array<Scalar>(r, name, dn, dn + layout_.targets());
+      for (Eigen::Index j = 0; j < dn; ++j)
+        if (RS(j, j) == Scalar(0) || !RS.row(j).head(j).isZero(Scalar(0)))
+          fail(std::string("record '") + name + "' is not an upper-triangular factor");
+      return RS;
+    };
+    const Vector zero = Vector::Zero(dn);
+    spread.factor.assign_factor(read_factor("spread_RS"), layout_.targets(), zero.data());
+    if (have_half) spread.half_RS = read_factor("spread_half_RS");
+    spread.cursor = static_cast<std::size_t>(cursor);
+    spread.have_half = have_half;
+  }
   std::vector<Scalar> history(hist.data(), hist.data() + hist.size());
-  const std::size_t need = epoch > 0 ? 2 * static_cast<std::size_t>(T) * rec
-                                     : std::min<std::size_t>(t_init_ * rec, std::size_t(1) << 16);
+  const std::size_t need = steady      ? window_capacity(static_cast<std::size_t>(p), layout_.lead, rec)
+                           : epoch > 0 ? 2 * static_cast<std::size_t>(T) * rec
+                                       : std::min<std::size_t>(t_init_ * rec, std::size_t(1) << 16);
   history.reserve(std::max(need, history.size()));
   // Commit (nothing below throws).
   history_.swap(history);
@@ -413,15 +594,22 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
   active_ = method;
   cond_ = static_cast<Scalar>(cond);
   recoveries_ = static_cast<std::size_t>(recoveries);
+  base_ = static_cast<std::size_t>(begin);
+  steady_ = steady;
+  std::swap(spread_, spread);
 }
 
 template <typename Scalar_>
 void EpochRegression<Scalar_>::advance() {
   const std::size_t k = k_;
   const bool boundary = (k + 1 == next_refit_);
+  // With a final p (steady_) an epoch start re-fits nothing: the update
+  // below adds the sample k - f like any other, after which the state is
+  // the ridge fit of eq. (10) over t = p ... k - f, the re-fit's samples.
+  const bool refit_now = boundary && !steady_;
   const std::size_t r = static_cast<std::size_t>(layout_.record());
   bool ok = true;
-  if (!boundary && ready()) {
+  if (!refit_now && ready()) {
     // Sample t = k - f: regressor records t - p ... t - 1, target right
     // after it; the next sample's regressor is one record later, and the
     // next prediction's regressor is records k + 1 - p ... k.
@@ -431,18 +619,58 @@ void EpochRegression<Scalar_>::advance() {
     const Scalar* z_pred = regressor(k + 1, p_);
     ok = active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
   }
-  if (boundary || !ok) {
+  if (ok && !boundary && spread_.active) {
+    spread_rows(k - layout_.lead, SpreadFit::kRowsPerStep);
+    fill_shadow(3);  // 3 records a step: complete before the epoch ends (T_i old + T_i new records)
+  }
+  if (refit_now || !ok) {
     try {
-      if (boundary)
+      if (refit_now && spread_.active && spread_.T == k + 1) {
+        // The spread fit: at most the last few samples are left.
+        spread_rows(k - layout_.lead, std::numeric_limits<std::size_t>::max());
+        fill_shadow(std::numeric_limits<std::size_t>::max() / (r + 1));
+        const RowMatrix<Scalar>& RS = spread_.factor.factor();
+        if (!RS.allFinite())
+          detail::throw_domain_error(std::string(who_) + "::update: the ridge fit overflowed; rescale the observations");
+        const Eigen::Index d = RS.rows();
+        const Scalar cond_half = spread_.choose ? gram_condition_estimate(spread_.half_RS.leftCols(d)) : Scalar(0);
+        install(RS, cond_half, gram_condition_estimate(RS.leftCols(d)), k + 1, spread_.p, true);
+      } else if (refit_now) {
         refit(k + 1, horizon_for(k + 1), true);
-      else
+      } else {
         refit(k + 1, p_, false);
+      }
     } catch (...) {
       history_.resize(history_.size() - r);
+      if (shadow_.size() > history_.size()) shadow_.resize(history_.size());
       throw;
     }
+  } else if (boundary) {
+    T_ = k + 1;
+    next_refit_ = 2 * T_;
+    ++epoch_;
   }
   k_ = k + 1;
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::spread_rows(std::size_t newest, std::size_t budget) {
+  SpreadFit& s = spread_;
+  const std::size_t rec = static_cast<std::size_t>(layout_.record());
+  for (std::size_t n = 0;; ++n) {
+    if (s.choose && !s.have_half && s.cursor == s.half) {
+      // Auto's first-half factor, of t = p' ... half - 1 (the batch re-fit's
+      // split point): a copy into storage sized at start(), estimated at the
+      // epoch start.
+      s.half_RS = s.factor.factor();
+      s.have_half = true;
+    }
+    if (n == budget || s.cursor > newest) break;
+    // Row t = [Z_t^T | y_t^T ... y_{t+f}^T]: records t - p' ... t + f (eq. 7).
+    const Scalar* z = history_.data() + (s.cursor - s.p - base_) * rec;
+    s.factor.update(z, z + s.p * rec, z, z);
+    ++s.cursor;
+  }
 }
 
 template <typename Scalar_>
@@ -454,23 +682,40 @@ auto EpochRegression<Scalar_>::raw_coefficients() const -> Matrix {
 template <typename Scalar_>
 void EpochRegression<Scalar_>::refit(std::size_t T, std::size_t p, bool new_epoch) {
   const Eigen::Index rec = layout_.record();
-  const std::size_t r = static_cast<std::size_t>(rec);
   const Eigen::Index d = static_cast<Eigen::Index>(p) * rec;
   const std::size_t end = T - layout_.lead;  // one past the last complete sample
   detail::RidgeFactorizer<Scalar> factor(d, layout_.targets(), static_cast<Scalar>(options_.lambda), rec);
   // First half, then the rest: the growth of cond(V_bar) over one doubling.
   // (Only Auto needs the first-half estimate.)
-  const bool choose = new_epoch && options_.method == UpdateMethod::Auto;
+  // The last re-fit: from this epoch on p is final and the history is
+  // released (see the header comment), in the square-root form.
+  const bool choose = new_epoch && options_.method == UpdateMethod::Auto && !last_refit(T);
+  // (A re-fit reads the whole history: it never runs once it is released,
+  // so base_ == 0 here.)
   const std::size_t half = choose ? std::clamp(end / 2, p, end) : p;
   factor.add_rows(history_.data(), p, p, half);
   const Scalar cond_half = choose ? factor.condition_estimate() : Scalar(0);
   factor.add_rows(history_.data(), p, half, end);
   if (!factor.R().allFinite() || !factor.S().allFinite())
     detail::throw_domain_error(std::string(who_) + "::update: the ridge fit overflowed; rescale the observations");
-  const Scalar cond = factor.condition_estimate();
+  install(factor.factor(), cond_half, factor.condition_estimate(), T, p, new_epoch);
+}
 
+template <typename Scalar_>
+bool EpochRegression<Scalar_>::last_refit(std::size_t T) const {
+  return options_.method != UpdateMethod::ShermanMorrison && EpochSchedule::horizon_is_final(options_, T);
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::install(const RowMatrix<Scalar>& RS, Scalar cond_half, Scalar cond, std::size_t T,
+                                       std::size_t p, bool new_epoch) {
+  const std::size_t r = static_cast<std::size_t>(layout_.record());
+  const std::size_t end = T - layout_.lead;
+  const bool last = new_epoch && last_refit(T);
   UpdateMethod method = options_.method;
-  if (!new_epoch) {
+  if (last) {
+    method = UpdateMethod::SquareRoot;
+  } else if (!new_epoch) {
     if (method == UpdateMethod::Auto) method = UpdateMethod::SquareRoot;
   } else if (method == UpdateMethod::Auto) {
     const Scalar growth = cond_half > Scalar(0) ? std::max(Scalar(1), cond / cond_half) : Scalar(1);
@@ -485,17 +730,43 @@ void EpochRegression<Scalar_>::refit(std::size_t T, std::size_t p, bool new_epoc
   const Scalar* z_next = regressor(end, p);
   const Scalar* z_pred = regressor(T, p);
   if (method == UpdateMethod::ShermanMorrison)
-    sm.assign_factor(factor.factor(), layout_.targets(), z_next, z_pred);
+    sm.assign_factor(RS, layout_.targets(), z_next, z_pred);
   else
-    sr.assign_factor(factor.factor(), layout_.targets(), z_pred);
+    sr.assign_factor(RS, layout_.targets(), z_pred);
+  // Spread: the next epoch's fit starts now, from [sqrt(lambda) I | 0].
+  SpreadFit spread;
+  if (new_epoch && options_.refit == RefitSchedule::Spread && !last) spread.start(*this, 2 * T);
   const std::size_t epoch_start = new_epoch ? T : T_;
   const std::size_t need = 2 * epoch_start * r;
-  if (history_.capacity() < need) history_.reserve(need);
+  std::vector<Scalar> window;  // the released history: records T - f - p ... T - 1
+  const std::size_t keep_from = T - layout_.lead - p;
+  if (last) {
+    window.reserve(window_capacity(p, layout_.lead, r));
+    window.assign(history_.begin() + static_cast<std::ptrdiff_t>((keep_from - base_) * r), history_.end());
+  }
+  // Spread: the buffer the history moves to at the next epoch start
+  // (shadow_, capacity for that epoch) is filled a few records per step,
+  // so that no update copies the O(T) history to grow it; at this epoch
+  // start it is swapped in if complete (not after a restore: then this one
+  // epoch start grows the history by a copy).
+  const bool use_shadow = new_epoch && !last && options_.refit == RefitSchedule::Spread;
+  const bool shadow_ready = use_shadow && shadow_.size() == history_.size() && shadow_.capacity() >= need;
+  std::vector<Scalar> next_shadow;  // empty; after the commit it holds (and frees) the buffer left over
+  if (!last && !shadow_ready && history_.capacity() < need) history_.reserve(need);
+  if (use_shadow) next_shadow.reserve(2 * need);  // the epoch starting at 2 T stores up to 4 T records
   // Commit (nothing below throws).
+  if (shadow_ready) history_.swap(shadow_);
+  if (use_shadow || last) shadow_.swap(next_shadow);
   std::swap(sm_, sm);
   std::swap(sr_, sr);
+  if (new_epoch) std::swap(spread_, spread);  // a repair keeps the spread fit in progress
   active_ = method;
   cond_ = cond;
+  if (last) {
+    history_.swap(window);
+    base_ = keep_from;
+    steady_ = true;
+  }
   if (new_epoch) {
     p_ = p;
     T_ = T;

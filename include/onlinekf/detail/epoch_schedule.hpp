@@ -6,7 +6,10 @@
 //     (Lemma III.1), raised until p_1 + f < T_init;
 //   * epoch i >= 1 covers k = T_i ... 2 T_i - 1 with T_i = 2^(i-1) T_init;
 //   * past horizon p_i = max(1, ceil(beta ln T_i)) -- natural logarithm,
-//     rounded up -- or a constant past_horizon;
+//     rounded up -- capped at max_past_horizon P if given, or a constant
+//     past_horizon; p_i is final (the same for every later epoch) with a
+//     constant past_horizon or once it reaches P (the uncapped schedule does
+//     not decrease);
 //   * every epoch needs p_i + f < T_i, so that its re-fit has a sample.
 // IWYU pragma: private, include "onlinekf/online_predictor.hpp"
 #pragma once
@@ -88,9 +91,22 @@ class EpochSchedule {
   /// max(1, ceil(beta ln T)) or the constant past_horizon.
   static std::size_t horizon_of(const OnlinePredictorOptions& options, std::size_t T) {
     if (options.past_horizon) return *options.past_horizon;
-    // p = max(1, ceil(beta ln T)), natural log, rounded up (Section III).
-    // A p beyond 2^62 (huge beta) saturates: no storable epoch has T > p.
-    const double p = std::ceil(options.beta * std::log(static_cast<double>(T)));
+    const std::size_t p = uncapped_horizon(options.beta, T);
+    return options.max_past_horizon ? std::min(p, *options.max_past_horizon) : p;
+  }
+
+  /// Whether the past horizon of an epoch of length T is final, i.e. every
+  /// later epoch has the same p: a constant past_horizon, or p(T) has
+  /// reached max_past_horizon.
+  static bool horizon_is_final(const OnlinePredictorOptions& options, std::size_t T) {
+    if (options.past_horizon) return true;
+    return options.max_past_horizon && uncapped_horizon(options.beta, T) >= *options.max_past_horizon;
+  }
+
+  /// p = max(1, ceil(beta ln T)), natural log, rounded up (Section III).
+  /// A p beyond 2^62 (huge beta) saturates: no storable epoch has T > p.
+  static std::size_t uncapped_horizon(double beta, std::size_t T) {
+    const double p = std::ceil(beta * std::log(static_cast<double>(T)));
     if (!(p < 4.6e18)) return std::numeric_limits<std::size_t>::max();
     return p < 1.0 ? std::size_t(1) : static_cast<std::size_t>(p);
   }
@@ -112,6 +128,12 @@ class EpochSchedule {
       detail::throw_invalid_argument(w + ": auto_condition_threshold must be >= 0 and finite");
     if (options.past_horizon && *options.past_horizon < 1)
       detail::throw_invalid_argument(w + ": past_horizon must be >= 1, got 0");
+    if (options.max_past_horizon && *options.max_past_horizon < 1)
+      detail::throw_invalid_argument(w + ": max_past_horizon must be >= 1, got 0");
+    if (options.max_past_horizon && options.past_horizon)
+      detail::throw_invalid_argument(w + ": max_past_horizon caps the beta ln T schedule; give it or past_horizon, not both");
+    if (options.refit != RefitSchedule::AtEpochStart && options.refit != RefitSchedule::Spread)
+      detail::throw_invalid_argument(w + ": refit is not a RefitSchedule");
     const std::size_t r = static_cast<std::size_t>(layout.record());
     if (r > kMaxHistoryEntries || layout.lead >= kMaxHistoryEntries)
       detail::throw_invalid_argument(w + ": the record (m + q = " + std::to_string(r) + ") or the horizon f = " +
@@ -160,6 +182,8 @@ class EpochSchedule {
   std::size_t t_init() const { return t_init_; }
   /// Past horizon p that the schedule gives an epoch of length T.
   std::size_t horizon_for(std::size_t T) const { return horizon_of(options_, T); }
+  /// horizon_is_final() for these options.
+  bool final_for(std::size_t T) const { return horizon_is_final(options_, T); }
 
  private:
   OnlinePredictorOptions options_;

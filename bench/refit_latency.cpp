@@ -1,0 +1,121 @@
+// refit_latency: per-step latency of predict(out) + update(y) over a long
+// run, for RefitSchedule::AtEpochStart (the whole re-fit inside the update
+// that starts an epoch) and RefitSchedule::Spread (the next epoch's fit built
+// a few rows per step during the current one).
+//
+// Paper's settings (Section V): T_init = 20, lambda = 1, beta = 2, Auto; the
+// paper's system for m = 1, and for m = 4 four independent copies of it (the
+// predictor sees one 4-output system).  Reports, per schedule: median,
+// p99.9 and max step time, max/median, p99.9/median, total time, and
+// total(Spread) / total(AtEpochStart); also the largest relative difference
+// between the two schedules' predictions.
+//
+// Build and run (plain program, no google benchmark):
+//   g++ -std=c++17 -O2 -DNDEBUG -I include -I <eigen3> bench/refit_latency.cpp -o refit_latency
+//   ./refit_latency [N = 1000000] [repeats = 3] [m ...]
+#include <onlinekf/example_systems.hpp>
+#include <onlinekf/online_predictor.hpp>
+#include <onlinekf/simulator.hpp>
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <chrono>
+#include <ctime>
+#include <cstdio>
+#include <cstdlib>
+#include <vector>
+
+namespace {
+
+struct Stats {
+  double median, p999, max, total;
+};
+
+// One run: per-step wall times (ns) and the run's CPU time (s).
+std::vector<double> run(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedule, Eigen::MatrixXd& predictions,
+                        double& cpu_seconds) {
+  onlinekf::OnlinePredictorOptions o;
+  o.beta = 2.0;
+  o.lambda = 1.0;
+  o.t_init = 20;
+  o.refit = schedule;
+  onlinekf::OnlinePredictor<double> pred(Y.rows(), o);
+  const Eigen::Index N = Y.cols();
+  std::vector<double> ns(static_cast<std::size_t>(N));
+  Eigen::VectorXd out(Y.rows());
+  using Clock = std::chrono::steady_clock;
+  const std::clock_t c0 = std::clock();
+  for (Eigen::Index k = 0; k < N; ++k) {
+    const auto t0 = Clock::now();
+    const bool ok = pred.predict(out);
+    pred.update(Y.col(k));
+    const auto t1 = Clock::now();
+    ns[static_cast<std::size_t>(k)] = std::chrono::duration<double, std::nano>(t1 - t0).count();
+    if (ok) predictions.col(k) = out;
+  }
+  cpu_seconds = double(std::clock() - c0) / CLOCKS_PER_SEC;
+  return ns;
+}
+
+// Per-step time = the minimum over `repeats` identical runs (removes the
+// scheduler's preemptions on a shared machine: the work of a step is the
+// same in every run); total = the smallest CPU time of a run.
+Stats measure(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedule, Eigen::MatrixXd& predictions, int repeats) {
+  std::vector<double> best;
+  double cpu = 1e300;
+  for (int r = 0; r < repeats; ++r) {
+    double c = 0;
+    const std::vector<double> ns = run(Y, schedule, predictions, c);
+    cpu = std::min(cpu, c);
+    if (best.empty())
+      best = ns;
+    else
+      for (std::size_t k = 0; k < ns.size(); ++k) best[k] = std::min(best[k], ns[k]);
+  }
+  Stats s{};
+  s.total = cpu;
+  std::vector<double> sorted = best;
+  std::sort(sorted.begin(), sorted.end());
+  s.median = sorted[sorted.size() / 2];
+  s.p999 = sorted[static_cast<std::size_t>(0.999 * double(sorted.size() - 1))];
+  s.max = sorted.back();
+  return s;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Eigen::Index N = argc > 1 ? std::atol(argv[1]) : 1000000;
+  const int repeats = argc > 2 ? std::atoi(argv[2]) : 3;
+  std::vector<Eigen::Index> ms;
+  for (int i = 3; i < argc; ++i) ms.push_back(std::atol(argv[i]));
+  if (ms.empty()) ms = {1, 4};
+  std::printf("N = %ld, paper's system (m = 4: four independent copies), T_init = 20, lambda = 1, beta = 2, Auto;\n"
+              "step time = min over %d runs of predict(out) + update(y) (wall clock), total = CPU time of a run\n\n",
+              static_cast<long>(N), repeats);
+  std::printf("| m | schedule | median (ns) | p99.9 (ns) | max (ns) | max/median | p99.9/median | total CPU (s) | total / epoch_start |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|\n");
+  for (Eigen::Index m : ms) {
+    Eigen::MatrixXd Y(m, N);
+    for (Eigen::Index i = 0; i < m; ++i) {
+      onlinekf::Simulator<double> sim(onlinekf::paper_system<double>(), 100 + static_cast<std::uint64_t>(i));
+      Eigen::VectorXd y(1);
+      for (Eigen::Index k = 0; k < N; ++k) {
+        sim.step_into(y);
+        Y(i, k) = y(0);
+      }
+    }
+    Eigen::MatrixXd Pa = Eigen::MatrixXd::Zero(m, N), Pb = Eigen::MatrixXd::Zero(m, N);
+    const Stats a = measure(Y, onlinekf::RefitSchedule::AtEpochStart, Pa, repeats);
+    const Stats b = measure(Y, onlinekf::RefitSchedule::Spread, Pb, repeats);
+    for (const auto& [name, s] : {std::pair<const char*, Stats>{"epoch_start", a}, {"spread", b}})
+      std::printf("| %ld | %s | %.0f | %.0f | %.0f | %.1f | %.1f | %.2f | %.2f |\n", static_cast<long>(m), name,
+                  s.median, s.p999, s.max, s.max / s.median, s.p999 / s.median, s.total, s.total / a.total);
+    double worst = 0;
+    for (Eigen::Index k = 0; k < N; ++k)
+      worst = std::max(worst, (Pa.col(k) - Pb.col(k)).norm() / std::max(1e-300, Pa.col(k).norm()));
+    std::printf("|   | max relative difference of the predictions: %.2e | | | | | | | |\n", worst);
+  }
+  return 0;
+}

@@ -1,0 +1,353 @@
+// onlinekf: a tuning-free predictor -- one Algorithm 1 (OnlinePredictor) per
+// beta of a grid, combined online by exponentially weighted averaging of
+// their predictions, so that no beta has to be chosen.
+//
+// Member j predicts y~_k^j (eq. 11) with past horizons p_i = ceil(beta_j ln T_i).
+// The aggregate predicts the mixture
+//   y~_k = sum_j w_{k,j} y~_k^j,  w_{k,j} ∝ exp(-eta_k L_{k-1,j}),
+// where L_{k-1,j} = sum_t ||y_t - y~_t^j||^2 is member j's cumulative square
+// loss since the aggregate became ready.  The learning rate is AdaHedge's
+// (de Rooij, van Erven, Grunwald & Koolen, "Follow the leader if you can,
+// hedge if you must", JMLR 2014), which needs no bound on the losses -- the
+// outputs of a marginally stable system, and so the losses, are unbounded:
+//   eta_k = ln K / Delta_{k-1}   (infinite while Delta = 0: follow the leader),
+//   h_k = w_k . l_k              (the mixture's expected loss),
+//   mix_k = -(1 / eta_k) ln sum_j w_{k,j} exp(-eta_k l_{k,j})  (min over the leaders for eta = inf),
+//   Delta_k = Delta_{k-1} + (h_k - mix_k)   (the cumulative mixability gap, >= 0).
+// By convexity of the square loss the aggregate's own loss is at most h_k,
+// so its regret against the best member in hindsight is at most AdaHedge's
+// bound, 2 sqrt(ln K * L* (S - L*) / S) + O(S ln K) with S the loss range.
+//
+// The members do not share one stored history: each OnlinePredictor owns its
+// own (the engine reads regressors as windows of its own buffer), so the
+// history costs K times the memory of one predictor and K appends per step;
+// with max_past_horizon each member's history is released once its p is
+// final, which bounds that memory too.  Per step the aggregate costs the K
+// members' updates plus O(K m).
+#pragma once
+
+#include <Eigen/Core>
+
+#include <cmath>
+#include <cstddef>
+#include <limits>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "onlinekf/error.hpp"
+#include "onlinekf/online_predictor.hpp"
+#include "onlinekf/options.hpp"
+#include "onlinekf/serialization.hpp"
+
+namespace onlinekf {
+
+/// Settings of AggregatedPredictor.
+struct AggregationOptions {
+  /// The members' beta values (at least one, each positive and finite).
+  std::vector<double> betas = {0.5, 1.0, 2.0, 4.0};
+  /// Every other setting of the members (lambda, t_init, method,
+  /// max_past_horizon, refit, ...); its beta is ignored and past_horizon
+  /// must be unset (a constant p would make every member the same).
+  OnlinePredictorOptions member{};
+};
+
+/// One OnlinePredictor per beta, combined by AdaHedge-weighted averaging of
+/// their predictions (see the header comment).  Usage per time step k:
+/// `predict()` (empty until every member is past its warm-up), then
+/// `update(y_k)`; the allocation-free pair is `predict(out)` + `update(y)`.
+template <typename Scalar_>
+class AggregatedPredictor {
+ public:
+  /// The floating-point type of the members (float or double).
+  using Scalar = Scalar_;
+  /// Dynamic column vector of Scalar.
+  using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
+  /// The member type.
+  using Member = OnlinePredictor<Scalar>;
+
+  /// Aggregate of m >= 1 outputs.  Throws std::invalid_argument for an empty
+  /// or invalid beta grid, a past_horizon, or member options that
+  /// OnlinePredictor rejects (the message names the beta).
+  explicit AggregatedPredictor(Eigen::Index m, const AggregationOptions& options = AggregationOptions{});
+
+  /// Number of outputs m.
+  Eigen::Index m() const { return m_; }
+  /// The options the aggregate was built with.
+  const AggregationOptions& options() const { return options_; }
+  /// Number of members K.
+  std::size_t size() const { return members_.size(); }
+  /// Member j (the OnlinePredictor with beta = options().betas[j]).
+  const Member& member(std::size_t j) const { return members_.at(j); }
+  /// Number of observations consumed.
+  std::size_t n_observed() const { return k_; }
+  /// The first k with a prediction: the largest member T_init.
+  std::size_t t_init() const { return t_init_; }
+  /// Whether a prediction is available (every member is past its warm-up).
+  bool ready() const { return k_ >= t_init_; }
+
+  /// The mixture w_k (K entries, summing to 1) that the next prediction uses;
+  /// uniform before the aggregate is ready.
+  const Eigen::VectorXd& weights() const { return weights_; }
+  /// Cumulative square losses L_j of the members since the aggregate became ready.
+  const Eigen::VectorXd& cumulative_losses() const { return losses_; }
+  /// Cumulative square loss of the aggregate's own predictions.
+  double aggregate_loss() const { return own_loss_; }
+  /// AdaHedge's cumulative mixability gap Delta (0 while following the leader).
+  double mixability_gap() const { return gap_; }
+  /// The learning rate of the next weights, ln K / Delta (infinite while Delta = 0).
+  double learning_rate() const;
+
+  /// The mixture prediction of y_k, or empty before ready().  Allocates.
+  std::optional<Vector> predict() const {
+    if (!ready()) return std::nullopt;
+    return prediction_;
+  }
+
+  /// Allocation-free prediction into `out` (m entries).  Returns false,
+  /// leaving `out` untouched, before ready().  Throws std::invalid_argument
+  /// if `out` has the wrong size.
+  bool predict(Eigen::Ref<Vector> out) const;
+
+  /// Consumes y_k: scores every member's prediction, updates the weights
+  /// and every member.  Throws std::invalid_argument if y does not have m
+  /// finite entries or one exceeds Member::max_observation(),
+  /// std::domain_error if a member's re-fit overflows; in both cases
+  /// nothing changes.
+  template <typename DY>
+  void update(const Eigen::MatrixBase<DY>& y);
+
+  /// The exact state as a versioned binary image (serialization.hpp).
+  std::string serialize() const;
+  /// The aggregate saved by serialize(); StateFormatError for a bad image.
+  static AggregatedPredictor deserialize(std::string_view bytes);
+  /// Writes serialize() to the file `path` (std::runtime_error if it cannot).
+  void save(const std::string& path) const { save_state_file(path, serialize()); }
+  /// The aggregate saved to `path` by save(); StateFormatError for a bad file.
+  static AggregatedPredictor load(const std::string& path) { return deserialize(load_state_file(path)); }
+
+  /// Payload version of the state files.
+  static constexpr std::uint32_t kStateVersion = 1;
+  /// Kind of the state files.
+  static constexpr const char* kName = "AggregatedPredictor";
+
+ private:
+  void refresh();  // weights from (losses_, gap_), member predictions, the mixture
+
+  Eigen::Index m_;
+  AggregationOptions options_;
+  std::vector<Member> members_;
+  std::size_t t_init_ = 0;
+  std::size_t k_ = 0;
+  Eigen::VectorXd weights_, losses_, step_loss_;
+  double gap_ = 0.0, own_loss_ = 0.0;
+  Eigen::MatrixXd member_pred_;  // m x K: the members' predictions of y_k
+  Vector prediction_, scratch_;
+};
+
+template <typename Scalar_>
+AggregatedPredictor<Scalar_>::AggregatedPredictor(Eigen::Index m, const AggregationOptions& options)
+    : m_(m), options_(options) {
+  const std::string who = kName;
+  if (m < 1) detail::throw_invalid_argument(who + ": m must be >= 1, got " + std::to_string(m));
+  if (options.betas.empty()) detail::throw_invalid_argument(who + ": betas must not be empty");
+  if (options.member.past_horizon)
+    detail::throw_invalid_argument(who + ": past_horizon must be unset (a constant p makes every beta the same)");
+  members_.reserve(options.betas.size());
+  for (std::size_t j = 0; j < options.betas.size(); ++j) {
+    OnlinePredictorOptions o = options.member;
+    o.beta = options.betas[j];
+    if (!(o.beta > 0.0) || !std::isfinite(o.beta))
+      detail::throw_invalid_argument(who + ": betas[" + std::to_string(j) + "] must be positive and finite, got " +
+                                     std::to_string(o.beta));
+    try {
+      members_.emplace_back(m, o);
+    } catch (const std::invalid_argument& e) {
+      detail::throw_invalid_argument(who + ": betas[" + std::to_string(j) + "] = " + std::to_string(o.beta) + ": " +
+                                     e.what());
+    }
+    t_init_ = std::max(t_init_, members_.back().t_init());
+  }
+  const Eigen::Index K = static_cast<Eigen::Index>(members_.size());
+  weights_ = Eigen::VectorXd::Constant(K, 1.0 / double(K));
+  losses_ = Eigen::VectorXd::Zero(K);
+  step_loss_ = Eigen::VectorXd::Zero(K);
+  member_pred_ = Eigen::MatrixXd::Zero(m, K);
+  prediction_ = Vector::Zero(m);
+  scratch_ = Vector::Zero(m);
+}
+
+template <typename Scalar_>
+double AggregatedPredictor<Scalar_>::learning_rate() const {
+  if (!(gap_ > 0.0)) return std::numeric_limits<double>::infinity();
+  return std::log(double(members_.size())) / gap_;
+}
+
+template <typename Scalar_>
+bool AggregatedPredictor<Scalar_>::predict(Eigen::Ref<Vector> out) const {
+  if (out.size() != m_)
+    detail::throw_invalid_argument(std::string(kName) + "::predict: out must have " + std::to_string(m_) +
+                                   " entries, got " + std::to_string(out.size()));
+  if (!ready()) return false;
+  out = prediction_;
+  return true;
+}
+
+template <typename Scalar_>
+template <typename DY>
+void AggregatedPredictor<Scalar_>::update(const Eigen::MatrixBase<DY>& y) {
+  // The members' check, done once up front so that no member consumes a
+  // y that another rejects.  Messages are built only on failure.
+  auto fail = [](const std::string& what) {
+    detail::throw_invalid_argument(std::string(kName) + "::update: y" + what);
+  };
+  if (y.size() != m_) fail(" must have " + std::to_string(m_) + " entries, got " + std::to_string(y.size()));
+  const Scalar bound = Member::max_observation();
+  for (Eigen::Index i = 0; i < m_; ++i) {
+    const auto v = y(i);  // checked in the caller's type, before any rounding to Scalar
+    if (!std::isfinite(v)) fail(" has a NaN or infinite entry");
+    if (!(std::abs(v) <= bound))
+      fail(" has an entry larger than " + std::to_string(double(bound)) + " in magnitude; rescale the observations");
+  }
+  // A member's update can throw only from a re-fit (std::domain_error,
+  // overflow).  Epoch starts are known in advance: at a step where some
+  // member starts an epoch, the members are saved first (an O(N) copy, at
+  // most as costly as that re-fit) so that a failure rolls all of them back.
+  // (The Sherman-Morrison breakdown repair inside an epoch re-fits data the
+  // epoch's re-fit already fitted without overflow.)
+  bool boundary = false;
+  for (const Member& p : members_)
+    boundary = boundary || (k_ + 1 == (p.ready() ? 2 * p.epoch_length() : p.t_init()));
+  std::vector<std::string> saved;
+  if (boundary) {
+    saved.reserve(members_.size());
+    for (const Member& p : members_) saved.push_back(p.serialize());
+  }
+  std::size_t done = 0;
+  try {
+    for (; done < members_.size(); ++done) members_[done].update(y);
+  } catch (...) {
+    for (std::size_t j = 0; j < done && boundary; ++j) members_[j] = Member::deserialize(saved[j]);
+    throw;
+  }
+  if (ready()) {
+    // Score the predictions of y_k made before it (AdaHedge, header comment).
+    const Eigen::Index K = static_cast<Eigen::Index>(members_.size());
+    for (Eigen::Index j = 0; j < K; ++j) {
+      double l = 0.0;
+      for (Eigen::Index i = 0; i < m_; ++i) {
+        const double e = double(y(i)) - member_pred_(i, j);
+        l += e * e;
+      }
+      step_loss_(j) = l;
+    }
+    double own = 0.0;
+    for (Eigen::Index i = 0; i < m_; ++i) {
+      const double e = double(y(i)) - double(prediction_(i));
+      own += e * e;
+    }
+    own_loss_ += own;
+    const double h = weights_.dot(step_loss_);
+    const double eta = learning_rate();
+    // The mix loss, shifted by the smallest loss among the members with
+    // weight so that the exponentials cannot underflow to zero all at once.
+    double lmin = std::numeric_limits<double>::infinity();
+    for (Eigen::Index j = 0; j < K; ++j)
+      if (weights_(j) > 0.0) lmin = std::min(lmin, step_loss_(j));
+    double mix = lmin;
+    if (std::isfinite(eta)) {
+      double s = 0.0;
+      for (Eigen::Index j = 0; j < K; ++j)
+        if (weights_(j) > 0.0) s += weights_(j) * std::exp(-eta * (step_loss_(j) - lmin));
+      mix = lmin - std::log(s) / eta;
+    }
+    gap_ += std::max(0.0, h - mix);  // >= 0 in exact arithmetic (Jensen)
+    losses_ += step_loss_;
+  }
+  ++k_;
+  refresh();
+}
+
+template <typename Scalar_>
+void AggregatedPredictor<Scalar_>::refresh() {
+  const Eigen::Index K = static_cast<Eigen::Index>(members_.size());
+  if (!ready()) return;
+  // w_j ∝ exp(-eta (L_j - min L)); with eta = inf, uniform over the leaders.
+  const double eta = learning_rate();
+  const double Lmin = losses_.minCoeff();
+  for (Eigen::Index j = 0; j < K; ++j) {
+    if (std::isfinite(eta))
+      weights_(j) = std::exp(-eta * (losses_(j) - Lmin));
+    else
+      weights_(j) = losses_(j) == Lmin ? 1.0 : 0.0;
+  }
+  weights_ /= weights_.sum();
+  // The mixture sum_j w_j y~^j, accumulated in double.
+  for (Eigen::Index j = 0; j < K; ++j) {
+    members_[static_cast<std::size_t>(j)].predict(Eigen::Ref<Vector>(scratch_));
+    member_pred_.col(j) = scratch_.template cast<double>();
+  }
+  for (Eigen::Index i = 0; i < m_; ++i) {
+    double acc = 0.0;
+    for (Eigen::Index j = 0; j < K; ++j) acc += weights_(j) * member_pred_(i, j);
+    prediction_(i) = static_cast<Scalar>(acc);
+  }
+}
+
+template <typename Scalar_>
+std::string AggregatedPredictor<Scalar_>::serialize() const {
+  StateWriter w(kName, kStateVersion);
+  w.put("m", static_cast<std::uint64_t>(m_)).put("members", static_cast<std::uint64_t>(members_.size()));
+  w.put("k", static_cast<std::uint64_t>(k_)).put("gap", gap_).put("own_loss", own_loss_);
+  w.put_array("losses", losses_);
+  for (std::size_t j = 0; j < members_.size(); ++j) w.put("member_" + std::to_string(j), members_[j].serialize());
+  return w.bytes();
+}
+
+template <typename Scalar_>
+AggregatedPredictor<Scalar_> AggregatedPredictor<Scalar_>::deserialize(std::string_view bytes) {
+  auto fail = [](const std::string& what) { detail::throw_state_format_error("state file: " + what); };
+  const StateReader r(bytes, kName, kStateVersion);
+  const std::uint64_t m = r.get_u64("m"), K = r.get_u64("members"), k = r.get_u64("k");
+  if (m < 1 || m > (std::uint64_t(1) << 20) || K < 1 || K > 4096) fail("m or the number of members is out of range");
+  std::vector<Member> members;
+  for (std::uint64_t j = 0; j < K; ++j) members.push_back(Member::deserialize(r.get_string("member_" + std::to_string(j))));
+  AggregationOptions o;
+  o.member = members.front().options();
+  o.betas.clear();
+  for (const Member& p : members) {
+    OnlinePredictorOptions a = p.options(), b = o.member;
+    a.beta = b.beta = 0.0;
+    const bool same = a.lambda == b.lambda && a.t_init == b.t_init && a.past_horizon == b.past_horizon &&
+                      a.method == b.method && a.auto_condition_threshold == b.auto_condition_threshold &&
+                      a.max_past_horizon == b.max_past_horizon && a.refit == b.refit;
+    if (!same || p.m() != static_cast<Eigen::Index>(m) || p.n_observed() != k)
+      fail("the members' settings or times do not agree");
+    o.betas.push_back(p.options().beta);
+  }
+  std::optional<AggregatedPredictor> out;
+  try {
+    out.emplace(static_cast<Eigen::Index>(m), o);
+  } catch (const std::invalid_argument& e) {
+    fail(std::string("invalid settings: ") + e.what());
+  }
+  const Eigen::VectorXd losses = detail::read_finite_array<double>(r, "losses", static_cast<Eigen::Index>(K), 1);
+  const double gap = r.get_f64("gap"), own = r.get_f64("own_loss");
+  if (!(losses.minCoeff() >= 0.0) || !(gap >= 0.0) || !std::isfinite(gap) || !(own >= 0.0) || !std::isfinite(own))
+    fail("negative or non-finite losses");
+  out->members_ = std::move(members);
+  out->k_ = static_cast<std::size_t>(k);
+  out->losses_ = losses;
+  out->gap_ = gap;
+  out->own_loss_ = own;
+  out->refresh();
+  return std::move(*out);
+}
+
+#if defined(ONLINEKF_PRECOMPILED)
+// Compiled once in onlinekf::precompiled (src/predictors.cpp).
+extern template class AggregatedPredictor<double>;
+#endif
+
+}  // namespace onlinekf

@@ -1,0 +1,336 @@
+// Tests of detail/epoch_regression.hpp and detail/epoch_schedule.hpp beyond
+// the predictors' shared contract: the max_past_horizon cap, the end of the
+// re-fits once p is final, the released history (bounded state image), the
+// version-1 state files, and the spread re-fit.  References: an exact ridge
+// solve by column-pivoting QR (Eigen, a different algorithm from the
+// library's), the re-fitting Sherman-Morrison predictor, and closed forms of
+// the schedule.
+#include <catch2/catch.hpp>
+
+#include <onlinekf/input_predictor.hpp>
+#include <onlinekf/multi_step_predictor.hpp>
+#include <onlinekf/online_predictor.hpp>
+
+#include <Eigen/Dense>
+
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "../support.hpp"
+
+namespace {
+
+using onlinekf::OnlinePredictorOptions;
+using onlinekf::RefitSchedule;
+using onlinekf::UpdateMethod;
+using Online = onlinekf::OnlinePredictor<double>;
+
+// The one-step prediction of y_k by the ridge fit (eq. 10) of y_t on
+// Z_t = [y_{t-p}; ...; y_{t-1}] over t = p ... k - 1, solved by
+// column-pivoting QR of the stacked [sqrt(lambda) I; Z^T] against [0; Y^T].
+Eigen::VectorXd exact_prediction(const Eigen::MatrixXd& Y, std::size_t k, std::size_t p, double lambda) {
+  const Eigen::Index m = Y.rows(), d = static_cast<Eigen::Index>(p) * m;
+  const Eigen::Index n = static_cast<Eigen::Index>(k - p);
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(d + n, d), B = Eigen::MatrixXd::Zero(d + n, m);
+  A.topRows(d).diagonal().setConstant(std::sqrt(lambda));
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Eigen::Index t = static_cast<Eigen::Index>(p) + i;
+    for (Eigen::Index j = 0; j < static_cast<Eigen::Index>(p); ++j)
+      A.block(d + i, j * m, 1, m) = Y.col(t - static_cast<Eigen::Index>(p) + j).transpose();
+    B.row(d + i) = Y.col(t).transpose();
+  }
+  const Eigen::MatrixXd Gt = A.colPivHouseholderQr().solve(B);  // d x m
+  Eigen::VectorXd z(d);
+  for (Eigen::Index j = 0; j < static_cast<Eigen::Index>(p); ++j)
+    z.segment(j * m, m) = Y.col(static_cast<Eigen::Index>(k) - static_cast<Eigen::Index>(p) + j);
+  return Gt.transpose() * z;
+}
+
+double relative_gap(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+  return (a - b).norm() / std::max(1e-300, b.norm());
+}
+
+// Copies every record of `image` into a new image of payload version
+// `version`, leaving out `drop` and replacing the u64 records in `u64`:
+// what a writer of that version wrote, or a tampered file.
+std::string rewrite(const std::string& image, const char* kind, std::uint32_t version,
+                    const std::set<std::string>& drop, const std::map<std::string, std::uint64_t>& u64 = {}) {
+  using onlinekf::StateType;
+  const onlinekf::StateReader r(image, kind, 2);
+  onlinekf::StateWriter w(kind, version);
+  for (const std::string& name : r.names()) {
+    if (drop.count(name)) continue;
+    switch (r.type(name)) {
+      case StateType::U64: w.put(name, u64.count(name) ? u64.at(name) : r.get_u64(name)); break;
+      case StateType::F64: w.put(name, r.get_f64(name)); break;
+      case StateType::Bool: w.put(name, r.get_bool(name)); break;
+      case StateType::String: w.put(name, r.get_string(name)); break;
+      case StateType::F64Array: w.put_array(name, r.get_array<double>(name)); break;
+      default: FAIL("unexpected record type in " << name);
+    }
+  }
+  return w.bytes();
+}
+
+const std::set<std::string> kVersion2Records = {"has_max_past_horizon", "max_past_horizon", "refit", "history_begin",
+                                                "steady", "spread_active"};
+
+}  // namespace
+
+TEST_CASE("max_past_horizon caps the beta ln T schedule and ends the re-fits", "[epoch_regression]") {
+  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
+  o.max_past_horizon = 10;
+  Online pred(1, o);
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 3, 1300);
+  for (Eigen::Index k = 0; k < Y.cols(); ++k) {
+    pred.update(Y.col(k));
+    if (!pred.ready()) continue;
+    // p_i = min(max(1, ceil(2 ln T_i)), 10): 6, 8, 9, 10, 10, ... for T_i = 20, 40, 80, 160, ...
+    const double T = static_cast<double>(pred.epoch_length());
+    const std::size_t expected = std::min<std::size_t>(10, static_cast<std::size_t>(std::ceil(2.0 * std::log(T))));
+    REQUIRE(pred.past_horizon() == expected);
+    // Released from the first epoch with p = 10 (T = 160) on, never before.
+    REQUIRE(pred.history_released() == (pred.epoch_length() >= 160));
+    if (pred.history_released()) REQUIRE(pred.active_method() == UpdateMethod::SquareRoot);
+  }
+  REQUIRE(pred.epoch() == 7);  // T_7 = 1280 <= 1300 < 2560
+}
+
+TEST_CASE("max_past_horizon is validated", "[epoch_regression]") {
+  OnlinePredictorOptions o;
+  o.max_past_horizon = 0;
+  REQUIRE_THROWS_WITH(Online(1, o), Catch::Contains("max_past_horizon must be >= 1"));
+  o.max_past_horizon = 3;
+  o.past_horizon = 2;
+  REQUIRE_THROWS_WITH(Online(1, o), Catch::Contains("not both"));
+  o.past_horizon.reset();
+  o.max_past_horizon = 1;  // p = 1 from the first epoch on: valid
+  REQUIRE(Online(1, o).horizon_for(1000) == 1);
+}
+
+TEST_CASE("released history: predictions equal the exact ridge fit and the re-fitting predictor",
+          "[epoch_regression]") {
+  struct Case {
+    const char* name;
+    bool constant;
+    Eigen::MatrixXd Y;
+  };
+  const std::vector<Case> cases = {
+      {"past_horizon = 4, m = 1", true, onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 5, 2600)},
+      {"max_past_horizon = 7, m = 2", false,
+       onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 6, 2600)}};
+  for (const Case& c : cases) {
+    SECTION(c.name) {
+      OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
+      if (c.constant)
+        o.past_horizon = 4;
+      else
+        o.max_past_horizon = 7;
+      OnlinePredictorOptions sm_options = o;
+      sm_options.method = UpdateMethod::ShermanMorrison;  // re-fits every epoch, keeps the history
+      Online pred(c.Y.rows(), o), refitting(c.Y.rows(), sm_options);
+      const std::set<std::size_t> checks = {20, 100, 159, 160, 161, 639, 640, 641, 1500, 2559, 2560, 2599};
+      double worst_exact = 0, worst_refit = 0;
+      for (Eigen::Index k = 0; k < c.Y.cols(); ++k) {
+        const std::size_t n = static_cast<std::size_t>(k);
+        if (pred.ready()) {
+          const Eigen::VectorXd a = *pred.predict(), b = *refitting.predict();
+          worst_refit = std::max(worst_refit, relative_gap(a, b));
+          if (checks.count(n)) worst_exact = std::max(worst_exact, relative_gap(a, exact_prediction(c.Y, n, pred.past_horizon(), 1.0)));
+        }
+        pred.update(c.Y.col(k));
+        refitting.update(c.Y.col(k));
+      }
+      REQUIRE(pred.history_released());
+      REQUIRE_FALSE(refitting.history_released());
+      // The nearest wrong answer, a fit that lost or repeated a sample, is
+      // off by ~1/k ~ 1e-4 relative here.
+      CHECK(worst_exact < 1e-9);
+      CHECK(worst_refit < 1e-9);
+      // Bounded window: at most window capacity records are stored.
+      const std::size_t p = pred.past_horizon();
+      REQUIRE(pred.history().size() <= (2 * (p + 1) + 64) * static_cast<std::size_t>(c.Y.rows()));
+      REQUIRE(pred.history_begin() + pred.history().size() / static_cast<std::size_t>(c.Y.rows()) == pred.n_observed());
+    }
+  }
+}
+
+TEST_CASE("released history with f-step targets and inputs matches the re-fitting predictor", "[epoch_regression]") {
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 8, 1400);
+  const Eigen::MatrixXd U = onlinekf_test::normal_inputs(1, 1400, 9);
+  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
+  o.past_horizon = 3;
+  OnlinePredictorOptions sm = o;
+  sm.method = UpdateMethod::ShermanMorrison;
+  onlinekf::MultiStepPredictor<double> ms(1, 2, o), ms_ref(1, 2, sm);
+  onlinekf::InputPredictor<double> in(1, 1, o), in_ref(1, 1, sm);
+  double worst = 0;
+  for (Eigen::Index k = 0; k < Y.cols(); ++k) {
+    if (ms.ready()) {
+      const Eigen::MatrixXd a = *ms.predict(), b = *ms_ref.predict();
+      worst = std::max(worst, (a - b).norm() / b.norm());
+      worst = std::max(worst, relative_gap(*in.predict(), *in_ref.predict()));
+    }
+    ms.update(Y.col(k));
+    ms_ref.update(Y.col(k));
+    in.update(Y.col(k), U.col(k));
+    in_ref.update(Y.col(k), U.col(k));
+  }
+  REQUIRE(ms.history_released());
+  REQUIRE(in.history_released());
+  REQUIRE(ms.history().size() <= 2 * (3 + 2 + 1) + 64);
+  REQUIRE(in.history().size() <= (2 * (3 + 1) + 64) * 2);
+  CHECK(worst < 1e-9);
+}
+
+TEST_CASE("released history: the serialize() image stops growing and restores bit for bit", "[epoch_regression]") {
+  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
+  o.past_horizon = 4;
+  OnlinePredictorOptions sm = o;
+  sm.method = UpdateMethod::ShermanMorrison;
+  Online pred(1, o), keeping(1, sm);
+  const std::size_t N = 1 << 15;
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 10, N);
+  std::size_t smallest = SIZE_MAX, largest = 0, keeping_at_1k = 0;
+  std::string mid;
+  for (std::size_t k = 0; k < N; ++k) {
+    pred.update(Y.col(static_cast<Eigen::Index>(k)));
+    keeping.update(Y.col(static_cast<Eigen::Index>(k)));
+    if (k >= 1000) {
+      const std::size_t size = pred.serialize().size();
+      smallest = std::min(smallest, size);
+      largest = std::max(largest, size);
+    }
+    if (k == 1000) keeping_at_1k = keeping.serialize().size();
+    if (k == N / 2) mid = pred.serialize();
+  }
+  // The image varies only with the window fill (at most its capacity,
+  // (2 (p + 1) + 64) records of 8 bytes); the full history grows by 8 bytes a step.
+  REQUIRE(largest - smallest <= (2 * (4 + 1) + 64) * 8);
+  REQUIRE(keeping.serialize().size() >= keeping_at_1k + 8 * (N - 1001));
+  REQUIRE(largest < keeping_at_1k);
+  // Restored mid-run, it continues bit for bit.
+  Online restored = Online::deserialize(mid);
+  Online again = Online::deserialize(mid);
+  for (std::size_t k = N / 2 + 1; k < N; ++k) again.update(Y.col(static_cast<Eigen::Index>(k)));
+  REQUIRE(again.serialize() == pred.serialize());
+  REQUIRE(restored.history_released());
+}
+
+TEST_CASE("version-1 state files still load", "[epoch_regression]") {
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 12, 1500);
+  SECTION("beta ln T schedule: continues bit for bit") {
+    Online pred(1, onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0));
+    for (Eigen::Index k = 0; k < 500; ++k) pred.update(Y.col(k));
+    const std::string v1 = rewrite(pred.serialize(), "OnlinePredictor", 1, kVersion2Records);
+    REQUIRE(onlinekf::StateReader(v1, "OnlinePredictor", 2).payload_version() == 1);
+    Online restored = Online::deserialize(v1);
+    for (Eigen::Index k = 500; k < Y.cols(); ++k) {
+      REQUIRE(onlinekf_test::same_bits(*restored.predict(), *pred.predict()));
+      pred.update(Y.col(k));
+      restored.update(Y.col(k));
+    }
+  }
+  SECTION("constant past_horizon with Auto in Sherman-Morrison form (what version 1 wrote)") {
+    // Version 1 kept the whole history and re-fitted every epoch; an explicit
+    // ShermanMorrison predictor still does, so its image relabelled as Auto
+    // is the version-1 image of an Auto predictor that chose that form.
+    OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::ShermanMorrison, 20, 2.0);
+    o.past_horizon = 4;
+    Online sm(1, o);
+    for (Eigen::Index k = 0; k < 500; ++k) sm.update(Y.col(k));
+    const std::string v1 = rewrite(sm.serialize(), "OnlinePredictor", 1, kVersion2Records, {{"method", 0}});
+    Online restored = Online::deserialize(v1);
+    REQUIRE(restored.options().method == UpdateMethod::Auto);
+    REQUIRE_FALSE(restored.history_released());
+    double worst = 0;
+    for (Eigen::Index k = 500; k < Y.cols(); ++k) {
+      worst = std::max(worst, relative_gap(*restored.predict(), *sm.predict()));
+      sm.update(Y.col(k));
+      restored.update(Y.col(k));
+    }
+    // The next epoch start (T = 640) was its last re-fit.
+    REQUIRE(restored.history_released());
+    REQUIRE(restored.active_method() == UpdateMethod::SquareRoot);
+    CHECK(worst < 1e-9);
+  }
+}
+
+TEST_CASE("state files with an inconsistent released history are rejected", "[epoch_regression]") {
+  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
+  o.past_horizon = 4;
+  Online pred(1, o);
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf_test::stable_siso_system(), 13, 300);
+  for (Eigen::Index k = 0; k < Y.cols(); ++k) pred.update(Y.col(k));
+  const std::string image = pred.serialize();
+  const std::uint64_t begin = pred.history_begin();
+  // Start moved without moving the data: the history has the wrong length.
+  REQUIRE_THROWS_AS(Online::deserialize(rewrite(image, "OnlinePredictor", 2, {}, {{"history_begin", begin + 1}})),
+                    onlinekf::StateFormatError);
+  // Too few records for the next regressor.
+  REQUIRE_THROWS_AS(Online::deserialize(rewrite(image, "OnlinePredictor", 2, {}, {{"history_begin", 297}})),
+                    onlinekf::StateFormatError);
+  // A released history in the Sherman-Morrison form's place is unreachable.
+  REQUIRE_THROWS_AS(Online::deserialize(rewrite(image, "OnlinePredictor", 2, {}, {{"method", 1}})),
+                    onlinekf::StateFormatError);
+  REQUIRE_NOTHROW(Online::deserialize(rewrite(image, "OnlinePredictor", 2, {})));
+}
+
+TEST_CASE("spread re-fit: predictions equal the re-fit at the epoch start", "[epoch_regression][spread]") {
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 14, 5200);
+  const Eigen::MatrixXd U = onlinekf_test::normal_inputs(1, 5200, 15);
+  for (UpdateMethod method : {UpdateMethod::Auto, UpdateMethod::SquareRoot, UpdateMethod::ShermanMorrison}) {
+    for (bool capped : {false, true}) {
+      OnlinePredictorOptions o = onlinekf_test::predictor_options(method, 20, 2.0);
+      if (capped) o.max_past_horizon = 9;  // final from T = 160: its last re-fit is spread too
+      OnlinePredictorOptions s = o;
+      s.refit = RefitSchedule::Spread;
+      Online a(2, o), b(2, s);
+      onlinekf::MultiStepPredictor<double> ma(2, 2, o), mb(2, 2, s);
+      onlinekf::InputPredictor<double> ia(2, 1, o), ib(2, 1, s);
+      double worst = 0;
+      for (Eigen::Index k = 0; k < Y.cols(); ++k) {
+        if (a.ready()) {
+          worst = std::max(worst, relative_gap(*b.predict(), *a.predict()));
+          const Eigen::MatrixXd pa = *ma.predict(), pb = *mb.predict();
+          worst = std::max(worst, (pb - pa).norm() / pa.norm());
+          worst = std::max(worst, relative_gap(*ib.predict(), *ia.predict()));
+          REQUIRE(b.active_method() == a.active_method());
+          REQUIRE(b.past_horizon() == a.past_horizon());
+        }
+        a.update(Y.col(k));
+        b.update(Y.col(k));
+        ma.update(Y.col(k));
+        mb.update(Y.col(k));
+        ia.update(Y.col(k), U.col(k));
+        ib.update(Y.col(k), U.col(k));
+      }
+      INFO(onlinekf::to_string(method) << (capped ? ", capped" : ""));
+      REQUIRE(b.epoch() == 9);  // T_9 = 5120 <= 5200
+      REQUIRE(b.history_released() == (capped && method != UpdateMethod::ShermanMorrison));
+      CHECK(worst < 1e-9);
+    }
+  }
+}
+
+TEST_CASE("spread re-fit: a state saved mid-epoch continues bit for bit", "[epoch_regression][spread]") {
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 16, 2600);
+  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
+  o.refit = RefitSchedule::Spread;
+  Online pred(1, o);
+  for (Eigen::Index k = 0; k < 700; ++k) pred.update(Y.col(k));  // epoch T = 640: backlog half done
+  Online restored = Online::deserialize(pred.serialize());
+  REQUIRE(restored.options().refit == RefitSchedule::Spread);
+  for (Eigen::Index k = 700; k < Y.cols(); ++k) {
+    pred.update(Y.col(k));
+    restored.update(Y.col(k));
+  }
+  REQUIRE(restored.serialize() == pred.serialize());
+  // The saved spread factor is checked: a wrong cursor is rejected.
+  REQUIRE_THROWS_AS(Online::deserialize(rewrite(pred.serialize(), "OnlinePredictor", 2, {}, {{"spread_cursor", 5000}})),
+                    onlinekf::StateFormatError);
+}
