@@ -7,7 +7,9 @@ pybind11_add_module(_core MODULE
   src/module.cpp
   src/bind_models.cpp
   src/bind_predictors.cpp
-  src/bind_monte_carlo.cpp)
+  src/bind_aggregated.cpp
+  src/bind_monte_carlo.cpp
+  src/bind_bank.cpp)
 target_link_libraries(_core PRIVATE onlinekf::onlinekf)
 if(TARGET onlinekf_warnings AND NOT SKBUILD)
   target_link_libraries(_core PRIVATE onlinekf_warnings)

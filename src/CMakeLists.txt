@@ -9,7 +9,7 @@ if(ONLINEKF_INSTALL)
 else()
   set(_onlinekf_exclude EXCLUDE_FROM_ALL)
 endif()
-add_library(onlinekf_precompiled STATIC ${_onlinekf_exclude} linalg.cpp models.cpp predictors.cpp)
+add_library(onlinekf_precompiled STATIC ${_onlinekf_exclude} linalg.cpp models.cpp predictors.cpp predictor_bank.cpp)
 unset(_onlinekf_exclude)
 add_library(onlinekf::precompiled ALIAS onlinekf_precompiled)
 set_target_properties(onlinekf_precompiled PROPERTIES

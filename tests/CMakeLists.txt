@@ -52,11 +52,16 @@ add_custom_target(onlinekf_tests)
 foreach(_onlinekf_src IN LISTS ONLINEKF_TEST_SOURCES)
   get_filename_component(_onlinekf_name "${_onlinekf_src}" NAME_WE)
   add_executable(${_onlinekf_name} "cpp/${_onlinekf_src}")
-  target_link_libraries(${_onlinekf_name} PRIVATE
-    Catch2::Catch2WithMain ${ONLINEKF_TEST_LIBRARY} onlinekf_warnings)
-  # The no-malloc tests call Eigen::internal::set_is_malloc_allowed(false).
+  # The no-malloc tests call Eigen::internal::set_is_malloc_allowed(false):
+  # compiled with EIGEN_RUNTIME_NO_MALLOC (and their own eigen_assert), they
+  # use the headers alone -- linking code compiled without those settings
+  # would give Eigen's inline functions two definitions (an ODR violation).
   if(_onlinekf_src MATCHES "^nomalloc/")
+    target_link_libraries(${_onlinekf_name} PRIVATE Catch2::Catch2WithMain onlinekf::onlinekf onlinekf_warnings)
     target_compile_definitions(${_onlinekf_name} PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+  else()
+    target_link_libraries(${_onlinekf_name} PRIVATE
+      Catch2::Catch2WithMain ${ONLINEKF_TEST_LIBRARY} onlinekf_warnings)
   endif()
   add_dependencies(onlinekf_tests ${_onlinekf_name})
   # ctest names are "<executable>/<test case>" (ctest -R '^test_regret/'),

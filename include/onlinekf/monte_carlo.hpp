@@ -4,7 +4,9 @@
 // derive_seed(seed, r), so results do not depend on the number of threads.
 //
 // Predictors: the one-step predictor (Algorithm 1), the f-step predictor and
-// the predictor with inputs (Section VI).  Inputs: none, open loop (white
+// the predictor with inputs (Section VI).  The one-step predictors run as
+// OnlinePredictorBanks over chunks of runs simulated in lockstep (each run
+// still from its own seed), the others per run.  Inputs: none, open loop (white
 // u_k ~ N(0, sigma^2 I)) or closed loop (u_k = -L x^_k + sigma xi_k, see
 // closed_loop.hpp); with inputs the oracle is the input-driven filter
 // x^_{k+1} = A x^_k + B u_k + K e_k.  The f-step regret is eq. (4) with Y in
@@ -17,6 +19,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <deque>
 #include <cstdint>
 #include <exception>
 #include <initializer_list>
@@ -35,6 +38,7 @@
 #include "onlinekf/linear_system.hpp"
 #include "onlinekf/multi_step_predictor.hpp"
 #include "onlinekf/online_predictor.hpp"
+#include "onlinekf/predictor_bank.hpp"
 #include "onlinekf/random.hpp"
 #include "onlinekf/regret.hpp"
 #include "onlinekf/simulator.hpp"
@@ -119,6 +123,11 @@ inline std::uint64_t derive_seed(std::uint64_t seed, std::uint64_t run) {
 }
 
 namespace detail {
+
+// Runs per bank of a monte_carlo() chunk (whole lane blocks), and steps per
+// segment of the chunk's lockstep simulation (bounds its buffers).
+inline constexpr std::size_t kMonteCarloChunk = 64;
+inline constexpr std::size_t kMonteCarloSegment = 256;
 
 // One predictor of one run: the predictor (one of the three classes) and the
 // ring of its last f + 1 predictions (f = 0 for the one-step and input
@@ -248,89 +257,172 @@ std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& s
     }
   }
 
-  auto run_one = [&](std::size_t r) {
+  // The one-step predictors run as banks (predictor_bank.hpp): a chunk of
+  // runs is simulated in lockstep, a segment of steps at a time, and each
+  // one-step predictor of the chunk is one OnlinePredictorBank over the
+  // chunk's runs (stream c = run r0 + c).  The other kinds run per run, as
+  // scalar predictors, in the simulation loop.  Every run still has its own
+  // Simulator, seed and Kalman filter, so the data and the oracle are those
+  // of a run simulated alone, and a bank stream's predictions are those of
+  // an OnlinePredictor (predictor_bank.hpp): the results depend neither on
+  // the threads nor on the chunks (nor on first_run's split of the runs).
+  std::vector<std::size_t> banked, scalar;
+  for (std::size_t j = 0; j < predictors.size(); ++j)
+    (predictors[j].kind == PredictorKind::OneStep && predictors[j].options.refit == RefitSchedule::AtEpochStart
+         ? banked
+         : scalar)
+        .push_back(j);
+  unsigned threads = options.threads ? options.threads : std::max(1u, std::thread::hardware_concurrency());
+  // Chunks of whole lane blocks, at most kMonteCarloChunk runs, and enough of
+  // them to keep every thread busy.
+  constexpr std::size_t kLanes = static_cast<std::size_t>(OnlinePredictorBank<Scalar>::kLanes);
+  const std::size_t per_thread = (options.runs + threads - 1) / threads;
+  const std::size_t chunk = std::clamp<std::size_t>((per_thread + kLanes - 1) / kLanes * kLanes, kLanes,
+                                                    detail::kMonteCarloChunk);
+  const std::size_t n_chunks = (options.runs + chunk - 1) / chunk;
+  const std::size_t segment = std::min<std::size_t>(options.n_steps, detail::kMonteCarloSegment);
+
+  auto run_chunk = [&](std::size_t ci) {
     using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
-    const std::uint64_t seed = derive_seed(options.seed, options.first_run + r);
-    std::optional<Simulator<Scalar, N, M, U>> sim;
-    std::optional<ClosedLoopSimulator<Scalar, N, M, U>> loop;
-    if (inputs.mode == InputMode::ClosedLoop)
-      loop.emplace(system, L, seed, ClosedLoopOptions{inputs.excitation});
-    else
-      sim.emplace(system, seed, kalman_proto.error_covariance());
-    NormalGenerator input_rng(seed ^ 0xA0761D6478BD642Full);
-    SteadyStateKalmanFilter<Scalar, N, M, U> kalman = kalman_proto;
-    std::vector<detail::MonteCarloSlot<Scalar>> online;
-    online.reserve(predictors.size());
-    for (const auto& spec : predictors) online.emplace_back(spec, m, q);
-    typename LinearSystem<Scalar, N, M, U>::OutputVector y(m);
-    typename LinearSystem<Scalar, N, M, U>::InputVector u = LinearSystem<Scalar, N, M, U>::InputVector::Zero(q);
+    const std::size_t r0 = ci * chunk, C = std::min(chunk, options.runs - r0);
     const Eigen::Index W = static_cast<Eigen::Index>(f_max + 1);
-    Matrix kring = Matrix::Zero(m, W * W);  // the oracle's C A^j x^_k of the last f_max + 1 times
-    const Eigen::Index row = static_cast<Eigen::Index>(r);
-    for (std::size_t k = 0; k < options.n_steps; ++k) {
-      if (loop) {
-        loop->step_into(y, u);
-      } else if (with_inputs) {
-        input_rng.fill(u);
-        u *= static_cast<Scalar>(inputs.excitation);
-        sim->step_into(y, u);
-      } else {
-        sim->step_into(y);
-      }
-      // The oracle's forecasts C A^j x^_k, j = 0 ... f_max, of this time k.
-      kalman.predict_ahead(kring.middleCols(static_cast<Eigen::Index>(k % (f_max + 1)) * W, W));
-      for (std::size_t j = 0; j < online.size(); ++j) {
-        auto& s = online[j];
-        const std::size_t t0 = out[j].t_init;
-        if (s.predict(k)) {
-          // eq. (4) and eq. (16), scored from k = T_init: every prediction
-          // of y_k, made at time k - i for step i (i = 0 only, for the
-          // one-step and input predictors).
-          const std::size_t w = s.f + 1;
-          double total = 0, loss_k = 0;
-          for (std::size_t i = 0; i < w && i <= k; ++i) {
-            const std::size_t made = k - i;
-            if (made < t0) continue;
-            const auto oracle = kring.col(static_cast<Eigen::Index>((made % (f_max + 1)) * (f_max + 1) + i));
-            const RegretStep step = regret_step(y, s.prediction(made, i), oracle);
-            s.regret[i] += step.regret;
-            loss_k += step.square_loss;
-          }
-          for (std::size_t i = 0; i < w; ++i) total += s.regret[i];
-          s.loss += loss_k;
-          const Eigen::Index col = static_cast<Eigen::Index>(k - t0);
-          if (!out[j].regret_by_step.empty())
-            for (std::size_t i = 0; i < w; ++i) out[j].regret_by_step[i](row, col) = s.regret[i];
-          out[j].regret(row, col) = total;
-          out[j].square_loss(row, col) = s.loss;
-        }
-        s.update(y, u);
-      }
-      if (with_inputs)
-        kalman.update(y, u);
+    // One run's simulation, Kalman oracle and scalar predictors.
+    struct Run {
+      std::optional<Simulator<Scalar, N, M, U>> sim;
+      std::optional<ClosedLoopSimulator<Scalar, N, M, U>> loop;
+      NormalGenerator input_rng;
+      SteadyStateKalmanFilter<Scalar, N, M, U> kalman;
+      std::vector<detail::MonteCarloSlot<Scalar>> online;
+      typename LinearSystem<Scalar, N, M, U>::OutputVector y;
+      typename LinearSystem<Scalar, N, M, U>::InputVector u;
+      Matrix kring;  // the oracle's C A^j x^_k of the last f_max + 1 times
+      Run(std::uint64_t seed, const SteadyStateKalmanFilter<Scalar, N, M, U>& proto)
+          : input_rng(seed ^ 0xA0761D6478BD642Full), kalman(proto) {}
+    };
+    std::deque<Run> runs;
+    for (std::size_t c = 0; c < C; ++c) {
+      const std::uint64_t seed = derive_seed(options.seed, options.first_run + r0 + c);
+      Run& run = runs.emplace_back(seed, kalman_proto);
+      if (inputs.mode == InputMode::ClosedLoop)
+        run.loop.emplace(system, L, seed, ClosedLoopOptions{inputs.excitation});
       else
-        kalman.update(y);
+        run.sim.emplace(system, seed, kalman_proto.error_covariance());
+      run.online.reserve(scalar.size());
+      for (std::size_t j : scalar) run.online.emplace_back(predictors[j], m, q);
+      run.y.resize(m);
+      run.u = LinearSystem<Scalar, N, M, U>::InputVector::Zero(q);
+      run.kring = Matrix::Zero(m, W * W);
+    }
+    std::vector<OnlinePredictorBank<Scalar>> banks;
+    banks.reserve(banked.size());
+    for (std::size_t j : banked) banks.emplace_back(static_cast<Eigen::Index>(C), m, predictors[j].options);
+    // Cumulative regret and loss of every banked predictor and run.
+    std::vector<double> bank_regret(banked.size() * C, 0.0), bank_loss(banked.size() * C, 0.0);
+    const Eigen::Index rows = static_cast<Eigen::Index>(segment) * m, cols = static_cast<Eigen::Index>(C);
+    Matrix Yseg(rows, cols), Oseg(rows, cols), Pseg(rows, cols);  // outputs, oracle, predictions
+    for (std::size_t k0 = 0; k0 < options.n_steps; k0 += segment) {
+      const std::size_t K = std::min(segment, options.n_steps - k0);
+      for (std::size_t c = 0; c < C; ++c) {
+        Run& run = runs[c];
+        const Eigen::Index row = static_cast<Eigen::Index>(r0 + c);
+        auto& y = run.y;
+        auto& u = run.u;
+        for (std::size_t k = k0; k < k0 + K; ++k) {
+          if (run.loop) {
+            run.loop->step_into(y, u);
+          } else if (with_inputs) {
+            run.input_rng.fill(u);
+            u *= static_cast<Scalar>(inputs.excitation);
+            run.sim->step_into(y, u);
+          } else {
+            run.sim->step_into(y);
+          }
+          // The oracle's forecasts C A^j x^_k, j = 0 ... f_max, of this time k.
+          const Eigen::Index at = static_cast<Eigen::Index>(k % (f_max + 1)) * W;
+          run.kalman.predict_ahead(run.kring.middleCols(at, W));
+          const Eigen::Index seg_row = static_cast<Eigen::Index>(k - k0) * m;
+          Yseg.col(static_cast<Eigen::Index>(c)).segment(seg_row, m) = y;
+          Oseg.col(static_cast<Eigen::Index>(c)).segment(seg_row, m) = run.kring.col(at);
+          for (std::size_t jj = 0; jj < run.online.size(); ++jj) {
+            auto& s = run.online[jj];
+            MonteCarloSeries& res = out[scalar[jj]];
+            const std::size_t t0 = res.t_init;
+            if (s.predict(k)) {
+              // eq. (4) and eq. (16), scored from k = T_init: every prediction
+              // of y_k, made at time k - i for step i (i = 0 only, for the
+              // input predictors).
+              const std::size_t w = s.f + 1;
+              double total = 0, loss_k = 0;
+              for (std::size_t i = 0; i < w && i <= k; ++i) {
+                const std::size_t made = k - i;
+                if (made < t0) continue;
+                const auto oracle = run.kring.col(static_cast<Eigen::Index>((made % (f_max + 1)) * (f_max + 1) + i));
+                const RegretStep step = regret_step(y, s.prediction(made, i), oracle);
+                s.regret[i] += step.regret;
+                loss_k += step.square_loss;
+              }
+              for (std::size_t i = 0; i < w; ++i) total += s.regret[i];
+              s.loss += loss_k;
+              const Eigen::Index col = static_cast<Eigen::Index>(k - t0);
+              if (!res.regret_by_step.empty())
+                for (std::size_t i = 0; i < w; ++i) res.regret_by_step[i](row, col) = s.regret[i];
+              res.regret(row, col) = total;
+              res.square_loss(row, col) = s.loss;
+            }
+            s.update(y, u);
+          }
+          if (with_inputs)
+            run.kalman.update(y, u);
+          else
+            run.kalman.update(y);
+        }
+      }
+      // The banked one-step predictors over this segment, then eq. (4) and
+      // eq. (16) per run, with the scalar path's operations.
+      const Eigen::Index seg_rows = static_cast<Eigen::Index>(K) * m;
+      for (std::size_t b = 0; b < banks.size(); ++b) {
+        banks[b].predict_sequence(Yseg.topRows(seg_rows), Pseg.topRows(seg_rows), 1);
+        MonteCarloSeries& res = out[banked[b]];
+        const std::size_t t0 = res.t_init;
+        for (std::size_t c = 0; c < C; ++c) {
+          const Eigen::Index row = static_cast<Eigen::Index>(r0 + c), cc = static_cast<Eigen::Index>(c);
+          double& regret = bank_regret[b * C + c];
+          double& loss = bank_loss[b * C + c];
+          for (std::size_t k = std::max(k0, t0); k < k0 + K; ++k) {
+            const Eigen::Index seg_row = static_cast<Eigen::Index>(k - k0) * m;
+            const RegretStep step = regret_step(Yseg.col(cc).segment(seg_row, m), Pseg.col(cc).segment(seg_row, m),
+                                                Oseg.col(cc).segment(seg_row, m));
+            regret += step.regret;
+            double loss_k = 0, total = 0;
+            loss_k += step.square_loss;
+            total += regret;
+            loss += loss_k;
+            const Eigen::Index col = static_cast<Eigen::Index>(k - t0);
+            res.regret(row, col) = total;
+            res.square_loss(row, col) = loss;
+          }
+        }
+      }
     }
   };
 
-  unsigned threads = options.threads ? options.threads : std::max(1u, std::thread::hardware_concurrency());
-  threads = static_cast<unsigned>(std::min<std::size_t>(threads, options.runs));
+  threads = static_cast<unsigned>(std::min<std::size_t>(threads, n_chunks));
   if (threads <= 1) {
-    for (std::size_t r = 0; r < options.runs; ++r) run_one(r);
+    for (std::size_t c = 0; c < n_chunks; ++c) run_chunk(c);
     return out;
   }
-  // Workers take runs from a shared counter; each run writes only its own row.
+  // Workers take chunks from a shared counter; each run writes only its own row.
   std::atomic<std::size_t> next{0};
   std::exception_ptr error;
   std::mutex error_mutex;
   auto worker = [&]() {
-    for (std::size_t r; (r = next.fetch_add(1)) < options.runs;) {
+    for (std::size_t c; (c = next.fetch_add(1)) < n_chunks;) {
       try {
-        run_one(r);
+        run_chunk(c);
       } catch (...) {
         std::lock_guard<std::mutex> lock(error_mutex);
         if (!error) error = std::current_exception();
-        next = options.runs;
+        next = n_chunks;
       }
     }
   };

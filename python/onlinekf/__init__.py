@@ -13,6 +13,7 @@ runs and checks every argument; this package adds the experiment runner and plot
 """
 
 from ._core import (
+    AggregatedPredictor,
     InputMode,
     InputPredictor,
     LinearSystem,
@@ -20,6 +21,7 @@ from ._core import (
     MonteCarloOptions,
     MultiStepPredictor,
     OnlinePredictor,
+    OnlinePredictorBank,
     PredictorKind,
     PredictorSpec,
     SteadyStateKalmanFilter,
@@ -34,10 +36,17 @@ from ._core import (
     stable_two_output_system,
 )
 from ._experiments import MonteCarloResult, monte_carlo
+from ._pandas import accept_pandas as _accept_pandas
+
+# Every predict_sequence takes and returns pandas objects too (onlinekf._pandas).
+for _cls, _inputs in ((OnlinePredictor, None), (MultiStepPredictor, None), (InputPredictor, "U"),
+                      (AggregatedPredictor, None), (SteadyStateKalmanFilter, "u")):
+    _accept_pandas(_cls, _inputs)
+del _cls, _inputs
 
 __all__ = [
-    "InputMode", "InputPredictor", "LinearSystem", "MonteCarloInputs", "MonteCarloOptions", "MonteCarloResult",
-    "MultiStepPredictor", "OnlinePredictor", "PredictorKind", "PredictorSpec", "SteadyStateKalmanFilter",
+    "AggregatedPredictor", "InputMode", "InputPredictor", "LinearSystem", "MonteCarloInputs", "MonteCarloOptions", "MonteCarloResult",
+    "MultiStepPredictor", "OnlinePredictor", "OnlinePredictorBank", "PredictorKind", "PredictorSpec", "SteadyStateKalmanFilter",
     "__version__", "input_markov_parameters", "lqr_gain", "markov_parameters", "monte_carlo",
     "paper_system", "paper_system_with_input", "regret", "solve_dare", "stable_two_output_system",
 ]

@@ -9,6 +9,8 @@ namespace onlinekf_py {
 void bind_models(pybind11::module_& m);       // bind_models.cpp
 void bind_predictors(pybind11::module_& m);   // bind_predictors.cpp
 void bind_monte_carlo(pybind11::module_& m);  // bind_monte_carlo.cpp
+void bind_bank(pybind11::module_& m);         // bind_bank.cpp
+void bind_aggregated(pybind11::module_& m);   // bind_aggregated.cpp
 }  // namespace onlinekf_py
 
 PYBIND11_MODULE(_core, m) {
@@ -26,5 +28,7 @@ PYBIND11_MODULE(_core, m) {
   });
   onlinekf_py::bind_models(m);
   onlinekf_py::bind_predictors(m);
+  onlinekf_py::bind_aggregated(m);
   onlinekf_py::bind_monte_carlo(m);
+  onlinekf_py::bind_bank(m);
 }

@@ -1,7 +1,9 @@
 // monte_carlo() (onlinekf/monte_carlo.hpp): thread-count independence, and
 // agreement with single runs reproduced by hand from derive_seed (independent
 // loops over the public Simulator, SteadyStateKalmanFilter and predictors),
-// for one-step, f-step and input predictors, open and closed loop.
+// for one-step, f-step and input predictors, open and closed loop; the
+// one-step predictors, which monte_carlo runs as banks over chunks of runs,
+// bit for bit against scalar predictors.
 #include <catch2/catch.hpp>
 
 #include <onlinekf/example_systems.hpp>
@@ -14,6 +16,8 @@
 
 #include <Eigen/Dense>
 
+#include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <vector>
 
@@ -200,4 +204,81 @@ TEST_CASE("monte_carlo: with inputs, the input predictor beats the output-only o
   mo.inputs.mode = onlinekf::InputMode::ClosedLoop;
   mo.inputs.feedback = Eigen::MatrixXd::Zero(2, 3);
   CHECK_THROWS_AS(onlinekf::monte_carlo(sys, specs, mo), std::invalid_argument);
+}
+
+TEST_CASE("monte_carlo: one-step predictors run as banks equal scalar predictors driven by hand",
+          "[monte_carlo][bank]") {
+  // The Fig. 1 predictors (beta = 1, 2, 3 and p = 4, T_init = 20, lambda =
+  // 1) over 64 runs: monte_carlo runs them as OnlinePredictorBanks over
+  // chunks of runs; here every run is simulated from derive_seed and scored
+  // with its own scalar OnlinePredictor.  Up to 300 steps every regressor
+  // dimension is <= 16 (p = ceil(3 ln 160) = 16 at most), where a bank lane
+  // performs the scalar predictor's operations in the same order, with
+  // either update form: bit for bit.  (At d > 16 Sherman-Morrison agrees to
+  // rounding only; see predictor_bank.hpp.)
+  const auto sys = onlinekf::paper_system<double>();
+  std::vector<onlinekf::OnlinePredictorOptions> preds(4);
+  for (std::size_t j = 0; j < 4; ++j) {
+    preds[j].t_init = 20;
+    preds[j].lambda = 1;
+    if (j < 3)
+      preds[j].beta = double(j + 1);
+    else
+      preds[j].past_horizon = 4;
+  }
+  onlinekf::MonteCarloOptions o;
+  o.n_steps = 300;
+  o.runs = 64;
+  o.seed = 3;
+  o.threads = 2;
+  const auto res = onlinekf::monte_carlo(sys, preds, o);
+  REQUIRE(res.size() == 4);
+  const onlinekf::SteadyStateKalmanFilter<double> kf0(sys);
+  double worst = 0;
+  std::size_t differ = 0;
+  for (std::size_t r = 0; r < o.runs; ++r) {
+    onlinekf::Simulator<double> sim(sys, onlinekf::derive_seed(o.seed, r), kf0.error_covariance());
+    onlinekf::SteadyStateKalmanFilter<double> kf = kf0;
+    std::vector<onlinekf::OnlinePredictor<double>> online;
+    for (const auto& p : preds) online.emplace_back(1, p);
+    std::vector<double> regret(4, 0.0), loss(4, 0.0);
+    Eigen::VectorXd y(1);
+    for (std::size_t k = 0; k < o.n_steps; ++k) {
+      sim.step_into(y);
+      const Eigen::VectorXd yk = kf.predict();
+      for (std::size_t j = 0; j < 4; ++j) {
+        if (const auto yo = online[j].predict()) {
+          regret[j] += (y - *yo).squaredNorm() - (y - yk).squaredNorm();  // eq. (4)
+          loss[j] += (yk - *yo).squaredNorm();                             // eq. (16)
+          const Eigen::Index row = Eigen::Index(r), col = static_cast<Eigen::Index>(k - res[j].t_init);
+          const double got = res[j].regret(row, col), l = res[j].square_loss(row, col);
+          if (got != regret[j] || l != loss[j]) ++differ;
+          worst = std::max(worst, std::abs(got - regret[j]) / std::max(1.0, std::abs(regret[j])));
+        }
+        online[j].update(y);
+      }
+      kf.update(y);
+    }
+  }
+  INFO("cells that differ: " << differ << ", largest relative difference " << worst);
+  CHECK(differ == 0);
+  // Neither the threads nor the chunks nor a split of the runs at a run that
+  // is not a multiple of the bank's lanes change a bit.
+  o.threads = 1;
+  const auto one = onlinekf::monte_carlo(sys, preds, o);
+  o.threads = 3;
+  const auto three = onlinekf::monte_carlo(sys, preds, o);
+  o.runs = 13;
+  const auto head = onlinekf::monte_carlo(sys, preds, o);
+  o.first_run = 13;
+  o.runs = 51;
+  const auto tail = onlinekf::monte_carlo(sys, preds, o);
+  for (std::size_t j = 0; j < 4; ++j) {
+    CHECK(one[j].regret == res[j].regret);
+    CHECK(three[j].regret == res[j].regret);
+    CHECK(three[j].square_loss == res[j].square_loss);
+    CHECK(head[j].regret == res[j].regret.topRows(13));
+    CHECK(tail[j].regret == res[j].regret.bottomRows(51));
+    CHECK(tail[j].square_loss == res[j].square_loss.bottomRows(51));
+  }
 }

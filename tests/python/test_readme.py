@@ -89,7 +89,7 @@ def test_readme_persistence_example(tmp_path, subprocess_env):
 def test_readme_has_no_python_block_that_no_test_runs():
     # Every block is found by one of the tests of this file (by the text it contains).
     keys = ("regret after", "step j = ", "bit-identical after restore", "predict_sequence(Y)             # DataFrame",
-            "onlinekf.river", "onlinekf.sktime", "p.predict(out)", "LocalCluster")
+            "onlinekf.river", "onlinekf.sktime", "p.predict(out)", "LocalCluster", "OnlinePredictorBank(", "AggregatedPredictor(1")
     for block in _python_blocks():
         assert sum(key in block for key in keys) >= 1, block[:200]
 
@@ -130,3 +130,17 @@ def test_readme_dask_example(tmp_path, subprocess_env):
     # Fig. 1's ordering at t = 1000 (README table): beta = 1 below beta = 2 below beta = 3.
     means = [float(v) for v in re.findall(r"(-?[0-9.]+) ±", rows[1][1])]
     assert means[0] < means[1] < means[2], out
+
+
+def test_readme_bank_example(tmp_path, subprocess_env):
+    out = _run_block(tmp_path, subprocess_env, _block_with("OnlinePredictorBank("))
+    # beta = 2: T_init = ceil(2 beta ln(2 beta)) = ceil(4 ln 4) = 6 warm-up rows (Lemma III.1).
+    assert "(1000, 500, 1) warm-up rows per stream: 6" in out, out
+
+
+def test_readme_long_lived_streams_example(tmp_path, subprocess_env):
+    out = _run_block(tmp_path, subprocess_env, _block_with("AggregatedPredictor(1"))
+    match = re.search(r"weights of beta = 0.5, 1, 2, 4: \[([^\]]*)\]", out)
+    assert match, out
+    weights = [float(v) for v in match.group(1).split()]
+    assert len(weights) == 4 and abs(sum(weights) - 1) < 2e-3 and min(weights) >= 0  # a mixture (rounded)

@@ -1,0 +1,119 @@
+// onlinekf Python bindings: OnlinePredictorBank, S one-step predictors
+// (Algorithm 1) with one schedule, computed side by side.  Arguments are
+// parsed here; every check of the values is the C++ bank's.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+
+#include <onlinekf/predictor_bank.hpp>
+
+#include <limits>
+#include <string>
+
+#include "convert.hpp"
+#include "predictor_bindings.hpp"
+
+namespace onlinekf_py {
+
+namespace {
+
+using Bank = onlinekf::OnlinePredictorBank<double>;
+using ColMatrix = Eigen::MatrixXd;
+
+// A (rows, cols) float64 array (C order), ValueError naming `name` otherwise.
+CArray shaped(py::handle obj, const char* name, py::ssize_t rows, py::ssize_t cols) {
+  CArray a = as_real_array(obj, name);
+  if (a.ndim() == 1 && cols == 1 && a.shape(0) == rows) return a;
+  if (a.ndim() != 2 || a.shape(0) != rows || a.shape(1) != cols)
+    value_error(std::string(name) + " must have shape (" + std::to_string(rows) + ", " + std::to_string(cols) +
+                "), got " + std::string(py::str(a.attr("shape"))));
+  return a;
+}
+
+}  // namespace
+
+void bind_bank(py::module_& m) {
+  py::class_<Bank>(m, "OnlinePredictorBank", R"doc(
+S independent one-step predictors (Algorithm 1) with the same settings and one schedule.
+
+Stream s is exactly an OnlinePredictor fed its own outputs: the same epochs, past horizons,
+batch re-fits (eq. 10) and rank-one updates; with method "auto" each stream chooses its
+update form as the single predictor would.  The streams are computed side by side in
+SIMD lanes, which makes many streams much cheaper than as many predictors.
+
+Parameters
+----------
+streams : int
+    Number of streams S >= 1.
+m : int
+    Outputs per stream.
+beta, lam, t_init, past_horizon, method
+    As for OnlinePredictor.
+
+Raises
+------
+ValueError
+    For a bad setting, a wrong shape, or a NaN, infinite or too large entry (the message
+    names the stream); the bank is then unchanged.
+)doc")
+      .def(py::init([](py::handle streams, py::handle m_, py::handle beta, py::handle lam, py::handle t_init,
+                       py::handle past_horizon, py::handle method) {
+             const auto S = static_cast<Eigen::Index>(to_count(streams, "streams", std::uint64_t(1) << 40));
+             const auto mm = static_cast<Eigen::Index>(to_count(m_, "m", std::uint64_t(1) << 40));
+             return Bank(S, mm, make_options(beta, lam, t_init, past_horizon, method));
+           }),
+           py::arg("streams"), py::arg("m"), py::arg("beta") = 2.0, py::arg("lam") = 1.0, py::arg("t_init") = py::none(),
+           py::arg("past_horizon") = py::none(), py::arg("method") = "auto")
+      .def("update", [](Bank& b, py::handle Y) {
+             const CArray a = shaped(Y, "Y_k", b.streams(), b.m());
+             // (S, m) C order is the m x S column-major matrix of the bank: no copy.
+             b.update(Eigen::Map<const ColMatrix>(a.data(), b.m(), b.streams()));
+           }, py::arg("Y_k"), "Consumes y_k of every stream: Y_k has shape (S, m) (row s for stream s; (S,) when m = 1).")
+      .def("predict", [](const Bank& b) -> py::object {
+             if (!b.ready()) return py::none();
+             py::array_t<double> out({static_cast<py::ssize_t>(b.streams()), static_cast<py::ssize_t>(b.m())});
+             b.predict(Eigen::Map<ColMatrix>(out.mutable_data(), b.m(), b.streams()));
+             return std::move(out);
+           }, "The predictions of y_k (eq. 11), shape (S, m), or None during the warm-up.")
+      .def("predict_sequence", [](Bank& b, py::handle Y, py::handle threads) {
+             CArray a = as_real_array(Y, "Y");
+             const py::ssize_t S = b.streams(), mm = b.m();
+             if (a.ndim() == 2 && mm == 1 && a.shape(0) == S) a = a.reshape({S, a.shape(1), py::ssize_t(1)}).cast<CArray>();
+             if (a.ndim() != 3 || a.shape(0) != S || a.shape(2) != mm)
+               value_error("Y must have shape (" + std::to_string(S) + ", N, " + std::to_string(mm) + "), got " +
+                           std::string(py::str(a.attr("shape"))));
+             const unsigned nt = static_cast<unsigned>(to_count(threads, "threads", 1024));
+             const py::ssize_t N = a.shape(1);
+             py::array_t<double> out({S, N, mm});
+             {
+               py::gil_scoped_release release;
+               // (S, N, m) C order: column s of an (m N) x S column-major matrix is stream s.
+               const Eigen::Map<const ColMatrix> Ym(a.data(), mm * N, S);
+               Eigen::Map<ColMatrix> Om(out.mutable_data(), mm * N, S);
+               b.predict_sequence(Ym, Om, nt);
+             }
+             return out;
+           }, py::arg("Y"), py::arg("threads") = 1, R"doc(
+For each step k: the predictions of y_k, then y_k is consumed.  Y has shape (S, N, m)
+((S, N) when m = 1); returns (S, N, m) with NaN during the warm-up.  threads workers take
+disjoint blocks of streams (0: all cores); the result does not depend on it.  The GIL is
+released.)doc")
+      .def_property_readonly("streams", &Bank::streams, "Number of streams S.")
+      .def_property_readonly("m", &Bank::m, "Outputs per stream.")
+      .def_property_readonly("t_init", &Bank::t_init, "Warm-up length T_init.")
+      .def_property_readonly("n_observed", &Bank::n_observed, "Observations consumed per stream.")
+      .def_property_readonly("epoch", &Bank::epoch, "Current epoch (0 during the warm-up).")
+      .def_property_readonly("past_horizon", &Bank::past_horizon, "Past horizon p_i (0 during the warm-up).")
+      .def_property_readonly("ready", &Bank::ready, "Whether predictions are available.")
+      .def("active_method", [](const Bank& b, Eigen::Index s) { return onlinekf::to_string(b.active_method(s)); },
+           py::arg("s"), "The update form of stream s in the current epoch.")
+      .def("to_bytes", [](const Bank& b) { return py::bytes(b.serialize()); }, "The exact state as bytes.")
+      .def_static("from_bytes", [](const py::bytes& data) { return Bank::deserialize(std::string(data)); },
+                  py::arg("data"), "The bank saved by to_bytes().")
+      .def("__repr__", [](const Bank& b) {
+        return py::str("OnlinePredictorBank(streams={}, m={}, beta={}, method='{}', n_observed={}, epoch={})")
+            .format(b.streams(), b.m(), b.options().beta, onlinekf::to_string(b.options().method), b.n_observed(),
+                    b.epoch());
+      });
+}
+
+}  // namespace onlinekf_py
