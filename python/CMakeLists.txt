@@ -10,7 +10,14 @@ pybind11_add_module(_core MODULE
   src/bind_aggregated.cpp
   src/bind_monte_carlo.cpp
   src/bind_bank.cpp)
-target_link_libraries(_core PRIVATE onlinekf::onlinekf)
+# The double instantiations of the models and predictors come from
+# onlinekf::precompiled (compiled once, its files in parallel) instead of
+# being compiled again in each binding file.
+if(TARGET onlinekf::precompiled)
+  target_link_libraries(_core PRIVATE onlinekf::precompiled)
+else()
+  target_link_libraries(_core PRIVATE onlinekf::onlinekf)
+endif()
 if(TARGET onlinekf_warnings AND NOT SKBUILD)
   target_link_libraries(_core PRIVATE onlinekf_warnings)
 endif()

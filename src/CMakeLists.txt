@@ -17,7 +17,8 @@ set_target_properties(onlinekf_precompiled PROPERTIES
   POSITION_INDEPENDENT_CODE ON)
 target_link_libraries(onlinekf_precompiled PUBLIC onlinekf)
 target_compile_definitions(onlinekf_precompiled PUBLIC ONLINEKF_PRECOMPILED=1)
-if(ONLINEKF_IS_TOP_LEVEL)
-  # Our own warning (and sanitizer) compile flags; not part of the export.
+if(ONLINEKF_IS_TOP_LEVEL AND NOT SKBUILD)
+  # Our own warning (and sanitizer) compile flags; not part of the export, nor
+  # of a pip install (-Werror on a user's compiler would only break it).
   target_compile_options(onlinekf_precompiled PRIVATE $<TARGET_PROPERTY:onlinekf_warnings,INTERFACE_COMPILE_OPTIONS>)
 endif()

@@ -38,9 +38,10 @@ endif()
 
 # ONLINEKF_TEST_PRECOMPILED (ON by default): the test executables link
 # onlinekf::precompiled, so the double instantiations of the models and the
-# predictors are compiled once (src/) instead of once per test file.  OFF
-# tests the header-only library alone; the asan preset does that, and the
-# README example and the consumers always use the headers alone.
+# predictors are compiled once (src/) instead of once per test file (with the
+# same flags, sanitizers included).  OFF tests the header-only library alone;
+# the no-malloc tests, the README example and the consumers always use the
+# headers alone.
 option(ONLINEKF_TEST_PRECOMPILED "Link the C++ tests against onlinekf::precompiled" ON)
 if(ONLINEKF_TEST_PRECOMPILED AND TARGET onlinekf::precompiled)
   set(ONLINEKF_TEST_LIBRARY onlinekf::precompiled)
