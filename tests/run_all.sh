@@ -10,7 +10,10 @@
 #   asan           the tests of the machinery (tests/cpp/detail), the
 #                  predictors and the state files under AddressSanitizer +
 #                  UBSan (the asan preset says which files)
-#   python         fresh venv build/venv, pip install .[test], pytest
+#   python         one wheel; build/venv with .[test,all] (river, sktime,
+#                  pandas, dask, tqdm) and the whole pytest suite, a real
+#                  Dask LocalCluster included; build/venv-system from
+#                  /usr/bin/python3 (the PEP 668 install path of the README)
 #   fuzz           tests/fuzz/run_fuzz.sh: libFuzzer on the state-file
 #                  reader, atheris on the CLI's CSV reader, bounded in time
 # It stops at the first failure with a non-zero exit status.  The last line

@@ -58,6 +58,7 @@ namespace detail {
 template <typename Scalar>
 struct BankSettings : EpochRegression<Scalar> {
   using EpochRegression<Scalar>::read_settings;
+  using EpochRegression<Scalar>::write_settings;
   using EpochRegression<Scalar>::kStateVersion;
   using typename EpochRegression<Scalar>::StoredSettings;
 };
@@ -554,17 +555,7 @@ std::string OnlinePredictorBank<Scalar_>::serialize() const {
   StateWriter w(kName(), detail::BankSettings<Scalar>::kStateVersion);
   // The settings records of the predictors' state files (read back by
   // EpochRegression::read_settings).
-  w.put("scalar", std::is_same_v<Scalar, float> ? "float32" : "float64");
-  w.put("m", static_cast<std::uint64_t>(m_)).put("q", std::uint64_t(0)).put("f", std::uint64_t(0));
-  w.put("beta", options_.beta).put("lambda", options_.lambda);
-  w.put("has_t_init", bool(options_.t_init)).put("t_init", static_cast<std::uint64_t>(options_.t_init.value_or(0)));
-  w.put("has_past_horizon", bool(options_.past_horizon))
-      .put("past_horizon", static_cast<std::uint64_t>(options_.past_horizon.value_or(0)));
-  w.put("method", static_cast<std::uint64_t>(options_.method));
-  w.put("auto_condition_threshold", options_.auto_condition_threshold);
-  w.put("has_max_past_horizon", bool(options_.max_past_horizon))
-      .put("max_past_horizon", static_cast<std::uint64_t>(options_.max_past_horizon.value_or(0)));
-  w.put("refit", static_cast<std::uint64_t>(options_.refit));
+  detail::BankSettings<Scalar>::write_settings(w, options_, m_, 0, 0);
   // The bank's own records: the clock, then per stream (one column each)
   // the history and both rank-one forms.
   w.put("streams", static_cast<std::uint64_t>(S_));

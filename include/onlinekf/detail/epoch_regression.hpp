@@ -199,6 +199,10 @@ class EpochRegression {
   /// The settings of a state file (StateFormatError if they are missing or
   /// out of range; the constructor validates them further).
   static StoredSettings read_settings(const StateReader& r);
+  /// Writes the settings records that read_settings reads back (the scalar
+  /// type, m, q, f and the options); shared with OnlinePredictorBank.
+  static void write_settings(StateWriter& w, const OnlinePredictorOptions& options, std::size_t m, std::size_t q,
+                             std::size_t f);
 
   /// Builds a predictor with `make` from the settings of a state file and
   /// restores its state.  Errors of the settings (the constructor's
@@ -415,20 +419,24 @@ EpochRegression<Scalar_>::EpochRegression(const char* who, const RegressionLayou
 }
 
 template <typename Scalar_>
-void EpochRegression<Scalar_>::write_state(StateWriter& w) const {
+void EpochRegression<Scalar_>::write_settings(StateWriter& w, const OnlinePredictorOptions& options, std::size_t m,
+                                              std::size_t q, std::size_t f) {
   w.put("scalar", scalar_name());
-  w.put("m", static_cast<std::uint64_t>(layout_.outputs))
-      .put("q", static_cast<std::uint64_t>(layout_.inputs))
-      .put("f", static_cast<std::uint64_t>(layout_.lead));
-  w.put("beta", options_.beta).put("lambda", options_.lambda);
-  w.put("has_t_init", bool(options_.t_init)).put("t_init", static_cast<std::uint64_t>(options_.t_init.value_or(0)));
-  w.put("has_past_horizon", bool(options_.past_horizon))
-      .put("past_horizon", static_cast<std::uint64_t>(options_.past_horizon.value_or(0)));
-  w.put("method", static_cast<std::uint64_t>(options_.method));
-  w.put("auto_condition_threshold", options_.auto_condition_threshold);
-  w.put("has_max_past_horizon", bool(options_.max_past_horizon))
-      .put("max_past_horizon", static_cast<std::uint64_t>(options_.max_past_horizon.value_or(0)));
-  w.put("refit", static_cast<std::uint64_t>(options_.refit));
+  w.put("m", static_cast<std::uint64_t>(m)).put("q", static_cast<std::uint64_t>(q)).put("f", static_cast<std::uint64_t>(f));
+  w.put("beta", options.beta).put("lambda", options.lambda);
+  w.put("has_t_init", bool(options.t_init)).put("t_init", static_cast<std::uint64_t>(options.t_init.value_or(0)));
+  w.put("has_past_horizon", bool(options.past_horizon))
+      .put("past_horizon", static_cast<std::uint64_t>(options.past_horizon.value_or(0)));
+  w.put("method", static_cast<std::uint64_t>(options.method));
+  w.put("auto_condition_threshold", options.auto_condition_threshold);
+  w.put("has_max_past_horizon", bool(options.max_past_horizon))
+      .put("max_past_horizon", static_cast<std::uint64_t>(options.max_past_horizon.value_or(0)));
+  w.put("refit", static_cast<std::uint64_t>(options.refit));
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::write_state(StateWriter& w) const {
+  write_settings(w, options_, layout_.outputs, layout_.inputs, layout_.lead);
   w.put("history_begin", static_cast<std::uint64_t>(base_)).put("steady", steady_);
   w.put("spread_active", spread_.active);
   if (spread_.active) {
