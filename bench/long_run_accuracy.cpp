@@ -1,4 +1,4 @@
-// Long-run numerical accuracy of OnlinePredictor (issue 6, part 1).
+// Long-run numerical accuracy of OnlinePredictor.
 //
 // On the paper's Section V system
 //   A = [[1,1,0],[0,1,1],[0,0,0.9]], C = [1,0,0], Q = I, R = 1 (onlinekf::paper_system())

@@ -1,7 +1,8 @@
 """Shared fixtures of the onlinekf Python test suite.
 
-Run against an already-built extension, e.g.
-    cd /tmp && PYTHONPATH=/tmp/pydev python -m pytest /work/main/tests/python -q
+Run against the installed package, e.g. (from the repository root)
+    python3 -m venv .venv && .venv/bin/pip install .[test,all] && .venv/bin/python -m pytest tests/python -q
+(tests/run_all.sh does this in build/venv).
 
 Expected values in these tests never come from onlinekf itself: they come from
 scipy, closed forms, numpy re-implementations written in the tests, or the
