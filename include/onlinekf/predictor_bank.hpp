@@ -59,6 +59,7 @@ template <typename Scalar>
 struct BankSettings : EpochRegression<Scalar> {
   using EpochRegression<Scalar>::read_settings;
   using EpochRegression<Scalar>::write_settings;
+  using EpochRegression<Scalar>::choose_method;
   using EpochRegression<Scalar>::kStateVersion;
   using typename EpochRegression<Scalar>::StoredSettings;
 };
@@ -440,17 +441,8 @@ bool OnlinePredictorBank<Scalar_>::refit_block(std::size_t b, std::size_t T, std
       continue;
     }
     const Scalar cond = factor.condition_estimate(l);
-    UpdateMethod method = options_.method;
-    if (last) {
-      method = UpdateMethod::SquareRoot;
-    } else if (!new_epoch) {
-      if (method == UpdateMethod::Auto) method = UpdateMethod::SquareRoot;
-    } else if (method == UpdateMethod::Auto) {
-      const Scalar growth = cond_half[ul] > Scalar(0) ? std::max(Scalar(1), cond / cond_half[ul]) : Scalar(1);
-      const Scalar predicted = cond * growth;
-      method = (std::isfinite(predicted) && predicted <= threshold_) ? UpdateMethod::ShermanMorrison
-                                                                     : UpdateMethod::SquareRoot;
-    }
+    const UpdateMethod method =
+        detail::BankSettings<Scalar>::choose_method(options_.method, last, new_epoch, cond_half[ul], cond, threshold_);
     out.method[ul] = static_cast<std::uint8_t>(method);
     out.cond[ul] = cond;
   }

@@ -204,6 +204,24 @@ class EpochRegression {
   static void write_settings(StateWriter& w, const OnlinePredictorOptions& options, std::size_t m, std::size_t q,
                              std::size_t f);
 
+  /// The update form an epoch runs after a fit (shared with
+  /// OnlinePredictorBank, per stream).  The last re-fit (p final from then
+  /// on) and a fit that is not an epoch start (a recovery) run SquareRoot
+  /// under Auto (the last one always); at an epoch start Auto extrapolates
+  /// cond(V_bar) from the first half (cond_half) to the coming doubling,
+  /// cond * max(1, cond / cond_half), and keeps Sherman-Morrison while that
+  /// stays finite and <= threshold.
+  static UpdateMethod choose_method(UpdateMethod option, bool last, bool new_epoch, Scalar cond_half, Scalar cond,
+                                    Scalar threshold) {
+    if (last) return UpdateMethod::SquareRoot;
+    if (option != UpdateMethod::Auto) return option;
+    if (!new_epoch) return UpdateMethod::SquareRoot;
+    const Scalar growth = cond_half > Scalar(0) ? std::max(Scalar(1), cond / cond_half) : Scalar(1);
+    const Scalar predicted = cond * growth;
+    return (std::isfinite(predicted) && predicted <= threshold) ? UpdateMethod::ShermanMorrison
+                                                                : UpdateMethod::SquareRoot;
+  }
+
   /// Builds a predictor with `make` from the settings of a state file and
   /// restores its state.  Errors of the settings (the constructor's
   /// std::invalid_argument) become StateFormatError.
@@ -720,17 +738,7 @@ void EpochRegression<Scalar_>::install(const RowMatrix<Scalar>& RS, Scalar cond_
   const std::size_t r = static_cast<std::size_t>(layout_.record());
   const std::size_t end = T - layout_.lead;
   const bool last = new_epoch && last_refit(T);
-  UpdateMethod method = options_.method;
-  if (last) {
-    method = UpdateMethod::SquareRoot;
-  } else if (!new_epoch) {
-    if (method == UpdateMethod::Auto) method = UpdateMethod::SquareRoot;
-  } else if (method == UpdateMethod::Auto) {
-    const Scalar growth = cond_half > Scalar(0) ? std::max(Scalar(1), cond / cond_half) : Scalar(1);
-    const Scalar predicted = cond * growth;
-    method = (std::isfinite(predicted) && predicted <= threshold_) ? UpdateMethod::ShermanMorrison
-                                                                   : UpdateMethod::SquareRoot;
-  }
+  const UpdateMethod method = choose_method(options_.method, last, new_epoch, cond_half, cond, threshold_);
   detail::ShermanMorrisonState<Scalar> sm;
   detail::SquareRootState<Scalar> sr;
   // The regressor of the next update (sample T - f) and of the next
