@@ -89,6 +89,80 @@ inline std::string state_file_save_error(const std::string& path, const std::str
   return "state file '" + path + "': " + what + (why.empty() ? std::string() : ": " + why);
 }
 
+/// The platform calls of save_state_file.  Each returns 0 or an errno-style
+/// code (create_new and write_some through `err`), except replace, which
+/// returns the reason of a failure as text ("" on success); text(err) is
+/// the message of a code.
+struct StateFileIo {
+  static std::string text(int err) { return std::generic_category().message(err); }
+#ifdef _WIN32
+  static unsigned long long pid() { return static_cast<unsigned long long>(::_getpid()); }
+  static int create_new(const std::string& name, int& err) {
+    const int fd = ::_open(name.c_str(), _O_WRONLY | _O_CREAT | _O_EXCL | _O_BINARY, _S_IREAD | _S_IWRITE);
+    err = fd < 0 ? errno : 0;
+    return fd;
+  }
+  static long long write_some(int fd, const char* data, std::size_t n, int& err) {
+    const int written = ::_write(fd, data, static_cast<unsigned>(std::min<std::size_t>(n, std::size_t(1) << 30)));
+    err = written < 0 ? errno : 0;
+    return written;
+  }
+  static int sync(int fd) { return ::_commit(fd) == 0 ? 0 : errno; }
+  static int close_file(int fd) { return ::_close(fd) == 0 ? 0 : errno; }
+  static void remove_file(const std::string& name) { ::_unlink(name.c_str()); }
+  // One step that replaces the target (MOVEFILE_REPLACE_EXISTING) and
+  // returns only once the move is on the disk (MOVEFILE_WRITE_THROUGH).
+  static std::string replace(const std::string& from, const std::string& to) {
+    if (::MoveFileExA(from.c_str(), to.c_str(), MOVEFILE_REPLACE_EXISTING | MOVEFILE_WRITE_THROUGH)) return {};
+    return std::system_category().message(static_cast<int>(::GetLastError()));
+  }
+  // MOVEFILE_WRITE_THROUGH has flushed the directory entry already.
+  template <typename Fail>
+  static void sync_directory(const std::string&, const Fail&) {}
+#else
+  static unsigned long long pid() { return static_cast<unsigned long long>(::getpid()); }
+  // 0666 before the umask, as for any file the user's program creates.
+  static int create_new(const std::string& name, int& err) {
+    const int fd = ::open(name.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+    err = fd < 0 ? errno : 0;
+    return fd;
+  }
+  static long long write_some(int fd, const char* data, std::size_t n, int& err) {
+    const ::ssize_t written = ::write(fd, data, n);
+    err = written < 0 ? errno : 0;
+    return static_cast<long long>(written);
+  }
+  static int sync(int fd) {
+#ifdef __APPLE__
+    if (::fcntl(fd, F_FULLFSYNC) == 0) return 0;
+#endif
+    return ::fsync(fd) == 0 ? 0 : errno;
+  }
+  static int close_file(int fd) { return ::close(fd) == 0 ? 0 : errno; }
+  static void remove_file(const std::string& name) { ::unlink(name.c_str()); }
+  static std::string replace(const std::string& from, const std::string& to) {
+    return ::rename(from.c_str(), to.c_str()) == 0 ? std::string() : text(errno);
+  }
+  // fsync of the directory; one that the file system does not support
+  // (EINVAL, ENOTSUP) is skipped.
+  template <typename Fail>
+  static void sync_directory(const std::string& dir, const Fail& fail) {
+    const int dir_fd = ::open(dir.c_str(), O_RDONLY | O_CLOEXEC
+#ifdef O_DIRECTORY
+                                               | O_DIRECTORY
+#endif
+    );
+    if (dir_fd < 0)
+      fail("the new file is in place, but its directory '" + dir + "' cannot be opened to flush it", text(errno));
+    const int dir_synced = ::fsync(dir_fd);
+    const int dir_err = errno;
+    ::close(dir_fd);
+    if (dir_synced != 0 && dir_err != EINVAL && dir_err != ENOTSUP)
+      fail("the new file is in place, but its directory '" + dir + "' cannot be flushed to the disk", text(dir_err));
+  }
+#endif
+};
+
 }  // namespace detail
 
 /// Writes the file image `bytes` to `path`, replacing the file atomically and
@@ -111,59 +185,19 @@ inline std::string state_file_save_error(const std::string& path, const std::str
 /// any) unchanged, except a failed directory fsync, which is reported after
 /// the new file is in place.
 inline void save_state_file(const std::string& path, std::string_view bytes) {
-#ifdef _WIN32
-  const auto last_error_text = [] { return std::system_category().message(static_cast<int>(::GetLastError())); };
-  const auto errno_text = [](int err) { return std::generic_category().message(err); };
-  int fd = -1;
-  std::string tmp;
-  for (unsigned attempt = 0; fd < 0; ++attempt) {
-    tmp = detail::state_file_temporary_name(path, static_cast<unsigned long long>(::_getpid()), attempt);
-    fd = ::_open(tmp.c_str(), _O_WRONLY | _O_CREAT | _O_EXCL | _O_BINARY, _S_IREAD | _S_IWRITE);
-    const int err = errno;
-    if (fd < 0 && (err != EEXIST || attempt >= 100))
-      detail::throw_runtime_error(detail::state_file_save_error(path, "cannot create the temporary file '" + tmp + "'",
-                                                                errno_text(err)));
-  }
-  // From here on, every way out but success closes and removes tmp.
-  struct Cleanup {
-    int fd;
-    const std::string& tmp;
-    bool done = false;
-    ~Cleanup() {
-      if (done) return;
-      if (fd >= 0) ::_close(fd);
-      ::_unlink(tmp.c_str());
-    }
-  } cleanup{fd, tmp};
+  using Io = detail::StateFileIo;
   const auto fail = [&](const std::string& what, const std::string& why) {
     detail::throw_runtime_error(detail::state_file_save_error(path, what, why));
   };
-  for (std::size_t done = 0; done < bytes.size();) {
-    const std::size_t chunk = std::min<std::size_t>(bytes.size() - done, std::size_t(1) << 30);
-    const int n = ::_write(fd, bytes.data() + done, static_cast<unsigned>(chunk));
-    if (n <= 0) fail("cannot write the temporary file '" + tmp + "'", errno_text(errno));
-    done += static_cast<std::size_t>(n);
-  }
-  if (::_commit(fd) != 0) fail("cannot flush the temporary file '" + tmp + "' to the disk", errno_text(errno));
-  const int closed = ::_close(fd);
-  cleanup.fd = -1;
-  if (closed != 0) fail("cannot close the temporary file '" + tmp + "'", errno_text(errno));
-  if (!::MoveFileExA(tmp.c_str(), path.c_str(), MOVEFILE_REPLACE_EXISTING | MOVEFILE_WRITE_THROUGH))
-    fail("cannot replace it with the temporary file '" + tmp + "'", last_error_text());
-  cleanup.done = true;
-#else
-  const auto errno_text = [](int err) { return std::generic_category().message(err); };
   int fd = -1;
   std::string tmp;
   for (unsigned attempt = 0; fd < 0; ++attempt) {
-    tmp = detail::state_file_temporary_name(path, static_cast<unsigned long long>(::getpid()), attempt);
-    // 0666 before the umask, as for any file the user's program creates.
-    fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
-    const int err = errno;
+    tmp = detail::state_file_temporary_name(path, Io::pid(), attempt);
+    int err = 0;
+    fd = Io::create_new(tmp, err);
     if (fd < 0 && err == EINTR) continue;
     if (fd < 0 && (err != EEXIST || attempt >= 100))
-      detail::throw_runtime_error(detail::state_file_save_error(path, "cannot create the temporary file '" + tmp + "'",
-                                                                errno_text(err)));
+      fail("cannot create the temporary file '" + tmp + "'", Io::text(err));
   }
   // From here on, every way out but success closes and removes tmp.
   struct Cleanup {
@@ -172,47 +206,29 @@ inline void save_state_file(const std::string& path, std::string_view bytes) {
     bool done = false;
     ~Cleanup() {
       if (done) return;
-      if (fd >= 0) ::close(fd);
-      ::unlink(tmp.c_str());
+      if (fd >= 0) Io::close_file(fd);
+      Io::remove_file(tmp);
     }
   } cleanup{fd, tmp};
-  const auto fail = [&](const std::string& what, int err) {
-    detail::throw_runtime_error(detail::state_file_save_error(path, what, errno_text(err)));
-  };
   for (std::size_t done = 0; done < bytes.size();) {
-    const ::ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) fail("cannot write the temporary file '" + tmp + "'", n < 0 ? errno : ENOSPC);
+    int err = 0;
+    const long long n = Io::write_some(fd, bytes.data() + done, bytes.size() - done, err);
+    if (n < 0 && err == EINTR) continue;
+    if (n <= 0) fail("cannot write the temporary file '" + tmp + "'", Io::text(n < 0 ? err : ENOSPC));
     done += static_cast<std::size_t>(n);
   }
-  // fsync before the rename: otherwise a power loss can leave the renamed
+  // Flushed before the rename: otherwise a power loss can leave the renamed
   // file empty (the rename reaches the disk before the data).
-#ifdef __APPLE__
-  const bool synced = ::fcntl(fd, F_FULLFSYNC) == 0 || ::fsync(fd) == 0;
-#else
-  const bool synced = ::fsync(fd) == 0;
-#endif
-  if (!synced) fail("cannot flush the temporary file '" + tmp + "' to the disk", errno);
-  const int closed = ::close(fd);
+  if (const int err = Io::sync(fd)) fail("cannot flush the temporary file '" + tmp + "' to the disk", Io::text(err));
+  const int close_err = Io::close_file(fd);
   cleanup.fd = -1;
-  if (closed != 0 && errno != EINTR) fail("cannot close the temporary file '" + tmp + "'", errno);
-  if (::rename(tmp.c_str(), path.c_str()) != 0) fail("cannot replace it with the temporary file '" + tmp + "'", errno);
+  if (close_err != 0 && close_err != EINTR) fail("cannot close the temporary file '" + tmp + "'", Io::text(close_err));
+  if (const std::string why = Io::replace(tmp, path); !why.empty())
+    fail("cannot replace it with the temporary file '" + tmp + "'", why);
   cleanup.done = true;
   // The rename is a change of the directory: flush it, so that it survives
   // a power loss.
-  const std::string dir = detail::state_file_directory(path);
-  const int dir_fd = ::open(dir.c_str(), O_RDONLY | O_CLOEXEC
-#ifdef O_DIRECTORY
-                                             | O_DIRECTORY
-#endif
-  );
-  if (dir_fd < 0) fail("the new file is in place, but its directory '" + dir + "' cannot be opened to flush it", errno);
-  const int dir_synced = ::fsync(dir_fd);
-  const int dir_err = errno;
-  ::close(dir_fd);
-  if (dir_synced != 0 && dir_err != EINVAL && dir_err != ENOTSUP)
-    fail("the new file is in place, but its directory '" + dir + "' cannot be flushed to the disk", dir_err);
-#endif
+  Io::sync_directory(detail::state_file_directory(path), fail);
 }
 
 /// Reads the whole file at `path` (for StateReader).  Throws

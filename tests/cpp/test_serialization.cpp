@@ -83,9 +83,7 @@ inline std::vector<float> special_floats() {
 inline std::string sample_file() {
   StateWriter w("OnlinePredictor", 3);
   w.put("k", std::uint64_t(123456789012345ull));
-  w.put("i", std::int64_t(-42));
   w.put("x", -0.0);
-  w.put("f", 1.5f);
   w.put("flag", true);
   w.put("name", std::string("beta=2\0tail", 11));
   Eigen::MatrixXd P(3, 2);
@@ -182,15 +180,10 @@ TEST_CASE("serialization: the byte layout of a one-record file is as documented"
 
 TEST_CASE("serialization: scalars round trip bit-exactly", "[serialization]") {
   const std::vector<double> doubles = special_doubles();
-  const std::vector<float> floats = special_floats();
   StateWriter w("KalmanFilter", 1);
   for (std::size_t i = 0; i < doubles.size(); ++i) w.put("d" + std::to_string(i), doubles[i]);
-  for (std::size_t i = 0; i < floats.size(); ++i) w.put("f" + std::to_string(i), floats[i]);
   w.put("u0", std::uint64_t(0));
   w.put("umax", std::numeric_limits<std::uint64_t>::max());
-  w.put("imin", std::numeric_limits<std::int64_t>::min());
-  w.put("imax", std::numeric_limits<std::int64_t>::max());
-  w.put("ineg", std::int64_t(-1));
   w.put("t", true);
   w.put("false", false);
   w.put("literal", "a string literal");
@@ -202,15 +195,8 @@ TEST_CASE("serialization: scalars round trip bit-exactly", "[serialization]") {
     INFO("double " << i);
     CHECK(bits_of(r.get_f64("d" + std::to_string(i))) == bits_of(doubles[i]));
   }
-  for (std::size_t i = 0; i < floats.size(); ++i) {
-    INFO("float " << i);
-    CHECK(bits_of(r.get_f32("f" + std::to_string(i))) == bits_of(floats[i]));
-  }
   CHECK(r.get_u64("u0") == 0u);
   CHECK(r.get_u64("umax") == std::numeric_limits<std::uint64_t>::max());
-  CHECK(r.get_i64("imin") == std::numeric_limits<std::int64_t>::min());
-  CHECK(r.get_i64("imax") == std::numeric_limits<std::int64_t>::max());
-  CHECK(r.get_i64("ineg") == -1);
   CHECK(r.get_bool("t"));
   CHECK_FALSE(r.get_bool("false"));
   CHECK(r.type("literal") == onlinekf::StateType::String);  // not taken for a bool
@@ -219,7 +205,7 @@ TEST_CASE("serialization: scalars round trip bit-exactly", "[serialization]") {
   CHECK(r.get_string("binary") == std::string("\0\xff\n\x80", 4));
   CHECK(r.kind() == "KalmanFilter");
   CHECK(r.payload_version() == 1u);
-  CHECK(r.record_count() == doubles.size() + floats.size() + 10);
+  CHECK(r.record_count() == doubles.size() + 7);
 }
 
 TEST_CASE("serialization: arrays round trip bit-exactly with their shape", "[serialization]") {
@@ -260,9 +246,9 @@ TEST_CASE("serialization: arrays round trip bit-exactly with their shape", "[ser
   CHECK(r.get_array<std::uint64_t>("e0x0").size() == 0);
   CHECK(r.shape("e0x4") == std::make_pair(Eigen::Index(0), Eigen::Index(4)));
 
-  CHECK(r.get_vector<double>("vec", 4) == Eigen::VectorXd::LinSpaced(4, 1.0, 4.0));
+  CHECK(r.get_array<double>("vec", 4, 1) == Eigen::VectorXd::LinSpaced(4, 1.0, 4.0));
   CHECK(r.shape("row") == std::make_pair(Eigen::Index(1), Eigen::Index(3)));
-  CHECK_THROWS_AS(r.get_vector<double>("row"), StateFormatError);
+  CHECK_THROWS_AS(r.get_array<double>("row", -1, 1), StateFormatError);
 }
 
 TEST_CASE("serialization: arrays are stored column-major whatever the input layout", "[serialization]") {
@@ -291,7 +277,7 @@ TEST_CASE("serialization: arrays are stored column-major whatever the input layo
 
 TEST_CASE("serialization: names lists the records in file order", "[serialization]") {
   const StateReader r(sample_file(), "OnlinePredictor", 3);
-  CHECK(r.names() == std::vector<std::string>{"k", "i", "x", "f", "flag", "name", "P", "empty", "v", "u"});
+  CHECK(r.names() == std::vector<std::string>{"k", "x", "flag", "name", "P", "empty", "v", "u"});
   CHECK(r.has("P"));
   CHECK_FALSE(r.has("Q"));
   CHECK_FALSE(r.has(""));
@@ -382,7 +368,9 @@ TEST_CASE("serialization: unknown type tags, bad bools, bad names and extra byte
   std::string body = w.bytes();
   body.resize(body.size() - 4);
   const std::size_t tag = tag_offset(body, "flag");
-  for (const int t : {0, 10, 200, 255}) {
+  // 2 and 4 were a signed 64-bit and a float scalar, never written by any
+  // saving class and no longer defined.
+  for (const int t : {0, 2, 4, 10, 200, 255}) {
     std::string bad = body;
     bad[tag] = static_cast<char>(t);
     CHECK(error_of(reseal(bad), "OnlinePredictor", 1) ==
@@ -480,14 +468,13 @@ TEST_CASE("serialization: accessors reject missing records, other types and shap
   const StateReader r(sample_file(), "OnlinePredictor", 3);
   CHECK_THROWS_WITH(r.get_f64("nope"), "state file: missing record 'nope'");
   CHECK_THROWS_WITH(r.get_f64("k"), "state file: record 'k' has type u64, expected f64");
-  CHECK_THROWS_WITH(r.get_u64("i"), "state file: record 'i' has type i64, expected u64");
-  CHECK_THROWS_WITH(r.get_f32("x"), "state file: record 'x' has type f64, expected f32");
+  CHECK_THROWS_WITH(r.get_u64("x"), "state file: record 'x' has type f64, expected u64");
   CHECK_THROWS_WITH(r.get_bool("name"), "state file: record 'name' has type string, expected bool");
   CHECK_THROWS_WITH(r.get_string("flag"), "state file: record 'flag' has type bool, expected string");
   CHECK_THROWS_WITH(r.get_array<float>("P"), "state file: record 'P' has type f64 array, expected f32 array");
   CHECK_THROWS_WITH(r.get_array<double>("P", 2, 3), "state file: record 'P' has shape 3x2, expected 2x3");
   CHECK_THROWS_WITH(r.get_array<double>("P", -1, 3), "state file: record 'P' has shape 3x2, expected anyx3");
-  CHECK_THROWS_WITH(r.get_vector<float>("v", 4), "state file: record 'v' has shape 3x1, expected 4x1");
+  CHECK_THROWS_WITH(r.get_array<float>("v", 4, 1), "state file: record 'v' has shape 3x1, expected 4x1");
   CHECK_THROWS_WITH(r.shape("k"), "state file: record 'k' has type u64, expected an array");
   CHECK_THROWS_AS(r.get_array<double>(std::string("bad\0name", 8)), StateFormatError);
   CHECK(r.get_array<double>("P", 3, 2)(2, 1) == 6.0);

@@ -71,21 +71,18 @@ void fuzz_state_exercise(const onlinekf::StateReader& r, const std::string& byte
     const StateType type = r.type(name);
     // Every accessor must either succeed or throw StateFormatError.
     const bool u64 = fuzz_state_accepts([&] { (void)r.get_u64(name); });
-    const bool i64 = fuzz_state_accepts([&] { (void)r.get_i64(name); });
     const bool f64 = fuzz_state_accepts([&] { (void)r.get_f64(name); });
-    const bool f32 = fuzz_state_accepts([&] { (void)r.get_f32(name); });
     const bool b = fuzz_state_accepts([&] { (void)r.get_bool(name); });
     const bool s = fuzz_state_accepts([&] { (void)r.get_string(name); });
     const bool ad = fuzz_state_accepts([&] { (void)r.get_array<double>(name); });
     const bool af = fuzz_state_accepts([&] { (void)r.get_array<float>(name); });
     const bool au = fuzz_state_accepts([&] { (void)r.get_array<std::uint64_t>(name); });
-    fuzz_state_accepts([&] { (void)r.get_vector<double>(name); });
-    fuzz_state_accepts([&] { (void)r.get_vector<float>(name, 3); });
-    fuzz_state_accepts([&] { (void)r.get_vector<std::uint64_t>(name); });
+    fuzz_state_accepts([&] { (void)r.get_array<float>(name, 3, 1); });
+    fuzz_state_accepts([&] { (void)r.get_array<std::uint64_t>(name, -1, 1); });
     fuzz_state_accepts([&] { (void)r.get_array<double>(name, 2, 2); });
     const bool shaped = fuzz_state_accepts([&] { (void)r.shape(name); });
     // Exactly the accessor of the record's own type succeeds.
-    const int accepted = int(u64) + int(i64) + int(f64) + int(f32) + int(b) + int(s) + int(ad) + int(af) + int(au);
+    const int accepted = int(u64) + int(f64) + int(b) + int(s) + int(ad) + int(af) + int(au);
     if (accepted != 1) fuzz_state_fail("not exactly one typed accessor accepts the record", name);
     const bool is_array = type == StateType::F64Array || type == StateType::F32Array || type == StateType::U64Array;
     if (shaped != is_array) fuzz_state_fail("shape() disagrees with type()", name);
@@ -94,17 +91,9 @@ void fuzz_state_exercise(const onlinekf::StateReader& r, const std::string& byte
         if (!u64) fuzz_state_fail("get_u64 refuses a u64 record", name);
         w.put(name, r.get_u64(name));
         break;
-      case StateType::I64:
-        if (!i64) fuzz_state_fail("get_i64 refuses an i64 record", name);
-        w.put(name, r.get_i64(name));
-        break;
       case StateType::F64:
         if (!f64) fuzz_state_fail("get_f64 refuses an f64 record", name);
         w.put(name, r.get_f64(name));
-        break;
-      case StateType::F32:
-        if (!f32) fuzz_state_fail("get_f32 refuses an f32 record", name);
-        w.put(name, r.get_f32(name));
         break;
       case StateType::Bool:
         if (!b) fuzz_state_fail("get_bool refuses a bool record", name);

@@ -38,8 +38,8 @@ int main(int argc, char** argv) {
   }
   {  // Shaped like a Kalman filter's state, in float.
     StateWriter w("KalmanFilter", 1);
-    w.put("n", std::uint64_t(3)).put("steady_state", true).put("offset", std::int64_t(-5));
-    w.put("eps", std::numeric_limits<float>::epsilon());
+    w.put("n", std::uint64_t(3)).put("steady_state", true).put("offset", -5.0);
+    w.put("eps", double(std::numeric_limits<float>::epsilon()));
     Eigen::VectorXf x(3);
     x << 1.0f, -0.0f, 2.5f;
     w.put_array("x", x);
@@ -49,9 +49,8 @@ int main(int argc, char** argv) {
   {  // Every type once, with special values and empty arrays.
     StateWriter w("OnlinePredictor", 2);
     w.put("u", std::numeric_limits<std::uint64_t>::max());
-    w.put("i", std::numeric_limits<std::int64_t>::min());
     w.put("nan", std::numeric_limits<double>::quiet_NaN());
-    w.put("inf", -std::numeric_limits<float>::infinity());
+    w.put("inf", -std::numeric_limits<double>::infinity());
     w.put("b", true);
     w.put("s", std::string("a\0b", 3));
     w.put_array("e", Eigen::MatrixXd(0, 3));

@@ -26,8 +26,7 @@
 //                    L      name (printable ASCII, no space; unique in a file)
 //                    1      type tag (StateType)
 //                    then, by tag:
-//                    u64, i64, f64   8 bytes (i64 in two's complement)
-//                    f32             4 bytes
+//                    u64, f64        8 bytes
 //                    bool            1 byte, 0 or 1
 //                    string          u64 byte count n, then n bytes
 //                    f64/f32/u64     u64 rows, u64 cols, then rows * cols
@@ -46,6 +45,9 @@
 //     every single flipped byte, and all but ~2^-32 of random damage;
 //   * the kind and payload version let each class refuse another class's file
 //     and files written by a newer version of itself, and read older ones;
+//   * type tags 2 and 4 (a signed 64-bit and a 32-bit float scalar) were
+//     never written by any saving class and are no longer defined; a file
+//     holding them is refused as an unknown type tag;
 //   * the reader never trusts a length: every count (records, bytes, rows,
 //     cols) is checked against the bytes actually left BEFORE anything is
 //     allocated or read, with the products rows * cols * size checked for
@@ -94,9 +96,7 @@ class StateFormatError : public std::invalid_argument {
 /// Type tag of a record in a state file (the byte after its name).
 enum class StateType : std::uint8_t {
   U64 = 1,       ///< std::uint64_t
-  I64 = 2,       ///< std::int64_t
   F64 = 3,       ///< double (IEEE-754 binary64 bits)
-  F32 = 4,       ///< float (IEEE-754 binary32 bits)
   Bool = 5,      ///< bool, one byte 0 or 1
   String = 6,    ///< byte string with a u64 length
   F64Array = 7,  ///< rows x cols doubles, column-major
@@ -108,9 +108,7 @@ enum class StateType : std::uint8_t {
 inline const char* to_string(StateType type) {
   switch (type) {
     case StateType::U64: return "u64";
-    case StateType::I64: return "i64";
     case StateType::F64: return "f64";
-    case StateType::F32: return "f32";
     case StateType::Bool: return "bool";
     case StateType::String: return "string";
     case StateType::F64Array: return "f64 array";
@@ -268,8 +266,8 @@ inline constexpr std::size_t kStateMinRecordBytes = 4;
 /// Arrays are stored in column-major order with their shape.
 ///
 /// put(name, value) is overloaded on the exact value type (std::uint64_t,
-/// std::int64_t, double, float, bool, strings); a plain int is ambiguous on
-/// purpose: say which width and signedness the file should hold.
+/// double, bool, strings); a plain int is ambiguous on purpose: say which
+/// width the file should hold.  A float scalar is stored as a double.
 class StateWriter {
  public:
   /// A writer for a file of the given kind (e.g. "OnlinePredictor") and the
@@ -287,22 +285,10 @@ class StateWriter {
     detail::put_le(body_, value, 8);
     return *this;
   }
-  /// Adds a std::int64_t record (two's complement).
-  StateWriter& put(std::string_view name, std::int64_t value) {
-    begin_record(name, StateType::I64);
-    detail::put_le(body_, static_cast<std::uint64_t>(value), 8);
-    return *this;
-  }
   /// Adds a double record (its exact IEEE-754 bits).
   StateWriter& put(std::string_view name, double value) {
     begin_record(name, StateType::F64);
     detail::put_le(body_, detail::bits_of(value), 8);
-    return *this;
-  }
-  /// Adds a float record (its exact IEEE-754 bits).
-  StateWriter& put(std::string_view name, float value) {
-    begin_record(name, StateType::F32);
-    detail::put_le(body_, detail::bits_of(value), 4);
     return *this;
   }
   /// Adds a bool record.
@@ -433,9 +419,6 @@ class StateReader {
   /// Element matrix returned by get_array<T>.
   template <typename T>
   using Array = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic>;
-  /// Column vector returned by get_vector<T>.
-  template <typename T>
-  using Vector = Eigen::Matrix<T, Eigen::Dynamic, 1>;
 
   /// Reads the file image `bytes`, which must be of kind `expected_kind` and
   /// have a payload version <= max_payload_version.
@@ -481,21 +464,9 @@ class StateReader {
   std::uint64_t get_u64(std::string_view name) const {
     return detail::get_le(data_of(name, StateType::U64), 8);
   }
-  /// The std::int64_t record `name`.
-  std::int64_t get_i64(std::string_view name) const {
-    const std::uint64_t u = detail::get_le(data_of(name, StateType::I64), 8);
-    // Two's complement without implementation-defined conversion.
-    return u <= std::uint64_t(std::numeric_limits<std::int64_t>::max())
-               ? static_cast<std::int64_t>(u)
-               : -static_cast<std::int64_t>(~u) - 1;
-  }
   /// The double record `name`, bit-exact.
   double get_f64(std::string_view name) const {
     return detail::f64_from_bits(detail::get_le(data_of(name, StateType::F64), 8));
-  }
-  /// The float record `name`, bit-exact.
-  float get_f32(std::string_view name) const {
-    return detail::f32_from_bits(static_cast<std::uint32_t>(detail::get_le(data_of(name, StateType::F32), 4)));
   }
   /// The bool record `name`.
   bool get_bool(std::string_view name) const { return *data_of(name, StateType::Bool) != '\0'; }
@@ -513,17 +484,6 @@ class StateReader {
     const Record& r = find_typed(name, detail::state_array_type<T>::value);
     check_shape(name, r, expected_rows, expected_cols);
     Array<T> out(static_cast<Eigen::Index>(r.rows), static_cast<Eigen::Index>(r.cols));
-    copy_elements(r, out.data());
-    return out;
-  }
-
-  /// The array record `name` as a column vector: its shape must be n x 1,
-  /// with n == expected_size when expected_size is not negative.
-  template <typename T>
-  Vector<T> get_vector(std::string_view name, Eigen::Index expected_size = -1) const {
-    const Record& r = find_typed(name, detail::state_array_type<T>::value);
-    check_shape(name, r, expected_size, 1);
-    Vector<T> out(static_cast<Eigen::Index>(r.rows));
     copy_elements(r, out.data());
     return out;
   }
@@ -646,18 +606,11 @@ class StateReader {
       Record r{StateType::U64, 0, 0, 0};
       switch (tag) {
         case static_cast<unsigned char>(StateType::U64):
-        case static_cast<unsigned char>(StateType::I64):
         case static_cast<unsigned char>(StateType::F64):
           r.type = static_cast<StateType>(tag);
           need(pos, 8, where);
           r.offset = pos;
           pos += 8;
-          break;
-        case static_cast<unsigned char>(StateType::F32):
-          r.type = StateType::F32;
-          need(pos, 4, where);
-          r.offset = pos;
-          pos += 4;
           break;
         case static_cast<unsigned char>(StateType::Bool):
           r.type = StateType::Bool;
