@@ -7,7 +7,6 @@ predictors to river's ``time_series.base.Forecaster`` interface -- ``learn_one(y
 
 from __future__ import annotations
 
-import copy
 import numbers
 from array import array
 
@@ -19,6 +18,7 @@ except ImportError as error:  # pragma: no cover - exercised with river hidden
 import numpy as np
 
 from . import _core
+from ._recursive import recursive_forecast
 
 __all__ = ["OnlineKalmanForecaster"]
 
@@ -137,15 +137,8 @@ class OnlineKalmanForecaster(Forecaster):
             raise ValueError(f"xs must hold the features of the next {horizon - 1} steps (at least horizon - 1 "
                              f"dicts), got {0 if xs is None else len(xs)}")
         inputs = [_inputs(self._keys, xs[j], f"xs[{j}]") for j in range(horizon - 1)]  # all checked first
-        predictor, out = self._predictor, []
-        for j in range(horizon):
-            if j > 0:
-                if j == 1:
-                    predictor = copy.copy(predictor)  # the forecaster itself is left as it was
-                predictor.update(out[-1], inputs[j - 1])
-            prediction = predictor.predict()
-            out.append(self._last if prediction is None else float(prediction[0]))
-        return out
+        out = recursive_forecast(self._predictor, inputs, np.array([self._last]))
+        return [float(y[0]) for y in out]
 
     @classmethod
     def _unit_test_params(cls):

@@ -6,7 +6,6 @@ predictors to sktime's ``BaseForecaster`` interface and does no computation of i
 
 from __future__ import annotations
 
-import copy
 
 try:
     from sktime.forecasting.base import BaseForecaster
@@ -17,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from . import _core
+from ._recursive import recursive_forecast
 
 __all__ = ["OnlineKalmanForecaster"]
 
@@ -157,16 +157,8 @@ class OnlineKalmanForecaster(BaseForecaster):
         if h > 1 and (future is None or len(future) < h - 1):
             raise ValueError(f"X must hold the exogenous rows of the {h - 1} steps after the cutoff before the last "
                              f"step of fh (contiguous), got {0 if future is None else len(future)}")
-        U = _values(future.iloc[: h - 1], "X") if h > 1 else None
-        predictor, out = self.predictor_, []
-        for j in range(h):
-            if j > 0:
-                if j == 1:
-                    predictor = copy.copy(predictor)  # the fitted predictor is left as it was
-                predictor.update(out[-1], U[j - 1])
-            prediction = predictor.predict()
-            out.append(self._last.copy() if prediction is None else prediction)
-        return np.array(out)
+        U = _values(future.iloc[: h - 1], "X") if h > 1 else []
+        return np.array(recursive_forecast(self.predictor_, U, self._last))
 
     @classmethod
     def get_test_params(cls, parameter_set="default"):
