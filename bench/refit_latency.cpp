@@ -8,7 +8,9 @@
 // predictor sees one 4-output system).  Reports, per schedule: median,
 // p99.9 and max step time, max/median, p99.9/median, total time, and
 // total(Spread) / total(AtEpochStart); also the largest relative difference
-// between the two schedules' predictions.
+// between the two schedules' predictions.  On stderr: the five slowest steps
+// of each schedule (k and ns) and the update form of each epoch (S:
+// Sherman-Morrison, R: square root), to see where the worst steps fall.
 //
 // Build and run (plain program, no google benchmark):
 //   g++ -std=c++17 -O2 -DNDEBUG -I include -I <eigen3> bench/refit_latency.cpp -o refit_latency
@@ -24,17 +26,22 @@
 #include <ctime>
 #include <cstdio>
 #include <cstdlib>
+#include <string>
+#include <utility>
 #include <vector>
 
 namespace {
 
 struct Stats {
   double median, p999, max, total;
+  std::vector<std::pair<double, long>> worst;  // the slowest steps (ns, k), slowest first
+  std::string methods;                         // the update form of each epoch (S or R)
 };
 
 // One run: per-step wall times (ns) and the run's CPU time (s).
+// `methods`: the update form of each epoch, S (Sherman-Morrison) or R (square root).
 std::vector<double> run(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedule, Eigen::MatrixXd& predictions,
-                        double& cpu_seconds) {
+                        double& cpu_seconds, std::string& methods) {
   onlinekf::OnlinePredictorOptions o;
   o.beta = 2.0;
   o.lambda = 1.0;
@@ -45,6 +52,8 @@ std::vector<double> run(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedu
   std::vector<double> ns(static_cast<std::size_t>(N));
   Eigen::VectorXd out(Y.rows());
   using Clock = std::chrono::steady_clock;
+  std::size_t epoch = 0;
+  methods.clear();
   const std::clock_t c0 = std::clock();
   for (Eigen::Index k = 0; k < N; ++k) {
     const auto t0 = Clock::now();
@@ -53,6 +62,10 @@ std::vector<double> run(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedu
     const auto t1 = Clock::now();
     ns[static_cast<std::size_t>(k)] = std::chrono::duration<double, std::nano>(t1 - t0).count();
     if (ok) predictions.col(k) = out;
+    if (pred.epoch() != epoch) {
+      epoch = pred.epoch();
+      methods.push_back(pred.active_method() == onlinekf::UpdateMethod::ShermanMorrison ? 'S' : 'R');
+    }
   }
   cpu_seconds = double(std::clock() - c0) / CLOCKS_PER_SEC;
   return ns;
@@ -63,10 +76,11 @@ std::vector<double> run(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedu
 // same in every run); total = the smallest CPU time of a run.
 Stats measure(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedule, Eigen::MatrixXd& predictions, int repeats) {
   std::vector<double> best;
+  std::string s_methods;
   double cpu = 1e300;
   for (int r = 0; r < repeats; ++r) {
     double c = 0;
-    const std::vector<double> ns = run(Y, schedule, predictions, c);
+    const std::vector<double> ns = run(Y, schedule, predictions, c, s_methods);
     cpu = std::min(cpu, c);
     if (best.empty())
       best = ns;
@@ -80,6 +94,13 @@ Stats measure(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedule, Eigen:
   s.median = sorted[sorted.size() / 2];
   s.p999 = sorted[static_cast<std::size_t>(0.999 * double(sorted.size() - 1))];
   s.max = sorted.back();
+  std::vector<std::pair<double, long>> by_time(best.size());
+  for (std::size_t k = 0; k < best.size(); ++k) by_time[k] = {best[k], static_cast<long>(k)};
+  const std::size_t shown = std::min<std::size_t>(5, by_time.size());
+  std::partial_sort(by_time.begin(), by_time.begin() + static_cast<std::ptrdiff_t>(shown), by_time.end(),
+                    [](const auto& x, const auto& y) { return x.first > y.first; });
+  s.worst.assign(by_time.begin(), by_time.begin() + static_cast<std::ptrdiff_t>(shown));
+  s.methods = s_methods;
   return s;
 }
 
@@ -112,6 +133,12 @@ int main(int argc, char** argv) {
     for (const auto& [name, s] : {std::pair<const char*, Stats>{"epoch_start", a}, {"spread", b}})
       std::printf("| %ld | %s | %.0f | %.0f | %.0f | %.1f | %.1f | %.2f | %.2f |\n", static_cast<long>(m), name,
                   s.median, s.p999, s.max, s.max / s.median, s.p999 / s.median, s.total, s.total / a.total);
+    for (const auto& [name, s] : {std::pair<const char*, Stats>{"epoch_start", a}, {"spread", b}}) {
+      std::fprintf(stderr, "m = %ld, %s: slowest steps (k: ns):", static_cast<long>(m), name);
+      for (const auto& [t, k] : s.worst) std::fprintf(stderr, " %ld: %.0f", k, t);
+      std::fprintf(stderr, "; forms by epoch: %s", s.methods.c_str());
+      std::fprintf(stderr, "\n");
+    }
     double worst = 0;
     for (Eigen::Index k = 0; k < N; ++k)
       worst = std::max(worst, (Pa.col(k) - Pb.col(k)).norm() / std::max(1e-300, Pa.col(k).norm()));

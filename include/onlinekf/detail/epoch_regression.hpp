@@ -65,15 +65,21 @@
 //     Sherman-Morrison at small d).  An explicit ShermanMorrison keeps the
 //     old behaviour (a re-fit every epoch, the whole history kept) for the
 //     same two reasons.
-//   * RefitSchedule::Spread builds the factor of the next epoch's re-fit
-//     during the current epoch, two Givens-rotated rows per step (SpreadFit
-//     below), so that no update does O(T) work; the update that starts the
-//     epoch does only Auto's two condition estimates (O(d^2) iterations) and
-//     the chosen form's assignment (O(d^3) for Sherman-Morrison), both
-//     independent of T.  Same samples, same split point for Auto, so the
+//   * RefitSchedule::Spread builds the state the next epoch starts from
+//     during the current epoch (SpreadFit below): the factor of the next
+//     re-fit by Givens rotations, three rows per step until the backlog is
+//     absorbed (about half-way) and then the new row of each step; then, a
+//     bounded slice per step, Auto's two condition estimates, the choice
+//     (choose_method) and, for Sherman-Morrison, P = R^{-1} R^{-T} column by
+//     column from a snapshot of the factor plus rank-one updates with the
+//     samples after it.  Every step's extra work is O(d^2) with a small
+//     constant; the update that starts the epoch adds its sample and swaps
+//     the prepared state in.  Same samples, the same shared choice, so the
 //     predictions equal AtEpochStart's up to rounding (Givens instead of
-//     Householder).  The first epoch's fit (at T_init, during the warm-up)
-//     and the repair of a Sherman-Morrison breakdown stay batch re-fits.
+//     Householder, P by columns); the choice is made on the factor of all
+//     but the last few hundred samples (see SpreadFit).  The first epoch's
+//     fit (at T_init, during the warm-up) and the repair of a
+//     Sherman-Morrison breakdown stay batch re-fits.
 #pragma once
 
 #include <Eigen/Core>
@@ -81,12 +87,17 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <limits>
 #include <optional>
 #include <string>
 #include <type_traits>
 #include <utility>
 #include <vector>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #include "onlinekf/detail/epoch_schedule.hpp"
 #include "onlinekf/detail/rank_one.hpp"
@@ -331,46 +342,234 @@ class EpochRegression {
   // starts the spread fit of the next epoch; commits with non-throwing swaps.
   void install(const RowMatrix<Scalar>& RS, Scalar cond_half, Scalar cond, std::size_t T, std::size_t p,
                bool new_epoch);
+  // The commit of install() and install_spread(): swaps in sm and sr (the
+  // one of `method` is the new state), starts the next spread fit, moves or
+  // releases the history; the swaps cannot throw, the allocations come first.
+  void commit(detail::ShermanMorrisonState<Scalar>& sm, detail::SquareRootState<Scalar>& sr, UpdateMethod method,
+              Scalar cond, std::size_t T, std::size_t p, bool new_epoch);
   // Whether the re-fit that starts epoch T is the last one (see the header comment).
   bool last_refit(std::size_t T) const;
 
-  // RefitSchedule::Spread: the fit of the next epoch, which starts at
-  // T' = 2 T_i with p' = p(T') and uses the samples t = p' ... T' - 1 - f,
-  // built during epoch i by Givens rotations (the square-root form's kernel,
-  // SquareRootState::update), in order of t, kRowsPerStep = 2 samples per
-  // step: the backlog of T_i - f - p' stored samples gains one sample a step
-  // on the newest, so it catches up p' + f steps before the epoch ends, and
-  // every step costs about the same (the update plus two rows).  Auto's first-half
-  // estimate cond(V_bar) over t < (T' - f) / 2 is taken when the cursor
-  // passes that point (a copy of the factor), as the batch re-fit does; both
-  // estimates and the chosen form's assignment (O(d^2) iterations and an
-  // O(d^3) conversion, independent of T) run in the update that starts the
-  // epoch.
+  // RefitSchedule::Spread: the state the next epoch starts from, built
+  // during epoch i so that no update does O(T) or O(d^3) work.  The next
+  // epoch starts at T' = 2 T_i with p' = p(T') and the samples
+  // t = p' ... T' - 1 - f.  Stages, each a bounded amount of work per update:
+  //
+  //   Rows     the backlog of stored samples and each new one are rotated
+  //            into the live factor [R | S] (the square-root form's Givens
+  //            kernel, without its prediction), in order of t,
+  //            kRowsPerStep = 3 a step: the backlog of T_i - f - p' samples
+  //            gains one a step, so it is absorbed after about T_i / 2
+  //            updates, and from then on only the new sample is rotated in
+  //            (one a step).  Three rather than two rows a step leave half
+  //            the epoch for the stages below; the rows over the epoch are
+  //            the same 2 T_i either way.  Auto's first-half factor (the
+  //            batch re-fit's split point t < (T' - f) / 2) is copied into
+  //            `frozen` when the cursor passes it.
+  //   Half     (Auto) the first-half estimate of cond(V_bar) on `frozen`.
+  //   Wait     until L updates before the epoch start (L below), so that
+  //            the estimate sees all but the last L samples.
+  //   Full     the live factor is copied into `frozen` (the snapshot, of the
+  //            samples t < snap) and cond(V_bar) is estimated on it; then
+  //            choose_method() -- the one shared choice -- decides the form.
+  //   Convert  (Sherman-Morrison chosen) P = R^{-1} R^{-T} of the snapshot,
+  //            column by column, then G~^T = R^{-1} S.
+  //   Replay   the samples t >= snap, rotated into the live factor since the
+  //            snapshot, are added to P by rank-one updates, 3 a step.
+  //   Ready    each new sample goes into the live factor (and into P).
+  //
+  // One unit of Half / Full / Convert work is one iteration of the condition
+  // estimate or one column of P, O(d'^2) multiply-adds, about half a Givens
+  // row; kUnitsPerStep = 2 a step.  The update that starts the epoch then
+  // adds the last sample and installs the state by swaps (the square-root
+  // form: the live factor and one forward substitution for the prediction).
+  // Whatever a short epoch (T_i below about 2 L) has not finished is done
+  // in that update, at small d.
+  //
+  // Auto's estimate is therefore made on the factor of all but the last
+  // L samples (L = lead_steps(), about 1.5 (45 + d' / 2) + 8, or all but the
+  // last quarter in short epochs) instead of all of them; it is
+  // extrapolated to the epoch start along the growth from the first half
+  // (extrapolate_condition()) before the shared choose_method() sees it, so
+  // that the choice matches the batch re-fit's (tests check the forms and
+  // predictions against AtEpochStart on the paper's system).  If a rank-one
+  // step of Replay/Ready breaks down (P lost definiteness), the epoch starts
+  // in the square-root form from the live factor, which always holds every
+  // sample.
   struct SpreadFit {
-    static constexpr std::size_t kRowsPerStep = 2;
+    enum Stage : int { kInit = 0, kRows = 1, kHalf = 2, kWait = 3, kFull = 4, kConvert = 5, kReplay = 6, kReady = 7 };
+    static constexpr std::size_t kRowsPerStep = 3;
+    static constexpr int kUnitsPerStep = 2;
+    static constexpr std::size_t kReplayPerStep = 3;
     bool active = false;
     std::size_t T = 0, p = 0, cursor = 0, half = 0;
     bool choose = false, have_half = false;
-    RowMatrix<Scalar> half_RS;  // the factor at the split point (Auto only)
-    SquareRootState<Scalar> factor;
-    // Prepares the fit of the epoch starting at T (allocates).
+    bool convert = false;  // Sherman-Morrison possible for the next epoch
+    int stage = kInit;
+    std::size_t init = 0;       // Init: entries of the storage zeroed so far
+    std::size_t snap = 0;       // samples t = p ... snap - 1 are in the snapshot
+    std::size_t col = 0;        // Convert: the next column of P
+    std::size_t sm_cursor = 0;  // Replay / Ready: the next sample to add to sm
+    bool sm_ok = true;          // no breakdown of sm so far
+    UpdateMethod method = UpdateMethod::Auto;  // chosen at the end of Full
+    Scalar cond_half{}, cond{};
+    RowMatrix<Scalar> frozen;          // the first-half factor, then the snapshot
+    SquareRootState<Scalar> factor;    // the live factor
+    ShermanMorrisonState<Scalar> sm;   // the Sherman-Morrison state being built
+    GramConditionEstimator<Scalar> est;
+    // Dimension d' of the next epoch.
+    Eigen::Index dim(const EpochRegression& e) const { return static_cast<Eigen::Index>(p) * e.layout_.record(); }
+    // Updates before the epoch start that Full, Convert and Replay need at
+    // most (see above): Full 1 + 2 kMaxSteps / kUnitsPerStep, Convert
+    // 1 + d' / kUnitsPerStep + 1, Replay half of those rows (3 a step, one
+    // new), and a margin.
+    std::size_t lead_steps(const EpochRegression& e) const {
+      const std::size_t full = 1 + 2 * GramConditionEstimator<Scalar>::kMaxSteps / kUnitsPerStep;
+      const std::size_t conv = convert ? 2 + (static_cast<std::size_t>(dim(e)) + kUnitsPerStep - 1) / kUnitsPerStep : 0;
+      const std::size_t replay = convert ? (full + conv + 1) / 2 : 0;
+      return full + conv + replay + 8;
+    }
+    // Prepares the fit of the epoch starting at next_T: all its storage is
+    // allocated here, so that the stages allocate nothing, but not touched:
+    // its pages are written one per update in stage Init (init_page()).
     void start(const EpochRegression& e, std::size_t next_T) {
       T = next_T;
       p = e.horizon_for(T);
-      const Eigen::Index d = static_cast<Eigen::Index>(p) * e.layout_.record(), m = e.layout_.targets();
-      RowMatrix<Scalar> RS = RowMatrix<Scalar>::Zero(d, d + m);
-      RS.leftCols(d).diagonal().setConstant(std::sqrt(static_cast<Scalar>(e.options_.lambda)));
-      const Vector zero = Vector::Zero(d);
-      factor.assign_factor(RS, m, zero.data());
+      const Eigen::Index d = dim(e), m = e.layout_.targets();
+      factor.resize(d, m);
       cursor = p;
       const std::size_t end = T - e.layout_.lead;
-      choose = e.options_.method == UpdateMethod::Auto && !e.last_refit(T);
+      const bool last = e.last_refit(T);
+      choose = e.options_.method == UpdateMethod::Auto && !last;
+      convert = e.options_.method != UpdateMethod::SquareRoot && !last;
       half = choose ? std::clamp(end / 2, p, end) : p;
       have_half = false;
-      if (choose) half_RS = RS;
+      stage = kInit;
+      init = 0;
+      snap = col = sm_cursor = 0;
+      sm_ok = true;
+      method = UpdateMethod::Auto;
+      cond_half = cond = Scalar(0);
+      frozen.resize(d, d + m);
+      if (convert) sm.resize(d, m);
+      est.reset(d);
+      sqrt_lambda = std::sqrt(static_cast<Scalar>(e.options_.lambda));
       active = true;
     }
+    Scalar sqrt_lambda{};
+    // The storage Init zeroes, in order: the live factor, frozen, and P and
+    // G~^T when a conversion is possible.
+    std::size_t ranges(Scalar** ptr, std::size_t* len) {
+      const std::size_t dd = static_cast<std::size_t>(frozen.rows()), w = static_cast<std::size_t>(frozen.cols());
+      std::size_t n = 0;
+      ptr[n] = factor.storage(), len[n++] = dd * w;
+      ptr[n] = frozen.data(), len[n++] = dd * w;
+      if (convert) {
+        ptr[n] = sm.P_storage(), len[n++] = dd * dd;
+        ptr[n] = sm.Gt_storage(), len[n++] = dd * (w - dd);
+      }
+      return n;
+    }
+    void finish_init() {
+      factor.set_ridge(sqrt_lambda);
+      if (convert) sm.clear_vectors();
+      stage = kRows;
+    }
+    // Zeroes the next 4096 bytes' worth of entries (at most two pages
+    // touched); a fixed amount per update, so that the stages' timing, and
+    // with it the state file, does not depend on where the storage lies.
+    void init_page() {
+      Scalar* ptr[4];
+      std::size_t len[4];
+      const std::size_t n = ranges(ptr, len);
+      std::size_t todo = 4096 / sizeof(Scalar), offset = init, total = 0;
+      for (std::size_t i = 0; i < n; ++i) {
+        total += len[i];
+        if (offset >= len[i]) {
+          offset -= len[i];
+          continue;
+        }
+        const std::size_t k = std::min(todo, len[i] - offset);
+        std::fill(ptr[i] + offset, ptr[i] + offset + k, Scalar(0));
+        init += k;
+        todo -= k;
+        offset = 0;
+      }
+      if (init >= total) finish_init();
+    }
+    // Zeroes all the storage at once (the final update of a short epoch, a
+    // restore); `finish`: end stage Init.
+    void zero_storage(bool finish) {
+      Scalar* ptr[4];
+      std::size_t len[4];
+      const std::size_t n = ranges(ptr, len);
+      for (std::size_t i = 0; i < n; ++i) std::fill(ptr[i], ptr[i] + len[i], Scalar(0));
+      if (finish) {
+        std::size_t total = 0;
+        for (std::size_t i = 0; i < n; ++i) total += len[i];
+        init = total;
+        finish_init();
+      }
+    }
   };
+  // Whether writing entries [from, to) of v touched a page that the entries
+  // before `from` did not (a page fault on fresh memory).
+  static bool new_page(const std::vector<Scalar>& v, std::size_t from, std::size_t to) {
+    if (to <= from) return false;
+    if (from == 0) return true;
+    const std::uintptr_t a = reinterpret_cast<std::uintptr_t>(v.data());
+    return (a + to * sizeof(Scalar) - 1) / 4096 != (a + from * sizeof(Scalar) - 1) / 4096;
+  }
+  // One update's share of the spread fit after record k is stored (newest =
+  // k - f, the sample that has just become complete); `final`: the update
+  // that starts the next epoch, which finishes everything.  No allocation.
+  void spread_step(std::size_t newest, bool final);
+  // Auto under Spread: cond(V_bar) of the snapshot extrapolated to the epoch start.
+  Scalar extrapolate_condition(const SpreadFit& s, Scalar cond) const;
+  // Starts the next epoch from the spread fit (after spread_step(.., true)).
+  void install_spread(std::size_t T);
+  // Buffers the Spread schedule no longer needs (the history's previous
+  // buffer) are released a page per update (madvise on Linux) instead of
+  // freed at once: freeing a touched buffer of 5 MB costs ~0.4 ms and one of
+  // 21 MB 2-10 ms in the kernel (measured on this 2-core machine), O(T) work
+  // in one update; a buffer whose pages are gone is freed in microseconds.
+  // Not copied with the predictor, not part of its state.
+  struct Retired {
+    std::vector<Scalar> buffer;
+    std::size_t released = 0;  // bytes from buffer.data() already given back
+    Retired() = default;
+    Retired(const Retired&) {}
+    Retired(Retired&&) noexcept = default;
+    Retired& operator=(const Retired&) { return *this; }
+    Retired& operator=(Retired&&) noexcept = default;
+  };
+  // Takes over an unneeded buffer (no allocation): released over the next
+  // updates, or freed now if one is still being released.
+  void retire(std::vector<Scalar>& buffer) {
+    if (retired_.buffer.capacity() != 0) return;  // the caller's buffer is freed by its owner
+    retired_.buffer.swap(buffer);
+    retired_.released = 0;
+  }
+  // Gives back one page of the retired buffer, or frees it once its pages
+  // are gone.
+  void release_retired() {
+    std::vector<Scalar>& b = retired_.buffer;
+    if (b.capacity() == 0) return;
+#if defined(__linux__) && defined(MADV_DONTNEED)
+    const std::size_t page = 4096;  // the smallest page size of Linux's architectures; a multiple of it is fine
+    const std::uintptr_t begin = reinterpret_cast<std::uintptr_t>(b.data());
+    const std::uintptr_t first = (begin + page - 1) / page * page;
+    const std::uintptr_t last = (begin + b.size() * sizeof(Scalar)) / page * page;
+    const std::uintptr_t at = first + retired_.released;
+    if (at + page <= last) {
+      // The buffer's contents are never read again: its pages may read as zero.
+      ::madvise(reinterpret_cast<void*>(at), page, MADV_DONTNEED);
+      retired_.released += page;
+      return;
+    }
+#endif
+    std::vector<Scalar>().swap(b);
+  }
   // Copies up to `records` more records of the history into shadow_ (the
   // Spread schedule's next history buffer, see install()); no allocation.
   void fill_shadow(std::size_t records) {
@@ -422,6 +621,7 @@ class EpochRegression {
   detail::SquareRootState<Scalar> sr_;
   SpreadFit spread_;
   std::vector<Scalar> shadow_;  // Spread: the next epoch's history buffer, being filled
+  Retired retired_;             // Spread: a buffer being released (see release_retired())
 };
 
 template <typename Scalar_>
@@ -458,9 +658,33 @@ void EpochRegression<Scalar_>::write_state(StateWriter& w) const {
   w.put("history_begin", static_cast<std::uint64_t>(base_)).put("steady", steady_);
   w.put("spread_active", spread_.active);
   if (spread_.active) {
-    w.put("spread_cursor", static_cast<std::uint64_t>(spread_.cursor)).put("spread_have_half", spread_.have_half);
-    w.put_array("spread_RS", spread_.factor.factor());
-    if (spread_.have_half) w.put_array("spread_half_RS", spread_.half_RS);
+    const SpreadFit& s = spread_;
+    w.put("spread_cursor", static_cast<std::uint64_t>(s.cursor)).put("spread_have_half", s.have_half);
+    if (s.stage != SpreadFit::kInit) w.put_array("spread_RS", s.factor.factor());  // Init: [sqrt(lambda) I | 0] to be
+    w.put("spread_init", static_cast<std::uint64_t>(s.init));
+    if (s.have_half && s.stage <= SpreadFit::kHalf) w.put_array("spread_half_RS", s.frozen);
+    // The stages after the rows (optional records: a file without them is
+    // at stage Rows, as every version-2 file of the two-rows-a-step fit).
+    w.put("spread_stage", static_cast<std::uint64_t>(s.stage));
+    if (s.stage == SpreadFit::kHalf || s.stage == SpreadFit::kFull) {
+      w.put("spread_est_stage", static_cast<std::uint64_t>(s.est.stage()))
+          .put("spread_est_it", static_cast<std::uint64_t>(s.est.iteration()))
+          .put("spread_est_max", static_cast<double>(s.est.largest()))
+          .put("spread_est_inv_min", static_cast<double>(s.est.inverse_smallest()));
+      w.put_array("spread_est_x", s.est.iterate());
+    }
+    if (s.stage > SpreadFit::kHalf) w.put("spread_cond_half", static_cast<double>(s.cond_half));
+    if (s.stage >= SpreadFit::kFull) w.put("spread_snap", static_cast<std::uint64_t>(s.snap));
+    if (s.stage == SpreadFit::kFull || s.stage == SpreadFit::kConvert) w.put_array("spread_snap_RS", s.frozen);
+    if (s.stage > SpreadFit::kFull) {
+      w.put("spread_cond", static_cast<double>(s.cond)).put("spread_method", static_cast<std::uint64_t>(s.method));
+      if (s.method == UpdateMethod::ShermanMorrison) {
+        w.put("spread_col", static_cast<std::uint64_t>(s.col))
+            .put("spread_sm_cursor", static_cast<std::uint64_t>(s.sm_cursor))
+            .put("spread_sm_ok", s.sm_ok);
+        if (s.sm_ok) s.sm.write(w, "spread_sm_");
+      }
+    }
   }
   w.put("k", static_cast<std::uint64_t>(k_))
       .put("epoch", static_cast<std::uint64_t>(epoch_))
@@ -589,6 +813,13 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
     if (cursor < spread.p || cursor + layout_.lead > k || (have_half && (!spread.choose || cursor < spread.half)) ||
         (!have_half && spread.choose && cursor > spread.half))
       fail("inconsistent spread re-fit (cursor = " + std::to_string(cursor) + ")");
+    // A version-2 file of the two-rows-a-step fit has no stage: Rows.
+    const std::uint64_t stage =
+        r.has("spread_stage") ? r.get_u64("spread_stage") : static_cast<std::uint64_t>(SpreadFit::kRows);
+    // After the rows the cursor is at the newest sample, k - 1 - f (k >= T + 1 > f here).
+    if (stage > SpreadFit::kReady || (stage > SpreadFit::kRows && cursor + layout_.lead != k) ||
+        (stage == SpreadFit::kHalf && !have_half))
+      fail("inconsistent spread re-fit (stage = " + std::to_string(stage) + ")");
     const Eigen::Index dn = static_cast<Eigen::Index>(spread.p) * layout_.record();
     auto read_factor = [&](const char* name) {
       RowMatrix<Scalar> RS = detail::read_finite_array<Scalar>(r, name, dn, dn + layout_.targets());
@@ -598,10 +829,71 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
       return RS;
     };
     const Vector zero = Vector::Zero(dn);
-    spread.factor.assign_factor(read_factor("spread_RS"), layout_.targets(), zero.data());
-    if (have_half) spread.half_RS = read_factor("spread_half_RS");
+    if (stage == SpreadFit::kInit) {
+      // Nothing computed yet: the storage is zeroed now, Init continues from
+      // the stored count (rewriting zeros) so that the run stays the same.
+      const std::uint64_t init = r.get_u64("spread_init");
+      if (cursor != spread.p || have_half) fail("inconsistent spread re-fit (stage Init)");
+      spread.zero_storage(false);
+      Scalar* ptr[4];
+      std::size_t len[4], total = 0;
+      const std::size_t n = spread.ranges(ptr, len);
+      for (std::size_t i = 0; i < n; ++i) total += len[i];
+      if (init >= total) fail("record 'spread_init' = " + std::to_string(init) + " is out of range");
+      spread.init = static_cast<std::size_t>(init);
+    } else {
+      spread.zero_storage(true);
+      spread.factor.assign_factor(read_factor("spread_RS"), layout_.targets(), zero.data());
+    }
+    if (have_half && stage <= SpreadFit::kHalf) spread.frozen = read_factor("spread_half_RS");
+    if (stage == SpreadFit::kHalf || stage == SpreadFit::kFull) {
+      const std::uint64_t est_stage = r.get_u64("spread_est_stage"), est_it = r.get_u64("spread_est_it");
+      const double smax2 = r.get_f64("spread_est_max"), sminv2 = r.get_f64("spread_est_inv_min");
+      const Vector x = detail::read_finite_array<Scalar>(r, "spread_est_x", dn, 1);
+      if (est_stage >= GramConditionEstimator<Scalar>::kDone ||
+          est_it >= static_cast<std::uint64_t>(GramConditionEstimator<Scalar>::kMaxSteps) || !(smax2 >= 0.0) ||
+          !(sminv2 >= 0.0) || !std::isfinite(smax2) || !std::isfinite(sminv2))
+        fail("inconsistent condition estimate of the spread re-fit");
+      spread.est.restore(static_cast<int>(est_stage), static_cast<int>(est_it), x, static_cast<Scalar>(smax2),
+                         static_cast<Scalar>(sminv2));
+    }
+    if (stage > SpreadFit::kHalf) {
+      const double cond_half = r.get_f64("spread_cond_half");
+      if (!(cond_half >= 0.0)) fail("record 'spread_cond_half' is out of range");
+      spread.cond_half = static_cast<Scalar>(cond_half);
+    }
+    if (stage >= SpreadFit::kFull) {
+      const std::uint64_t snap = r.get_u64("spread_snap");
+      if (snap < spread.p || snap > cursor) fail("record 'spread_snap' = " + std::to_string(snap) + " is out of range");
+      spread.snap = static_cast<std::size_t>(snap);
+    }
+    if (stage == SpreadFit::kFull || stage == SpreadFit::kConvert) spread.frozen = read_factor("spread_snap_RS");
+    if (stage > SpreadFit::kFull) {
+      const double cond = r.get_f64("spread_cond");
+      const std::uint64_t method = r.get_u64("spread_method");
+      const bool sm = method == static_cast<std::uint64_t>(UpdateMethod::ShermanMorrison);
+      if (!(cond >= 0.0) || (!sm && method != static_cast<std::uint64_t>(UpdateMethod::SquareRoot)) ||
+          (sm && !spread.convert) || (stage == SpreadFit::kConvert && !sm))
+        fail("inconsistent choice of the spread re-fit (spread_method = " + std::to_string(method) + ")");
+      spread.cond = static_cast<Scalar>(cond);
+      spread.method = static_cast<UpdateMethod>(method);
+      if (sm) {
+        const std::uint64_t col = r.get_u64("spread_col"), sm_cursor = r.get_u64("spread_sm_cursor");
+        const bool sm_ok = r.get_bool("spread_sm_ok");
+        const bool converting = stage == SpreadFit::kConvert;
+        if (col > static_cast<std::uint64_t>(dn) || (!converting && sm_cursor < spread.snap) ||
+            (!converting && sm_cursor > cursor) || (converting && (sm_cursor != 0 || !sm_ok)) ||
+            (stage == SpreadFit::kReady && sm_ok && sm_cursor != cursor))
+          fail("inconsistent Sherman-Morrison state of the spread re-fit");
+        if (sm_ok) spread.sm.read(r, dn, layout_.targets(), "spread_sm_");
+        spread.col = static_cast<std::size_t>(col);
+        spread.sm_cursor = static_cast<std::size_t>(sm_cursor);
+        spread.sm_ok = sm_ok;
+      }
+    }
     spread.cursor = static_cast<std::size_t>(cursor);
     spread.have_half = have_half;
+    spread.stage = static_cast<int>(stage);
   }
   std::vector<Scalar> history(hist.data(), hist.data() + hist.size());
   const std::size_t need = steady      ? window_capacity(static_cast<std::size_t>(p), layout_.lead, rec)
@@ -645,22 +937,32 @@ void EpochRegression<Scalar_>::advance() {
     const Scalar* z_pred = regressor(k + 1, p_);
     ok = active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
   }
-  if (ok && !boundary && spread_.active) {
-    spread_rows(k - layout_.lead, SpreadFit::kRowsPerStep);
-    fill_shadow(3);  // 3 records a step: complete before the epoch ends (T_i old + T_i new records)
+  if (!boundary && options_.refit == RefitSchedule::Spread) {
+    const std::size_t shadow_before = shadow_.size();
+    if (ok && spread_.active) {
+      spread_step(k - layout_.lead, false);
+      fill_shadow(3);  // 3 records a step: complete before the epoch ends (T_i old + T_i new records)
+    }
+    // Page-table work, about one event an update: a page fault on fresh
+    // memory costs ~5 us and a one-page madvise ~4 us on the 2-core test
+    // machine (2-4x a median step at m = 1), so the spread's storage is
+    // touched a page's worth per update (Init) and the retired buffer is
+    // released a page per update, only in an update whose history or
+    // shadow record did not start a new page (not part of the state).
+    const bool fault = new_page(history_, history_.size() - r, history_.size()) ||
+                       new_page(shadow_, shadow_before, shadow_.size());
+    if (spread_.active && spread_.stage == SpreadFit::kInit)
+      spread_.init_page();
+    else if (!fault)
+      release_retired();
   }
   if (refit_now || !ok) {
     try {
       if (refit_now && spread_.active && spread_.T == k + 1) {
-        // The spread fit: at most the last few samples are left.
-        spread_rows(k - layout_.lead, std::numeric_limits<std::size_t>::max());
+        // The spread fit: the last sample and whatever a short epoch left.
+        spread_step(k - layout_.lead, true);
         fill_shadow(std::numeric_limits<std::size_t>::max() / (r + 1));
-        const RowMatrix<Scalar>& RS = spread_.factor.factor();
-        if (!RS.allFinite())
-          detail::throw_domain_error(std::string(who_) + "::update: the ridge fit overflowed; rescale the observations");
-        const Eigen::Index d = RS.rows();
-        const Scalar cond_half = spread_.choose ? gram_condition_estimate(spread_.half_RS.leftCols(d)) : Scalar(0);
-        install(RS, cond_half, gram_condition_estimate(RS.leftCols(d)), k + 1, spread_.p, true);
+        install_spread(k + 1);
       } else if (refit_now) {
         refit(k + 1, horizon_for(k + 1), true);
       } else {
@@ -686,17 +988,167 @@ void EpochRegression<Scalar_>::spread_rows(std::size_t newest, std::size_t budge
   for (std::size_t n = 0;; ++n) {
     if (s.choose && !s.have_half && s.cursor == s.half) {
       // Auto's first-half factor, of t = p' ... half - 1 (the batch re-fit's
-      // split point): a copy into storage sized at start(), estimated at the
-      // epoch start.
-      s.half_RS = s.factor.factor();
+      // split point): a copy into storage sized at start().
+      s.frozen = s.factor.factor();
       s.have_half = true;
     }
     if (n == budget || s.cursor > newest) break;
     // Row t = [Z_t^T | y_t^T ... y_{t+f}^T]: records t - p' ... t + f (eq. 7).
     const Scalar* z = history_.data() + (s.cursor - s.p - base_) * rec;
-    s.factor.update(z, z + s.p * rec, z, z);
+    s.factor.rotate_in(z, z + s.p * rec);
     ++s.cursor;
   }
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final) {
+  SpreadFit& s = spread_;
+  if (s.stage == SpreadFit::kInit) {
+    if (!final) return;  // the rows start once the storage is initialised
+    s.zero_storage(true);
+  }
+  spread_rows(newest, final ? std::numeric_limits<std::size_t>::max() : SpreadFit::kRowsPerStep);
+  if (s.cursor <= newest) return;  // still absorbing the backlog
+  const Eigen::Index d = s.dim(*this);
+  const std::size_t rec = static_cast<std::size_t>(layout_.record());
+  auto decide = [&] {
+    s.method = choose_method(options_.method, last_refit(s.T), true, s.cond_half, s.cond, threshold_);
+    if (s.method == UpdateMethod::ShermanMorrison) {
+      s.sm.clear();
+      s.col = 0;
+      s.stage = SpreadFit::kConvert;
+    } else {
+      s.stage = SpreadFit::kReady;
+    }
+  };
+  // kUnitsPerStep a step, more when the epoch start is closer than the work
+  // left needs at that rate (short epochs, where d is small): the work left
+  // is spread evenly over the updates left instead of landing on the last.
+  const std::size_t now = newest + layout_.lead + 1;  // k + 1 of this update
+  const std::size_t left = s.T > now ? s.T - now : 1;
+  const std::size_t est_units = 2 * GramConditionEstimator<Scalar>::kMaxSteps;
+  std::size_t need = 0;
+  if (s.stage <= SpreadFit::kHalf && s.choose) need += est_units;
+  if (s.stage <= SpreadFit::kFull) need += est_units + 1;
+  if (s.stage <= SpreadFit::kConvert && s.convert)
+    need += static_cast<std::size_t>(d) + 1 - (s.stage == SpreadFit::kConvert ? s.col : 0);
+  const std::size_t rate = std::max<std::size_t>(SpreadFit::kUnitsPerStep, (need + left - 1) / left);
+  int units = final ? std::numeric_limits<int>::max() : static_cast<int>(std::min<std::size_t>(rate, 1 << 20));
+  while (units > 0 && s.stage < SpreadFit::kReplay) {
+    switch (s.stage) {
+      case SpreadFit::kRows:
+        s.stage = s.choose ? SpreadFit::kHalf : SpreadFit::kWait;
+        s.est.start();
+        break;
+      case SpreadFit::kHalf:
+        s.est.step(s.frozen.leftCols(d));
+        --units;
+        if (s.est.done()) {
+          s.cond_half = s.est.value();
+          s.stage = SpreadFit::kWait;
+        }
+        break;
+      case SpreadFit::kWait:
+        // newest + f + 1 is the k + 1 of this update; the epoch starts at T'.
+        if (!final && newest + layout_.lead + 1 + s.lead_steps(*this) < s.T) {
+          units = 0;
+          break;
+        }
+        s.frozen = s.factor.factor();  // the snapshot (same size: a copy, no allocation)
+        s.snap = s.cursor;
+        s.est.start();
+        s.stage = SpreadFit::kFull;
+        --units;
+        break;
+      case SpreadFit::kFull:
+        s.est.step(s.frozen.leftCols(d));
+        --units;
+        if (s.est.done()) {
+          s.cond = s.est.value();
+          if (s.choose) s.cond = extrapolate_condition(s, s.cond);
+          decide();
+        }
+        break;
+      case SpreadFit::kConvert:
+        if (s.col < static_cast<std::size_t>(d)) {
+          const Eigen::Index j = static_cast<Eigen::Index>(s.col);
+          s.sm.assign_columns(s.frozen, j, j + 1);
+          ++s.col;
+        } else {
+          // G~^T = R^{-1} S of the snapshot and g = P z_snap for its next sample.
+          const Scalar* z = regressor(s.snap, s.p);
+          s.sm.finish_assign(s.frozen, z, z);
+          s.sm_cursor = s.snap;
+          s.stage = SpreadFit::kReplay;
+        }
+        --units;
+        break;
+      default:
+        units = 0;
+        break;
+    }
+  }
+  if (s.stage >= SpreadFit::kReplay && s.method == UpdateMethod::ShermanMorrison && s.sm_ok) {
+    // The samples since the snapshot, by rank-one updates (Section III,
+    // after eq. 11); the last one predicts from Z_{T'}.
+    const std::size_t pending = newest + 1 - std::min(newest + 1, s.sm_cursor);
+    const std::size_t budget = final ? std::numeric_limits<std::size_t>::max()
+                                     : std::max(SpreadFit::kReplayPerStep, (pending + left - 1) / left + 1);
+    for (std::size_t n = 0; n < budget && s.sm_cursor <= newest; ++n) {
+      const std::size_t t = s.sm_cursor;
+      const Scalar* z = regressor(t, s.p);
+      const Scalar* z_next = regressor(t + 1, s.p);
+      const Scalar* z_pred = final && t == newest ? regressor(s.T, s.p) : z_next;
+      if (!s.sm.update(z, z + s.p * rec, z_next, z_pred)) {
+        s.sm_ok = false;
+        break;
+      }
+      ++s.sm_cursor;
+    }
+    if (s.sm_cursor > newest) s.stage = SpreadFit::kReady;
+  }
+}
+
+template <typename Scalar_>
+auto EpochRegression<Scalar_>::extrapolate_condition(const SpreadFit& s, Scalar cond) const -> Scalar {
+  // The snapshot has n_s = snap - p' samples, the batch re-fit n_e = T' - f - p'
+  // and the first half n_h = half - p'.  cond(V_bar) grows like a power of
+  // the sample count on the systems where the choice matters (marginally
+  // stable ones: |y_k| grows polynomially), so log cond is extrapolated
+  // linearly in log n from (n_h, cond_half) through (n_s, cond) to n_e:
+  // the estimate at the epoch start that the batch re-fit would make, up to
+  // the estimate's own 1e-3 tolerance.  choose_method() then applies the one
+  // shared rule to it.  No growth is assumed where cond did not grow.
+  const double n_h = static_cast<double>(s.half - s.p), n_s = static_cast<double>(s.snap - s.p);
+  const double n_e = static_cast<double>(s.T - layout_.lead - s.p);
+  if (!(cond > Scalar(0)) || !std::isfinite(cond) || !(s.cond_half > Scalar(0)) || !(n_s > n_h) || !(n_h > 0.0) ||
+      !(n_e > n_s))
+    return cond;
+  const double slope = std::log(static_cast<double>(cond) / static_cast<double>(s.cond_half)) / std::log(n_s / n_h);
+  if (!(slope > 0.0)) return cond;
+  return static_cast<Scalar>(static_cast<double>(cond) * std::pow(n_e / n_s, slope));
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::install_spread(std::size_t T) {
+  SpreadFit& s = spread_;
+  const RowMatrix<Scalar>& RS = s.factor.factor();
+  if (!RS.allFinite())
+    detail::throw_domain_error(std::string(who_) + "::update: the ridge fit overflowed; rescale the observations");
+  UpdateMethod method = s.method;
+  if (method == UpdateMethod::ShermanMorrison && !s.sm_ok) method = UpdateMethod::SquareRoot;  // see SpreadFit
+  // Storage nothing reads any more is freed before commit() allocates the
+  // next fit, so that the allocator can reuse its (already touched) pages
+  // instead of touching fresh ones (a page fault each, see advance()).
+  s.frozen.resize(0, 0);
+  s.est.reset(0);
+  if (method == UpdateMethod::SquareRoot) s.sm = detail::ShermanMorrisonState<Scalar>();
+  if (active_ == UpdateMethod::SquareRoot)
+    sm_ = detail::ShermanMorrisonState<Scalar>();
+  else
+    sr_ = detail::SquareRootState<Scalar>();
+  if (method == UpdateMethod::SquareRoot) s.factor.predict_from(regressor(T, s.p));
+  commit(s.sm, s.factor, method, s.cond, T, s.p, true);
 }
 
 template <typename Scalar_>
@@ -735,7 +1187,6 @@ bool EpochRegression<Scalar_>::last_refit(std::size_t T) const {
 template <typename Scalar_>
 void EpochRegression<Scalar_>::install(const RowMatrix<Scalar>& RS, Scalar cond_half, Scalar cond, std::size_t T,
                                        std::size_t p, bool new_epoch) {
-  const std::size_t r = static_cast<std::size_t>(layout_.record());
   const std::size_t end = T - layout_.lead;
   const bool last = new_epoch && last_refit(T);
   const UpdateMethod method = choose_method(options_.method, last, new_epoch, cond_half, cond, threshold_);
@@ -749,9 +1200,18 @@ void EpochRegression<Scalar_>::install(const RowMatrix<Scalar>& RS, Scalar cond_
     sm.assign_factor(RS, layout_.targets(), z_next, z_pred);
   else
     sr.assign_factor(RS, layout_.targets(), z_pred);
+  commit(sm, sr, method, cond, T, p, new_epoch);
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::commit(detail::ShermanMorrisonState<Scalar>& sm, detail::SquareRootState<Scalar>& sr,
+                                      UpdateMethod method, Scalar cond, std::size_t T, std::size_t p, bool new_epoch) {
+  const std::size_t r = static_cast<std::size_t>(layout_.record());
+  const bool last = new_epoch && last_refit(T);
+  const bool spread_schedule = options_.refit == RefitSchedule::Spread;
   // Spread: the next epoch's fit starts now, from [sqrt(lambda) I | 0].
   SpreadFit spread;
-  if (new_epoch && options_.refit == RefitSchedule::Spread && !last) spread.start(*this, 2 * T);
+  if (new_epoch && spread_schedule && !last) spread.start(*this, 2 * T);
   const std::size_t epoch_start = new_epoch ? T : T_;
   const std::size_t need = 2 * epoch_start * r;
   std::vector<Scalar> window;  // the released history: records T - f - p ... T - 1
@@ -765,9 +1225,9 @@ void EpochRegression<Scalar_>::install(const RowMatrix<Scalar>& RS, Scalar cond_
   // so that no update copies the O(T) history to grow it; at this epoch
   // start it is swapped in if complete (not after a restore: then this one
   // epoch start grows the history by a copy).
-  const bool use_shadow = new_epoch && !last && options_.refit == RefitSchedule::Spread;
+  const bool use_shadow = new_epoch && !last && spread_schedule;
   const bool shadow_ready = use_shadow && shadow_.size() == history_.size() && shadow_.capacity() >= need;
-  std::vector<Scalar> next_shadow;  // empty; after the commit it holds (and frees) the buffer left over
+  std::vector<Scalar> next_shadow;  // empty; after the commit it holds the buffer left over
   if (!last && !shadow_ready && history_.capacity() < need) history_.reserve(need);
   if (use_shadow) next_shadow.reserve(2 * need);  // the epoch starting at 2 T stores up to 4 T records
   // Commit (nothing below throws).
@@ -783,6 +1243,9 @@ void EpochRegression<Scalar_>::install(const RowMatrix<Scalar>& RS, Scalar cond_
     base_ = keep_from;
     steady_ = true;
   }
+  // Spread: the buffers left over (the previous history) are released
+  // page by page over the next updates (see release_retired()).
+  if (spread_schedule && new_epoch) retire(last ? window : next_shadow);
   if (new_epoch) {
     p_ = p;
     T_ = T;

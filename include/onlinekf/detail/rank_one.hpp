@@ -36,6 +36,7 @@
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <string>
 #include <utility>
 
 #include "onlinekf/detail/state_file.hpp"
@@ -137,6 +138,60 @@ class ShermanMorrisonState {
   /// identity; V_bar is never formed or inverted), G~^T = R^{-1} S.
   void assign_factor(const RowMatrix<Scalar>& RS, Eigen::Index m, const Scalar* z_next, const Scalar* z_pred);
 
+  /// Sizes the state for dimension d and m targets (allocates) and zeroes
+  /// it: the storage of an assignment by columns (below), made once so that
+  /// the columns themselves allocate nothing.
+  void reserve(Eigen::Index d, Eigen::Index m) {
+    resize(d, m);
+    P_.setZero();
+    Gt_.setZero();
+    clear_vectors();
+  }
+  /// Sizes the state like reserve() but leaves it uninitialised (allocates,
+  /// touches no page): the spread re-fit zeroes P and G~^T a page per update
+  /// (P_storage(), Gt_storage()), then clear_vectors().
+  void resize(Eigen::Index d, Eigen::Index m) {
+    P_.resize(d, d);
+    Gt_.resize(d, m);
+    g_.resize(d);
+    h_.resize(d);
+    gn_.resize(d);
+    pred_.resize(m);
+    d_ = d;
+    m_ = m;
+    step_ = select_kernel<StepFn, Step>(d_);
+  }
+  /// The d x d entries of P (column-major), for that initialisation.
+  Scalar* P_storage() { return P_.data(); }
+  /// The d x m entries of G~^T (column-major), for that initialisation.
+  Scalar* Gt_storage() { return Gt_.data(); }
+  /// Zeroes the vectors (g, the scratch vectors, the prediction).
+  void clear_vectors() {
+    g_.setZero();
+    h_.setZero();
+    gn_.setZero();
+    pred_.setZero();
+  }
+  /// Zeroes P, G~^T, g and the prediction (no allocation): the start of an
+  /// assignment by columns.
+  void clear() {
+    P_.setZero();
+    Gt_.setZero();
+    g_.setZero();
+    pred_.setZero();
+  }
+  /// The assignment of assign_factor() spread over calls, for the spread
+  /// re-fit: columns j0 ... j1 - 1 of P = R^{-1} R^{-T} from the factor
+  /// [R | S] (d x (d + m), as given to reserve()), each by a forward
+  /// substitution R^T v = e_j and a back substitution R x = v (O(d^2) per
+  /// column, no inverse of V_bar).  Entries i <= j of x go to column j and,
+  /// mirrored, to row j, so that P is exactly symmetric once every column is
+  /// done.  No allocation (gn is the scratch vector).
+  void assign_columns(const RowMatrix<Scalar>& RS, Eigen::Index j0, Eigen::Index j1);
+  /// Completes an assignment by columns: G~^T = R^{-1} S, g = P z_next and
+  /// the prediction for z_pred (d entries each).  No allocation.
+  void finish_assign(const RowMatrix<Scalar>& RS, const Scalar* z_next, const Scalar* z_pred);
+
   /// The prediction G~ z_pred for the regressor given to the last
   /// assign() or update().
   const Vector<Scalar>& prediction() const { return pred_; }
@@ -164,14 +219,16 @@ class ShermanMorrisonState {
   /// G~ (m x d); allocates, not for the hot path.
   Matrix<Scalar> coefficients() const;
 
-  /// Writes the exact state (P, G~^T, g = P z_next, the prediction).
-  void write(StateWriter& w) const {
-    w.put_array("sm_P", P_).put_array("sm_Gt", Gt_).put_array("sm_g", g_).put_array("sm_pred", pred_);
+  /// Writes the exact state (P, G~^T, g = P z_next, the prediction) as the
+  /// records <prefix>P, <prefix>Gt, <prefix>g and <prefix>pred.
+  void write(StateWriter& w, const std::string& prefix = "sm_") const {
+    w.put_array(prefix + "P", P_).put_array(prefix + "Gt", Gt_).put_array(prefix + "g", g_);
+    w.put_array(prefix + "pred", pred_);
   }
-  /// Reads a state of dimension d with m targets written by write();
-  /// throws StateFormatError (and changes nothing) for other shapes or
-  /// non-finite entries.
-  void read(const StateReader& r, Eigen::Index d, Eigen::Index m);
+  /// Reads a state of dimension d with m targets written by write() with
+  /// the same prefix; throws StateFormatError (and changes nothing) for
+  /// other shapes or non-finite entries.
+  void read(const StateReader& r, Eigen::Index d, Eigen::Index m, const std::string& prefix = "sm_");
 
   /// P = V_bar^{-1} (symmetrised from its upper triangle); allocates.
   Matrix<Scalar> inverse_gram() const {
@@ -292,11 +349,54 @@ void ShermanMorrisonState<Scalar>::assign_factor(const RowMatrix<Scalar>& RS, Ei
 }
 
 template <typename Scalar>
-void ShermanMorrisonState<Scalar>::read(const StateReader& r, Eigen::Index d, Eigen::Index m) {
-  Matrix<Scalar> P = read_finite_array<Scalar>(r, "sm_P", d, d);
-  Matrix<Scalar> Gt = read_finite_array<Scalar>(r, "sm_Gt", d, m);
-  Vector<Scalar> g = read_finite_array<Scalar>(r, "sm_g", d, 1);
-  Vector<Scalar> pred = read_finite_array<Scalar>(r, "sm_pred", m, 1);
+void ShermanMorrisonState<Scalar>::assign_columns(const RowMatrix<Scalar>& RS, Eigen::Index j0, Eigen::Index j1) {
+  const Eigen::Index d = d_, ld = RS.cols();
+  const Scalar* R = RS.data();
+  Scalar* ONLINEKF_RESTRICT v = gn_.data();
+  for (Eigen::Index j = j0; j < j1; ++j) {
+    // v = R^{-T} e_j: zero above j; forward substitution along the rows of R.
+    for (Eigen::Index i = 0; i < d; ++i) v[i] = Scalar(0);
+    v[j] = Scalar(1);
+    for (Eigen::Index l = j; l < d; ++l) {
+      const Scalar* ONLINEKF_RESTRICT Rl = R + l * ld;
+      v[l] /= Rl[l];
+      const Scalar vl = v[l];
+      for (Eigen::Index i = l + 1; i < d; ++i) v[i] -= Rl[i] * vl;
+    }
+    // x = R^{-1} v (in place): back substitution, a dot product per row.
+    for (Eigen::Index i = d - 1; i >= 0; --i) {
+      const Scalar* ONLINEKF_RESTRICT Ri = R + i * ld;
+      Scalar acc = v[i];
+      for (Eigen::Index l = i + 1; l < d; ++l) acc -= Ri[l] * v[l];
+      v[i] = acc / Ri[i];
+    }
+    for (Eigen::Index i = 0; i <= j; ++i) P_(i, j) = P_(j, i) = v[i];
+  }
+}
+
+template <typename Scalar>
+void ShermanMorrisonState<Scalar>::finish_assign(const RowMatrix<Scalar>& RS, const Scalar* z_next,
+                                                 const Scalar* z_pred) {
+  const Eigen::Index d = d_, m = m_, ld = RS.cols();
+  for (Eigen::Index c = 0; c < m; ++c)
+    for (Eigen::Index i = 0; i < d; ++i) Gt_(i, c) = RS(i, d + c);
+  back_substitute(RS.data(), ld, d, Gt_.data(), m);
+  g_.setZero();
+  for (Eigen::Index l = 0; l < d; ++l) g_ += z_next[l] * P_.col(l);
+  for (Eigen::Index c = 0; c < m; ++c) {
+    Scalar acc = 0;
+    for (Eigen::Index i = 0; i < d; ++i) acc += Gt_(i, c) * z_pred[i];
+    pred_(c) = acc;
+  }
+}
+
+template <typename Scalar>
+void ShermanMorrisonState<Scalar>::read(const StateReader& r, Eigen::Index d, Eigen::Index m,
+                                        const std::string& prefix) {
+  Matrix<Scalar> P = read_finite_array<Scalar>(r, (prefix + "P").c_str(), d, d);
+  Matrix<Scalar> Gt = read_finite_array<Scalar>(r, (prefix + "Gt").c_str(), d, m);
+  Vector<Scalar> g = read_finite_array<Scalar>(r, (prefix + "g").c_str(), d, 1);
+  Vector<Scalar> pred = read_finite_array<Scalar>(r, (prefix + "pred").c_str(), m, 1);
   Vector<Scalar> h(d), gn(d);
   P_.swap(P);
   Gt_.swap(Gt);
@@ -360,6 +460,24 @@ class SquareRootState {
   /// assign() or update().
   const Vector<Scalar>& prediction() const { return pred_; }
 
+  /// Sizes the factor for d regressors and m targets without initialising
+  /// it (allocates, touches no page): the spread re-fit zeroes its entries
+  /// a page per update (storage()), then set_ridge().
+  void resize(Eigen::Index d, Eigen::Index m) {
+    RS_.resize(d, d + m);
+    resize_scratch(d, m);
+  }
+  /// The d (d + m) entries of [R | S] (row-major), for that initialisation.
+  Scalar* storage() { return RS_.data(); }
+  /// Once every entry is zero: [R | S] = [sqrt(lambda) I | 0], the factor of
+  /// no samples; the prediction is 0.
+  void set_ridge(Scalar sqrt_lambda) {
+    for (Eigen::Index j = 0; j < d_; ++j) RS_(j, j) = sqrt_lambda;
+    x_.setZero();
+    w_.setZero();
+    pred_.setZero();
+  }
+
   /// Rotates the row [z^T | y^T] (d + m entries from z and y) into the
   /// factor, then prepares the prediction for z_next.  Always succeeds
   /// (returns true, for symmetry with ShermanMorrisonState).
@@ -369,6 +487,12 @@ class SquareRootState {
   bool update(const Scalar* z, const Scalar* y, const Scalar* /*z_next*/, const Scalar* z_pred) {
     return step_(*this, z, y, z_pred);
   }
+
+  /// Rotates the row [z^T | y^T] into the factor like update(), with the
+  /// same arithmetic (the same factor to the bit), but prepares no
+  /// prediction (about 1/6 fewer operations): the rows of the spread re-fit,
+  /// whose predictions nobody reads.  Plain loops for any d; no allocation.
+  void rotate_in(const Scalar* z, const Scalar* y);
 
   /// update() through the kernel compiled for dimension D (Eigen::Dynamic:
   /// the dynamic-size one), whatever d is; for tests.  D must be d or Dynamic.
@@ -452,6 +576,31 @@ void SquareRootState<Scalar>::assign_factor(const RowMatrix<Scalar>& RS, Eigen::
   RS_ = RS;
   resize_scratch(RS.rows(), m);
   predict_from(z_pred);
+}
+
+template <typename Scalar>
+void SquareRootState<Scalar>::rotate_in(const Scalar* z, const Scalar* y) {
+  const Eigen::Index d = d_, m = m_, w = d + m;
+  Scalar* ONLINEKF_RESTRICT x = x_.data();
+  for (Eigen::Index l = 0; l < d; ++l) x[l] = z[l];
+  for (Eigen::Index l = 0; l < m; ++l) x[d + l] = y[l];
+  Scalar* RS = RS_.data();
+  for (Eigen::Index j = 0; j < d; ++j) {
+    const Scalar b = x[j];
+    if (b == Scalar(0)) continue;  // update() leaves row j unchanged too
+    Scalar* ONLINEKF_RESTRICT Rj = RS + j * w;
+    const Scalar a = Rj[j];
+    const Scalar rad = std::sqrt(a * a + b * b);
+    const Scalar inv = Scalar(1) / rad;
+    const Scalar c = a * inv, sn = b * inv;
+    Rj[j] = rad;
+    for (Eigen::Index l = j + 1; l < w; ++l) {
+      const Scalar t = Rj[l];
+      const Scalar r = c * t + sn * x[l];
+      x[l] = c * x[l] - sn * t;
+      Rj[l] = r;
+    }
+  }
 }
 
 template <typename Scalar>

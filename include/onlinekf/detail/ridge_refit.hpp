@@ -77,46 +77,127 @@ void householder_triangularize(Scalar* A, Eigen::Index rows, Eigen::Index cols, 
 /// power iteration (two triangular solves per step).  Both are lower bounds
 /// that increase monotonically to the extreme eigenvalues of V_bar; each
 /// stops once a step changes its estimate by less than 1e-3 relatively (at
-/// most 40 steps), which is ample for choosing an update method.  O(d^2) per
-/// step, done once per epoch.
+/// most kMaxSteps = 40 steps), which is ample for choosing an update method.
+///
+/// Resumable: one step() is one iteration, O(d^2) (a triangular product and
+/// its transpose, or two triangular solves), so that the spread re-fit can
+/// run the estimate a bounded slice per update; gram_condition_estimate()
+/// runs it to the end at once, with the same operations in the same order
+/// (the same result to the bit).  The state (x, the two running estimates,
+/// the stage and the iteration) is what a state file stores mid-estimate;
+/// u is scratch.  After reset() nothing allocates.
+template <typename Scalar>
+class GramConditionEstimator {
+ public:
+  /// Iterations of each of the two loops at most.
+  static constexpr int kMaxSteps = 40;
+  /// Stages: power iteration, inverse iteration, finished.
+  enum Stage : int { kPower = 0, kInverse = 1, kDone = 2 };
+
+  /// Sizes the vectors for d x d factors (allocates) and starts.
+  void reset(Eigen::Index d) {
+    x_.resize(d);
+    u_.resize(d);
+    start();
+  }
+  /// Starts a new estimate (no allocation).
+  void start() {
+    start_vector();
+    smax2_ = sminv2_ = Scalar(0);
+    it_ = 0;
+    stage_ = kPower;
+  }
+  /// Whether the estimate is complete.
+  bool done() const { return stage_ == kDone; }
+  /// The estimate of cond_2(R^T R) (infinite if an iterate overflowed); only when done().
+  Scalar value() const { return infinite_ ? std::numeric_limits<Scalar>::infinity() : smax2_ * sminv2_; }
+
+  /// One iteration on the upper triangle of R (d x d, as given to reset()).
+  template <typename DR>
+  void step(const Eigen::MatrixBase<DR>& R) {
+    const auto U = R.template triangularView<Eigen::Upper>();
+    const Scalar rtol = Scalar(1e-3);
+    if (stage_ == kPower) {
+      u_.noalias() = U * x_;
+      const Scalar prev = smax2_;
+      smax2_ = u_.squaredNorm();  // ||R x||^2 = x^T V_bar x with ||x|| = 1
+      if (!std::isfinite(smax2_)) return finish_infinite();
+      if (it_ > 0 && smax2_ - prev <= rtol * smax2_) return next_loop();
+      x_.noalias() = U.transpose() * u_;
+      const Scalar nx = x_.norm();
+      if (!(nx > Scalar(0))) return next_loop();
+      x_ /= nx;
+      if (++it_ == kMaxSteps) next_loop();
+    } else if (stage_ == kInverse) {
+      u_ = x_;
+      U.transpose().solveInPlace(u_);  // R^{-T} x
+      const Scalar prev = sminv2_;
+      sminv2_ = u_.squaredNorm();  // x^T V_bar^{-1} x with ||x|| = 1 -> 1 / lambda_min(V_bar)
+      if (!std::isfinite(sminv2_)) return finish_infinite();
+      if (it_ > 0 && sminv2_ - prev <= rtol * sminv2_) return finish();
+      U.solveInPlace(u_);  // V_bar^{-1} x
+      const Scalar nu = u_.norm();
+      if (!(nu > Scalar(0)) || !std::isfinite(nu)) return finish();
+      x_ = u_ / nu;
+      if (++it_ == kMaxSteps) finish();
+    }
+  }
+
+  /// The stored state: stage, iteration, x and the two running estimates.
+  int stage() const { return stage_; }
+  /// Iteration within the current loop.
+  int iteration() const { return it_; }
+  /// The current iterate.
+  const Vector<Scalar>& iterate() const { return x_; }
+  /// The running estimate of lambda_max(V_bar).
+  Scalar largest() const { return smax2_; }
+  /// The running estimate of 1 / lambda_min(V_bar).
+  Scalar inverse_smallest() const { return sminv2_; }
+  /// Restores a state read from a file (x has the size given to reset();
+  /// 0 <= stage < kDone, 0 <= it < kMaxSteps, checked by the caller).
+  void restore(int stage, int it, const Vector<Scalar>& x, Scalar smax2, Scalar sminv2) {
+    stage_ = stage;
+    it_ = it;
+    x_ = x;
+    smax2_ = smax2;
+    sminv2_ = sminv2;
+    infinite_ = false;
+  }
+
+ private:
+  // A deterministic start vector with no special structure.
+  void start_vector() {
+    for (Eigen::Index i = 0; i < x_.size(); ++i) x_(i) = Scalar(1) + Scalar(i % 7) / Scalar(7);
+    x_.normalize();
+    infinite_ = false;
+  }
+  void next_loop() {
+    start_vector();
+    it_ = 0;
+    stage_ = kInverse;
+  }
+  void finish() { stage_ = kDone; }
+  void finish_infinite() {
+    infinite_ = true;
+    stage_ = kDone;
+  }
+
+  Vector<Scalar> x_, u_;
+  Scalar smax2_ = 0, sminv2_ = 0;
+  int it_ = 0;
+  int stage_ = kPower;
+  bool infinite_ = false;
+};
+
+/// gram_condition_estimate: GramConditionEstimator run to the end on R
+/// (d x d, upper triangle used); O(d^2) per iteration, at most 80
+/// iterations.  Allocates its two vectors.
 template <typename DR>
 typename DR::Scalar gram_condition_estimate(const Eigen::MatrixBase<DR>& R) {
-  using Scalar = typename DR::Scalar;
-  const Eigen::Index d = R.rows();
-  const auto U = R.template triangularView<Eigen::Upper>();
-  constexpr int kMaxSteps = 40;
-  const Scalar rtol = Scalar(1e-3);
-  // A deterministic start vector with no special structure.
-  Vector<Scalar> v(d);
-  for (Eigen::Index i = 0; i < d; ++i) v(i) = Scalar(1) + Scalar(i % 7) / Scalar(7);
-  v.normalize();
-  Vector<Scalar> x = v, u(d);
-  Scalar smax2 = 0, sminv2 = 0;
-  for (int it = 0; it < kMaxSteps; ++it) {
-    u.noalias() = U * x;
-    const Scalar prev = smax2;
-    smax2 = u.squaredNorm();  // ||R x||^2 = x^T V_bar x with ||x|| = 1
-    if (!std::isfinite(smax2)) return std::numeric_limits<Scalar>::infinity();
-    if (it > 0 && smax2 - prev <= rtol * smax2) break;
-    x.noalias() = U.transpose() * u;
-    const Scalar nx = x.norm();
-    if (!(nx > Scalar(0))) break;
-    x /= nx;
-  }
-  x = v;
-  for (int it = 0; it < kMaxSteps; ++it) {
-    u = x;
-    U.transpose().solveInPlace(u);  // R^{-T} x
-    const Scalar prev = sminv2;
-    sminv2 = u.squaredNorm();  // x^T V_bar^{-1} x with ||x|| = 1 -> 1 / lambda_min(V_bar)
-    if (!std::isfinite(sminv2)) return std::numeric_limits<Scalar>::infinity();
-    if (it > 0 && sminv2 - prev <= rtol * sminv2) break;
-    U.solveInPlace(u);  // V_bar^{-1} x
-    const Scalar nu = u.norm();
-    if (!(nu > Scalar(0)) || !std::isfinite(nu)) break;
-    x = u / nu;
-  }
-  return smax2 * sminv2;
+  GramConditionEstimator<typename DR::Scalar> e;
+  e.reset(R.rows());
+  while (!e.done()) e.step(R);
+  return e.value();
 }
 
 /// Accumulates the triangular factor of the augmented ridge data matrix

@@ -334,3 +334,135 @@ TEST_CASE("spread re-fit: a state saved mid-epoch continues bit for bit", "[epoc
   REQUIRE_THROWS_AS(Online::deserialize(rewrite(pred.serialize(), "OnlinePredictor", 2, {}, {{"spread_cursor", 5000}})),
                     onlinekf::StateFormatError);
 }
+
+namespace {
+
+// The spread stage recorded in a state image (0 = init, 1 = rows ... 7 =
+// ready; -1: no spread fit in progress; a file without the record: rows).
+int spread_stage(const std::string& image, const char* kind) {
+  const onlinekf::StateReader r(image, kind, 2);
+  if (!r.get_bool("spread_active")) return -1;
+  return r.has("spread_stage") ? static_cast<int>(r.get_u64("spread_stage")) : 1;
+}
+
+// Saves `pred` after every update of k = begin ... end - 1, restores each
+// image into a fresh predictor and runs it to the end of Y next to the
+// uninterrupted one: every prediction and the final image must be the same
+// bits.  Returns the set of spread stages the images were saved in.
+template <typename Predictor, typename Feed>
+std::set<int> check_restore_every_step(Predictor& pred, const char* kind, std::size_t N, std::size_t begin,
+                                       std::size_t end, Feed feed) {
+  std::vector<std::string> images;
+  std::vector<Eigen::MatrixXd> predictions(N);
+  for (std::size_t k = 0; k < N; ++k) {
+    if (pred.ready()) predictions[k] = Eigen::MatrixXd(*pred.predict());
+    feed(pred, k);
+    if (k >= begin && k < end) images.push_back(pred.serialize());
+  }
+  const std::string final_image = pred.serialize();
+  std::set<int> stages;
+  for (std::size_t i = 0; i < images.size(); ++i) {
+    stages.insert(spread_stage(images[i], kind));
+    Predictor restored = Predictor::deserialize(images[i]);
+    INFO("saved after the update of k = " << begin + i);
+    REQUIRE(restored.serialize() == images[i]);
+    for (std::size_t k = begin + i + 1; k < N; ++k) {
+      const Eigen::MatrixXd p(*restored.predict());
+      if (!onlinekf_test::same_bits(p, predictions[k])) FAIL("prediction of k = " << k << " differs");
+      feed(restored, k);
+    }
+    if (restored.serialize() != final_image) FAIL("final state differs");
+  }
+  return stages;
+}
+
+}  // namespace
+
+TEST_CASE("spread re-fit: a state saved after any update across an epoch start continues bit for bit",
+          "[epoch_regression][spread]") {
+  // T = 320 ... 639 builds the fit of T' = 640 (p' = ceil(2 ln 640) = 13):
+  // its backlog is absorbed near k = 480, then the condition estimates, the
+  // choice, the conversion to P and its replay run until the epoch start;
+  // saving after every update of k = 440 ... 659 covers every stage and the
+  // start of the next epoch's fit (its storage initialised a page per
+  // update, then its rows).
+  const std::size_t N = 700, begin = 440, end = 660;
+  SECTION("stable two-output system, Auto (Sherman-Morrison chosen)") {
+    const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 21, N);
+    OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
+    o.refit = RefitSchedule::Spread;
+    Online pred(2, o);
+    const std::set<int> stages = check_restore_every_step(
+        pred, "OnlinePredictor", N, begin, end, [&](Online& p, std::size_t k) { p.update(Y.col(Eigen::Index(k))); });
+    REQUIRE(pred.active_method() == UpdateMethod::ShermanMorrison);
+    for (int stage = 0; stage <= 7; ++stage) {
+      INFO("stage " << stage);
+      CHECK(stages.count(stage) == 1);
+    }
+  }
+  SECTION("paper's system, Auto with threshold 1e6 (square-root form chosen)") {
+    const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 22, N);
+    OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
+    o.refit = RefitSchedule::Spread;
+    o.auto_condition_threshold = 1e6;
+    Online pred(1, o);
+    const std::set<int> stages = check_restore_every_step(
+        pred, "OnlinePredictor", N, begin, end, [&](Online& p, std::size_t k) { p.update(Y.col(Eigen::Index(k))); });
+    REQUIRE(pred.active_method() == UpdateMethod::SquareRoot);
+    for (int stage : {0, 1, 2, 3, 4, 7}) {
+      INFO("stage " << stage);
+      CHECK(stages.count(stage) == 1);
+    }
+    CHECK(stages.count(5) == 0);  // no conversion to P when the square-root form is chosen
+  }
+  SECTION("f-step predictor (f = 2), explicit Sherman-Morrison") {
+    const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 23, N);
+    OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::ShermanMorrison, 20, 2.0);
+    o.refit = RefitSchedule::Spread;
+    onlinekf::MultiStepPredictor<double> pred(2, 2, o);
+    const std::set<int> stages =
+        check_restore_every_step(pred, "MultiStepPredictor", N, begin, end,
+                                 [&](onlinekf::MultiStepPredictor<double>& p, std::size_t k) { p.update(Y.col(Eigen::Index(k))); });
+    for (int stage : {0, 1, 3, 4, 5, 6, 7}) {
+      INFO("stage " << stage);
+      CHECK(stages.count(stage) == 1);
+    }
+    CHECK(stages.count(2) == 0);  // no first-half estimate without Auto
+  }
+}
+
+TEST_CASE("spread re-fit: on the paper's system the forms and predictions agree with AtEpochStart",
+          "[epoch_regression][spread]") {
+  // Auto's choice under Spread is made on the factor up to L ~ 100 samples
+  // before the epoch start (see SpreadFit); with the default threshold and
+  // with thresholds that make the switch to the square-root form fall in
+  // other epochs, it must still pick the form AtEpochStart picks, and the
+  // predictions agree far inside the README's accuracy of the update forms
+  // against an exact solve (<= 1e-3 sqrt(R_bar)).
+  const std::size_t N = 21000;  // epochs to T_11 = 20480
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 24, N);
+  for (double threshold : {0.0, 1e8, 1e10, 1e12}) {
+    OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
+    o.auto_condition_threshold = threshold;
+    OnlinePredictorOptions s = o;
+    s.refit = RefitSchedule::Spread;
+    Online a(1, o), b(1, s);
+    double worst = 0;
+    std::string forms;
+    for (Eigen::Index k = 0; k < Y.cols(); ++k) {
+      if (a.ready()) {
+        worst = std::max(worst, relative_gap(*b.predict(), *a.predict()));
+        INFO("threshold " << threshold << ", k = " << k);
+        REQUIRE(b.active_method() == a.active_method());
+      }
+      const std::size_t epoch = a.epoch();
+      a.update(Y.col(k));
+      b.update(Y.col(k));
+      if (a.epoch() != epoch) forms += a.active_method() == UpdateMethod::ShermanMorrison ? 'S' : 'R';
+    }
+    INFO("threshold " << threshold << ": forms by epoch " << forms);
+    CHECK(forms.find('S') != std::string::npos);
+    CHECK(forms.find('R') != std::string::npos);  // the switch happens in this run
+    CHECK(worst < 1e-6);
+  }
+}

@@ -78,7 +78,8 @@ const Window kWindows[] = {{20, 39, 1}, {160, 319, 4}};
 // those of a twin predictor driven through the allocating predict().
 template <typename Case>
 void check_predictor_hot_loop(const System& sys, UpdateMethod method, std::uint64_t seed,
-                              UpdateMethod expected_active_in_last_window, double auto_threshold = 0.0) {
+                              UpdateMethod expected_active_in_last_window, double auto_threshold = 0.0,
+                              onlinekf::RefitSchedule refit = onlinekf::RefitSchedule::AtEpochStart) {
   using Scalar = typename Case::Scalar;
   using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
   const Eigen::Index m = sys.m();
@@ -89,6 +90,7 @@ void check_predictor_hot_loop(const System& sys, UpdateMethod method, std::uint6
   o.beta = 2.0;
   o.method = method;
   o.auto_condition_threshold = auto_threshold;
+  o.refit = refit;
   auto pred = Case::make(m, o);
   auto out = Case::output_for(pred);
   Vector y(m), u(Case::inputs);
@@ -184,6 +186,25 @@ TEMPLATE_TEST_CASE("nomalloc: predict(out) + update allocate nothing inside an e
   }
   SECTION("Auto, m = 2") {
     check_predictor_hot_loop<Case>(mimo, UpdateMethod::Auto, 107, UpdateMethod::ShermanMorrison);
+  }
+  // RefitSchedule::Spread: inside the epoch T = 160 the next epoch's fit
+  // runs every stage (rows, both condition estimates, the choice, for
+  // Sherman-Morrison the conversion to P and its rank-one replay) and the
+  // history's next buffer is filled, all without allocating.
+  const auto spread = onlinekf::RefitSchedule::Spread;
+  SECTION("Spread, Auto (Sherman-Morrison form), m = 1") {
+    check_predictor_hot_loop<Case>(siso, UpdateMethod::Auto, 108, UpdateMethod::ShermanMorrison, 0.0, spread);
+  }
+  SECTION("Spread, Auto (square-root form), m = 1") {
+    check_predictor_hot_loop<Case>(onlinekf::paper_system<double>(), UpdateMethod::Auto, 109, UpdateMethod::SquareRoot,
+                                   1e6, spread);
+  }
+  SECTION("Spread, ShermanMorrison, m = 2") {
+    check_predictor_hot_loop<Case>(mimo, UpdateMethod::ShermanMorrison, 110, UpdateMethod::ShermanMorrison, 0.0,
+                                   spread);
+  }
+  SECTION("Spread, SquareRoot, m = 2") {
+    check_predictor_hot_loop<Case>(mimo, UpdateMethod::SquareRoot, 111, UpdateMethod::SquareRoot, 0.0, spread);
   }
 }
 
