@@ -23,6 +23,8 @@
 
 #include <Eigen/Core>
 
+#include <cmath>
+#include <limits>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -112,6 +114,67 @@ class Predictor : public detail::EpochRegression<typename PredictorTraits<Derive
     this->append(u);
     this->advance();
   }
+
+  /// The limit on rounding_error_bound() above which precision_exhausted()
+  /// holds (see there for the choice).
+  static constexpr double kPrecisionLimit = 1e-2;
+
+  /// First-order bound on the relative rounding error of the current fit in
+  /// the working precision eps = std::numeric_limits<Scalar>::epsilon(),
+  /// from the cond(V_bar) estimate of the last re-fit (condition_estimate())
+  /// and the update form of the current epoch:
+  ///   square-root form:  sqrt(cond(V_bar)) eps -- the state is the
+  ///     triangular factor R of V_bar = R^T R, cond(R) = sqrt(cond(V_bar)),
+  ///     and a backward-stable orthogonal (QR / Givens) least-squares solve
+  ///     has relative error about cond(R) eps;
+  ///   Sherman-Morrison:  cond(V_bar) eps -- it propagates P = V_bar^{-1},
+  ///     the normal-equations form, whose relative error is about
+  ///     cond(V_bar) eps
+  /// (Higham, Accuracy and Stability of Numerical Algorithms, 2nd ed.,
+  /// ch. 20: sec. 20.2 for QR, sec. 20.4 for the normal equations; the
+  /// term in cond(R)^2 eps |residual| / (|Z| |G|) of the QR bound is left
+  /// out).  0 during the warm-up.  For the Sherman-Morrison form the limit
+  /// 1e-2 is Auto's default switching point 0.01 / eps, so an Auto epoch in
+  /// that form never exceeds it at its re-fit.
+  Scalar rounding_error_bound() const {
+    if (!this->ready()) return Scalar(0);
+    const Scalar kappa = this->condition_estimate();
+    const Scalar eps = std::numeric_limits<Scalar>::epsilon();
+    return this->active_method() == UpdateMethod::ShermanMorrison ? kappa * eps : std::sqrt(kappa) * eps;
+  }
+
+  /// Whether the working precision no longer supports the fit:
+  /// rounding_error_bound() > kPrecisionLimit = 1e-2 (or is not finite).
+  /// With float (eps = 1.2e-7) the square-root form reaches it at
+  /// cond(V_bar) = 7e9 -- on the paper's Section V system, whose outputs
+  /// grow like k^1.5, at the epoch start T = 768 (cond 4e10; measured in
+  /// tests/cpp/test_float_precision.cpp), after which float's prediction
+  /// drifts to several sqrt(R_bar) from double's -- and Sherman-Morrison at
+  /// 8.4e4; with double at 2e27 and 4.5e13.
+  ///
+  /// Why 1e-2: the bound is a worst case (measured errors are one to two
+  /// orders below it, see bench/long_run_accuracy.cpp), so at the limit the
+  /// fit is typically still good to 1e-3-1e-4 relative, and the alarm comes
+  /// before the error reaches the prediction's scale; and the cond(V_bar)
+  /// estimate is itself computed in Scalar from the factor R, whose smallest
+  /// singular value is resolved only while cond(R) eps << 1: at
+  /// cond(R) eps = 1e-2 it still has about two correct digits, so the test
+  /// is made while its input is still meaningful (at cond(R) eps ~ 1 it
+  /// would not be).
+  ///
+  /// A status, not a refusal: update() keeps working and never throws for
+  /// it, because a predictor fed for days by a control loop should degrade
+  /// visibly (the caller polls this and switches to a double predictor, or
+  /// caps the past horizon) rather than stop consuming data at an arbitrary
+  /// step; the Python bindings emit one RuntimeWarning per object when it
+  /// first holds.  It is a function of the state (condition_estimate() and
+  /// active_method()), so a restored predictor reports the same.  The
+  /// estimate is refreshed at each re-fit (every epoch start while p grows,
+  /// and at a Sherman-Morrison recovery); once p is final (max_past_horizon
+  /// reached, or a constant past_horizon, in the square-root form) no
+  /// re-fit runs and the estimate, hence this status, stays that of the last
+  /// re-fit although cond(V_bar) may keep growing.
+  bool precision_exhausted() const { return !(rounding_error_bound() <= Scalar(kPrecisionLimit)); }
 
   /// Current estimate G~ (targets x d, oldest lag first; empty during the
   /// warm-up).  Allocates.

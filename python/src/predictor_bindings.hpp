@@ -5,7 +5,9 @@
 
 #include <onlinekf/predictor.hpp>
 
+#include <cstdio>
 #include <list>
+#include <string>
 
 #include "convert.hpp"
 
@@ -17,7 +19,27 @@ struct WithGaps : Base_ {
   using Base = Base_;  ///< the C++ class
   explicit WithGaps(Base_&& base) : Base_(std::move(base)) {}
   std::vector<std::int64_t> gaps;  ///< rows of the last predict_sequence input skipped (missing="skip")
+  bool precision_warned = false;   ///< whether the exhausted-precision RuntimeWarning was emitted (predictors)
 };
+
+/// The RuntimeWarning of a predictor whose precision_exhausted() holds, emitted once per
+/// object (the first update after which it holds; a copy from to_bytes / pickle warns anew).
+/// A status, not an error: the observation was consumed, and the object keeps working.  With
+/// warnings turned into errors (-W error) the warning raises after the update.
+template <class Bound>
+void warn_precision_once(Bound& p, const char* name) {
+  if (p.precision_warned || !p.precision_exhausted()) return;
+  p.precision_warned = true;
+  char numbers[96];
+  std::snprintf(numbers, sizeof numbers, "rounding_error_bound = %.3g > 0.01 (estimated cond(V_bar) %.3g, ",
+                static_cast<double>(p.rounding_error_bound()), static_cast<double>(p.condition_estimate()));
+  const std::string message =
+      std::string(name) + ": the working precision no longer supports the fit after " +
+      std::to_string(p.n_observed()) + " observations: " + numbers + onlinekf::to_string(p.active_method()) +
+      " form); its predictions may have lost their accuracy (the square-root form, method='square_root' "
+      "or 'auto', stays accurate to a far larger cond(V_bar))";
+  if (PyErr_WarnEx(PyExc_RuntimeWarning, message.c_str(), 1) != 0) throw py::error_already_set();
+}
 
 /// A docstring joined from parts, kept alive for the module's lifetime.
 inline const char* docstring(std::initializer_list<const char*> parts) {
@@ -175,11 +197,13 @@ py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* doc, const 
     Eigen::Index q = 0;
     if constexpr (kInputs) q = p.q();
     const Rows rows(Y, p.m(), U, "U", q, missing, P::max_observation());
-    return predict_rows(p, rows, width(p), kStacked, [&](Eigen::Map<Eigen::MatrixXd> block) {
+    CArray out = predict_rows(p, rows, width(p), kStacked, [&](Eigen::Map<Eigen::MatrixXd> block) {
       if (!predict_into(p, block)) block.setConstant(std::numeric_limits<double>::quiet_NaN());
     }, [&](py::ssize_t k) {
       if constexpr (kInputs) p.update(rows.y(k), rows.u(k)); else p.update(rows.y(k));
     });
+    warn_precision_once(p, Traits::kName);
+    return out;
   };
   const char* sequence_doc = docstring({
       "Predict each row of Y from the rows before it, consuming them (predict(), then update() per row).\n\n"
@@ -238,6 +262,14 @@ py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* doc, const 
                              "The threshold on cond(V_bar) above which method 'auto' uses the square-root update: the\n"
                              "option auto_condition_threshold, or 0.01 / machine epsilon when it is 0 (the default).")
       .def_property_readonly("recoveries", &P::recoveries, "Sherman-Morrison breakdowns repaired by a re-fit.")
+      .def_property_readonly("rounding_error_bound", [](const Bound& p) { return double(p.rounding_error_bound()); },
+                             "First-order bound on the fit's relative rounding error: sqrt(cond(V_bar)) eps in the\n"
+                             "square-root form, cond(V_bar) eps in the Sherman-Morrison form (condition_estimate of the\n"
+                             "last re-fit); 0 in the warm-up.")
+      .def_property_readonly("precision_exhausted", [](const Bound& p) { return p.precision_exhausted(); },
+                             "Whether rounding_error_bound exceeds 0.01: the working precision no longer supports the\n"
+                             "fit.  A status, not an error: update() keeps working, and the first update after which it\n"
+                             "holds emits one RuntimeWarning per object.  Refreshed at each re-fit (epoch start).")
       .def("__repr__", [](const Bound& p) {
         std::string extra;
         if constexpr (kStacked) extra = ", horizon=" + std::to_string(p.horizon());
@@ -251,11 +283,16 @@ py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* doc, const 
       const VectorArg yv(y, "y", p.m());  // y is checked first
       const VectorArg uv(u, "u", p.q());
       p.update(yv.map(), uv.map());
-    }, py::arg("y"), py::arg("u"), "Consume y_k and the input u_k; ValueError (changing nothing) for a bad one.")
+      warn_precision_once(p, Traits::kName);
+    }, py::arg("y"), py::arg("u"), "Consume y_k and the input u_k; ValueError (changing nothing) for a bad one.\n"
+       "RuntimeWarning (once per object) when precision_exhausted first holds.")
         .def("predict_sequence", sequence, py::arg("Y"), py::arg("U"), py::arg("missing") = "error", sequence_doc);
   } else {
-    cls.def("update", [](Bound& p, py::handle y) { p.update(VectorArg(y, "y", p.m()).map()); }, py::arg("y"),
-            "Consume y_k; ValueError (changing nothing) for a wrong shape or a NaN/Inf.")
+    cls.def("update", [](Bound& p, py::handle y) {
+      p.update(VectorArg(y, "y", p.m()).map());
+      warn_precision_once(p, Traits::kName);
+    }, py::arg("y"), "Consume y_k; ValueError (changing nothing) for a wrong shape or a NaN/Inf.\n"
+       "RuntimeWarning (once per object) when precision_exhausted first holds.")
         .def("predict_sequence", [sequence](Bound& p, py::handle Y, py::handle missing) {
           return sequence(p, Y, py::none(), missing);
         }, py::arg("Y"), py::arg("missing") = "error", sequence_doc);

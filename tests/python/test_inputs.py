@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 import support
-from support import SLOPE_THRESHOLD, derive_seed, epoch_horizon, loglog_slope
+from support import SLOPE_THRESHOLD, derive_seed, epoch_horizon, loglog_slope, t_margin
 
 import onlinekf
 
@@ -414,8 +414,11 @@ def test_monte_carlo_inputs_need_a_system_with_inputs():
 
 
 # ---------------------------------------------------------------------------
-# regret growth with inputs (support.loglog_slope, threshold and margin in
-# support.py).  Measured when the test was written (seed 1, 6 runs, T_init = 20,
+# regret growth with inputs (support.loglog_slope, threshold in support.py).
+# Every band is mean +- k se with se estimated from the runs and k =
+# t_margin(runs), the upper 1e-6 quantile of Student's t with runs - 1
+# degrees of freedom (24.8 for 6 runs): false-failure rate 1e-6 per check.
+# Measured when the test was written (seed 1, 6 runs, T_init = 20,
 # excitation 1, N = 1e5; slope with its se):
 #   paper, open loop:   inputs beta = 2: R_1e3 = 1349, R_1e5 = 3267,    slope 0.192 (0.009)
 #                       inputs p = 2:    R_1e3 = 7872, R_1e5 = 881052,  slope 1.024 (0.014)
@@ -426,9 +429,18 @@ def test_monte_carlo_inputs_need_a_system_with_inputs():
 #   stable, open loop:  inputs beta = 2: R_1e3 = 410,  R_1e5 = 1020,    slope 0.198 (0.008)
 #                       inputs p = 1:    R_1e3 = 94,   R_1e5 = 6199,    slope 0.910 (0.011)
 #                       outputs only:    R_1e3 = 1677, R_1e5 = 126973,  slope 0.940 (0.005)
+# so the tightest check, stable p = 1, has 0.910 - 24.8 * 0.011 = 0.64 > 0.6.
 # In closed loop the system is stable (rho(A - B L) = 0.47), so the bias of a
 # constant p is C (A - K C)^p x^_{k-p} with rho(A - K C) = 0.48: p = 2 leaves
 # a linear regret, p = 4 a much smaller one (slope 0.52 at N = 1e5).
+#
+# What the threshold separates: log^2 growth (slope 0.22 from 1e3 to 1e5)
+# from linear growth (slope 1), the regret of the nearest wrong predictor
+# that a slope can see -- a horizon that does not grow (the "constant" one
+# here, checked against the same threshold from the other side) or a
+# predictor that ignores the inputs ("outputs only", a fraction checked
+# below).  A schedule one epoch late keeps log^2 growth and needs the
+# increment-ratio statistic with hundreds of runs (test_monte_carlo.py).
 
 INPUT_GROWTH_STEPS = 100_000
 INPUT_GROWTH_RUNS = 6
@@ -460,43 +472,64 @@ def input_growth(request):
 def test_input_predictor_regret_grows_polylogarithmically(input_growth):
     slope, se, r_small, r_large = loglog_slope(input_growth.regret["inputs"], 20, 1000, INPUT_GROWTH_STEPS)
     assert r_small > 0
-    assert slope + 5 * se < SLOPE_THRESHOLD, (input_growth.inputs, slope, se, r_small, r_large)
+    assert slope + t_margin(INPUT_GROWTH_RUNS) * se < SLOPE_THRESHOLD, (input_growth.inputs, slope, se, r_small, r_large)
 
 
 def test_input_predictor_with_a_short_constant_horizon_grows_linearly(input_growth):
     slope, se, r_small, r_large = loglog_slope(input_growth.regret["constant"], 20, 1000, INPUT_GROWTH_STEPS)
-    assert slope - 5 * se > SLOPE_THRESHOLD, (input_growth.inputs, slope, se, r_small, r_large)
+    assert slope - t_margin(INPUT_GROWTH_RUNS) * se > SLOPE_THRESHOLD, (input_growth.inputs, slope, se, r_small, r_large)
 
 
 def test_input_predictor_regret_is_a_small_fraction_of_the_output_only_regret(input_growth):
-    # ln(mean R_in / mean R_out) at N = 1e5 with a delta-method standard
-    # error over the runs (as in support.loglog_slope).  Measured ratios at
-    # N = 1e4 / 1e5: 0.084 / 0.013 (paper, open loop), 0.006 / 0.001 (closed
-    # loop), 0.050 / 0.008 (stable): the output-only regret is linear, so the
-    # fraction keeps shrinking.  Claim: below 0.1 at N = 1e5, and smaller at
-    # 1e5 than at 1e4.
-    ratios = []
+    # ln(mean R_in / mean R_out) at N = 1e4 and 1e5, and its change between
+    # them, with delta-method standard errors over the runs (as in
+    # support.loglog_slope): to first order ln(mean a / mean b) fluctuates
+    # like the mean of x_r = a_r / E a - b_r / E b, and the change like the
+    # mean of the per-run difference of those x_r (the same runs at both N,
+    # so the difference keeps their covariance).  Measured ratios at N = 1e4 /
+    # 1e5: 0.084 / 0.013 (paper, open loop), 0.006 / 0.001 (closed loop),
+    # 0.050 / 0.008 (stable): the output-only regret is linear, so the
+    # fraction keeps shrinking.  Claims: below 0.1 at N = 1e5, and smaller at
+    # 1e5 than at 1e4 (the wrong predictor, outputs only, has fraction 1).
+    k = t_margin(INPUT_GROWTH_RUNS)
+    logs, xs = [], []
     for n in (10_000, INPUT_GROWTH_STEPS):
         a = input_growth.regret["inputs"][:, n - 1 - 20]
         b = input_growth.regret["outputs only"][:, n - 1 - 20]
-        x = a / a.mean() - b / b.mean()
-        ratios.append((math.log(a.mean() / b.mean()), x.std(ddof=1) / math.sqrt(len(x))))
-    (log_small, se_small), (log_large, se_large) = ratios
-    assert log_large + 5 * se_large < math.log(0.1), (input_growth.inputs, ratios)
-    assert log_large + 5 * se_large < log_small - 5 * se_small, (input_growth.inputs, ratios)
+        logs.append(math.log(a.mean() / b.mean()))
+        xs.append(a / a.mean() - b / b.mean())
+    runs = INPUT_GROWTH_RUNS
+    se_large = xs[1].std(ddof=1) / math.sqrt(runs)
+    change = logs[1] - logs[0]
+    se_change = (xs[1] - xs[0]).std(ddof=1) / math.sqrt(runs)
+    assert logs[1] + k * se_large < math.log(0.1), (input_growth.inputs, logs, se_large)
+    assert change + k * se_change < 0, (input_growth.inputs, logs, change, se_change)
 
 
 # ---------------------------------------------------------------------------
 # G~_p^in -> G_p^in = [C (A-KC)^{p-1} B, ..., C B]
 #
-# Open loop on the paper system (white inputs, 6 seeds): the relative
-# Frobenius error e_N = |G~_in - G_p^in| / |G_p^in| at N = 1e3, 1e4, 1e5
-# (p the predictor's current horizon: 13, 18, 23).  Measured when written:
-# mean e = 0.202, 0.085, 0.030; mean ln(e_1e4 / e_1e3) = -0.87 (se 0.14),
-# ln(e_1e5 / e_1e4) = -1.01 (se 0.12), ln(e_1e5 / e_1e3) = -1.88 (se 0.07).  A ridge estimate converges like
-# 1/sqrt(N): ln(1/sqrt(10)) = -1.15 per decade.  Checks, with 5-se margins
-# over the seeds: the error decreases over each decade, and over the two
-# decades by at least sqrt(10) (half the 1/sqrt(N) rate).
+# Open loop on the paper system (white inputs, G_IN_SEEDS = 24 seeds): the
+# relative Frobenius error e_N = |G~_in - G_p^in| / |G_p^in| at N = 1e3, 1e4,
+# 1e5 (p the predictor's current horizon: 13, 18, 23).  Measured when written
+# (24 seeds): mean e = 0.227, 0.094, 0.031; mean ln(e_1e4 / e_1e3) = -0.88
+# (se 0.051), ln(e_1e5 / e_1e4) = -1.10 (se 0.040), ln(e_1e5 / e_1e3) = -1.98
+# (se 0.049); the upper band of e_1e5 is 0.037.  A ridge estimate converges like 1/sqrt(N): ln(1/sqrt(10)) =
+# -1.15 per decade.  Checks, with t_margin(G_IN_SEEDS) = 6.3 se (false-failure
+# rate 1e-6 each): the error decreases over each decade, and over the two
+# decades by at least sqrt(10) (half the 1/sqrt(N) rate); and the estimate is
+# closer to G_p^in than the nearest wrong answer, the same coefficients one
+# lag off (a regressor misaligned by one step): e_N at 1e5 is below a third
+# of |G_p^in - shift(G_p^in)| / |G_p^in| (0.69 for p = 23).
+
+G_IN_SEEDS = 24
+
+
+def _shifted(ref: np.ndarray) -> np.ndarray:
+    """G_p^in with every lag moved one step older: lag j's coefficient at lag j + 1."""
+    out = np.zeros_like(ref)
+    out[:, :-1] = ref[:, 1:]
+    return out
 
 
 def _g_in_errors(seed):
@@ -512,16 +545,24 @@ def _g_in_errors(seed):
         done = n
         ref = support.input_markov_reference(A, B, C, K, p.past_horizon)
         errors.append(np.linalg.norm(p.G_in - ref) / np.linalg.norm(ref))
-    return errors
+    shift_error = np.linalg.norm(_shifted(ref) - ref) / np.linalg.norm(ref)
+    return errors + [shift_error]
 
 
 def test_learned_input_coefficients_approach_the_input_markov_parameters():
     with ThreadPoolExecutor(max_workers=2) as pool:  # the loops release the GIL
-        errors = np.array(list(pool.map(_g_in_errors, range(6))))
-    assert errors.shape == (6, 3)
+        rows = np.array(list(pool.map(_g_in_errors, range(G_IN_SEEDS))))
+    errors, shift_error = rows[:, :3], rows[:, 3]
+    assert errors.shape == (G_IN_SEEDS, 3)
+    k = t_margin(G_IN_SEEDS)
     log_ratios = np.log(errors[:, 1:] / errors[:, :-1])
     means = log_ratios.mean(axis=0)
-    ses = log_ratios.std(axis=0, ddof=1) / math.sqrt(len(errors))
-    assert np.all(means + 5 * ses < 0), (errors.mean(axis=0), means, ses)
+    ses = log_ratios.std(axis=0, ddof=1) / math.sqrt(G_IN_SEEDS)
+    assert np.all(means + k * ses < 0), (errors.mean(axis=0), means, ses)
     total = np.log(errors[:, 2] / errors[:, 0])
-    assert total.mean() + 5 * total.std(ddof=1) / math.sqrt(len(total)) < -math.log(math.sqrt(10)), (total.mean(), total.std())
+    assert total.mean() + k * total.std(ddof=1) / math.sqrt(G_IN_SEEDS) < -math.log(math.sqrt(10)), (total.mean(), total.std())
+    # The wrong answer one lag off is far: p = 23 at N = 1e5 in every run.
+    assert np.all(shift_error == shift_error[0]) and shift_error[0] > 0.3, shift_error[0]
+    last = np.log(errors[:, 2])
+    bound = last.mean() + k * last.std(ddof=1) / math.sqrt(G_IN_SEEDS)
+    assert bound < math.log(shift_error[0] / 3), (math.exp(bound), shift_error[0])

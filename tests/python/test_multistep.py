@@ -406,19 +406,28 @@ def test_predict_sequence_rejects_bad_shapes(bad):
 #
 # Statistic: the log-log slope of the mean regret between N = 1e3 and 1e5
 # with a delta-method standard error over the runs (support.loglog_slope;
-# the threshold 0.6 and the 5-se margin are justified in support.py).
-# Measured when the test was written (seed 1, 8 runs, f = 2, T_init = 20):
-#   paper system:  beta = 2: R_1e3 = 32189, R_1e5 = 58811, slope 0.131 (se 0.007);
-#                            per step j = 0, 1, 2: 0.140, 0.133, 0.130
-#                  p = 4:    R_1e3 = 56715, R_1e5 = 4.13e6, slope 0.931 (se 0.008)
-#   stable system: beta = 2: R_1e3 = 1020,  R_1e5 = 2646,  slope 0.207 (se 0.007);
-#                            per step: 0.212, 0.204, 0.207
-#                  p = 1:    R_1e3 = 216,   R_1e5 = 10462, slope 0.843 (se 0.018)
+# the threshold 0.6 is justified in support.py).  The margin is k =
+# t_margin(GROWTH_RUNS) standard errors, the upper 1e-6 quantile of Student's
+# t with runs - 1 degrees of freedom (7.46 for 16 runs; with 8 runs it would
+# be 14.2, which the stable p = 1 baseline, 0.843 - 14.2 * 0.018 = 0.59, does
+# not pass): false-failure rate 1e-6 per check.  The threshold separates
+# log^2 growth (slope 0.22 from 1e3 to 1e5) from the linear growth (slope
+# ~1) of the nearest wrong predictor a slope can see, a past horizon that
+# does not grow with T ("constant"); each step j is checked on its own, so
+# one step with a linear regret fails even if the others hide it in the sum.
+# Measured when the test was written (seed 1, 16 runs, f = 2, T_init = 20;
+# slope (se), then slope + k se or slope - k se):
+#   paper system:  beta = 2: R_1e3 = 30333, R_1e5 = 56891, slope 0.137 (0.0085) -> 0.200;
+#                            per step j = 0, 1, 2: 0.144, 0.138, 0.136 (upper 0.216, 0.204, 0.200)
+#                  p = 4:    R_1e3 = 56826, R_1e5 = 4.10e6, slope 0.929 (0.0103) -> 0.852
+#   stable system: beta = 2: R_1e3 = 1015,  R_1e5 = 2677,  slope 0.211 (0.0047) -> 0.246;
+#                            per step: 0.211, 0.209, 0.211 (upper 0.242, 0.243, 0.256)
+#                  p = 1:    R_1e3 = 217,   R_1e5 = 10432, slope 0.841 (0.0102) -> 0.765
 # The p = 1 baseline on the stable system: its bias C (A - K C) x^_{k-1} is
 # stationary and not small (rho(A - K C) = 0.41), so the regret is linear.
 
 GROWTH_STEPS = 100_000
-GROWTH_RUNS = 8
+GROWTH_RUNS = 16
 
 
 @pytest.fixture(scope="module", params=["paper", "stable"])
@@ -437,13 +446,14 @@ def growth(request):
 def test_multi_step_regret_grows_polylogarithmically(growth):
     slope, se, r_small, r_large = loglog_slope(growth.regret["beta=2"], 20, 1000, GROWTH_STEPS)
     assert r_small > 0
-    assert slope + 5 * se < SLOPE_THRESHOLD, (slope, se, r_small, r_large)
+    k = support.t_margin(GROWTH_RUNS)
+    assert slope + k * se < SLOPE_THRESHOLD, (slope, se, r_small, r_large)
     # Every step j on its own grows slower than N too.
     for j in range(3):
         s_j, se_j, _, _ = loglog_slope(growth.regret_by_step["beta=2"][j], 20, 1000, GROWTH_STEPS)
-        assert s_j + 5 * se_j < SLOPE_THRESHOLD, (j, s_j, se_j)
+        assert s_j + k * se_j < SLOPE_THRESHOLD, (j, s_j, se_j)
 
 
 def test_multi_step_regret_with_a_short_constant_horizon_grows_linearly(growth):
     slope, se, r_small, r_large = loglog_slope(growth.regret["constant"], 20, 1000, GROWTH_STEPS)
-    assert slope - 5 * se > SLOPE_THRESHOLD, (slope, se, r_small, r_large)
+    assert slope - support.t_margin(GROWTH_RUNS) * se > SLOPE_THRESHOLD, (slope, se, r_small, r_large)
