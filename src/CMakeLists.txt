@@ -1,6 +1,8 @@
 # onlinekf::precompiled: the explicit instantiations, for double, of the
 # model classes, the DARE and decomposition cores (linalg.cpp, models.cpp) and
-# the three predictors with their engine (predictors.cpp).  PUBLIC
+# the three predictors with their engine (predictors.cpp), the bank
+# (predictor_bank.cpp) and monte_carlo() for dynamic-size systems
+# (monte_carlo.cpp).  PUBLIC
 # ONLINEKF_PRECOMPILED=1: the headers then declare these instantiations
 # extern, in the consumers and in this library's own files alike (so each is
 # compiled in exactly one of them).
@@ -9,7 +11,8 @@ if(ONLINEKF_INSTALL)
 else()
   set(_onlinekf_exclude EXCLUDE_FROM_ALL)
 endif()
-add_library(onlinekf_precompiled STATIC ${_onlinekf_exclude} linalg.cpp models.cpp predictors.cpp predictor_bank.cpp)
+add_library(onlinekf_precompiled STATIC ${_onlinekf_exclude} linalg.cpp models.cpp predictors.cpp predictor_bank.cpp
+            monte_carlo.cpp)
 unset(_onlinekf_exclude)
 add_library(onlinekf::precompiled ALIAS onlinekf_precompiled)
 set_target_properties(onlinekf_precompiled PROPERTIES

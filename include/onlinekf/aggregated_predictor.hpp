@@ -39,6 +39,7 @@
 #include "onlinekf/error.hpp"
 #include "onlinekf/online_predictor.hpp"
 #include "onlinekf/options.hpp"
+#include "onlinekf/predictor.hpp"
 #include "onlinekf/serialization.hpp"
 
 namespace onlinekf {
@@ -51,6 +52,19 @@ struct AggregationOptions {
   /// max_past_horizon, refit, ...); its beta is ignored and past_horizon
   /// must be unset (a constant p would make every member the same).
   OnlinePredictorOptions member{};
+};
+
+template <typename Scalar_>
+class AggregatedPredictor;
+
+/// AggregatedPredictor predicts an m-vector from the outputs alone (the shape
+/// monte_carlo() scores it by; it is not a Predictor).
+template <typename Scalar_>
+struct PredictorTraits<AggregatedPredictor<Scalar_>> {
+  using Scalar = Scalar_;                                      ///< float or double
+  static constexpr const char* kName = "AggregatedPredictor";  ///< class name
+  static constexpr bool kInputs = false;                       ///< update(y)
+  static constexpr bool kMatrixPrediction = false;             ///< predict() -> m-vector
 };
 
 /// One OnlinePredictor per beta, combined by AdaHedge-weighted averaging of
@@ -130,7 +144,7 @@ class AggregatedPredictor {
   /// Payload version of the state files.
   static constexpr std::uint32_t kStateVersion = 1;
   /// Kind of the state files.
-  static constexpr const char* kName = "AggregatedPredictor";
+  static constexpr const char* kName = PredictorTraits<AggregatedPredictor>::kName;
 
  private:
   void refresh();  // weights from (losses_, gap_), member predictions, the mixture

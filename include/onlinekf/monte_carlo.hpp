@@ -3,11 +3,12 @@
 // predictor and the Kalman oracle on the same data.  Run r uses the seed
 // derive_seed(seed, r), so results do not depend on the number of threads.
 //
-// Predictors: the one-step predictor (Algorithm 1), the f-step predictor and
-// the predictor with inputs (Section VI).  The one-step predictors run as
-// OnlinePredictorBanks over chunks of runs simulated in lockstep (each run
-// still from its own seed), the others per run.  Inputs: none, open loop (white
-// u_k ~ N(0, sigma^2 I)) or closed loop (u_k = -L x^_k + sigma xi_k, see
+// Predictors: the one-step predictor (Algorithm 1), the f-step predictor, the
+// predictor with inputs (Section VI) and the aggregate of one-step predictors
+// over a grid of betas (aggregated_predictor.hpp).  The one-step predictors
+// run as OnlinePredictorBanks over chunks of runs simulated in lockstep (each
+// run still from its own seed), the others per run.  Inputs: none, open loop
+// (white u_k ~ N(0, sigma^2 I)) or closed loop (u_k = -L x^_k + sigma xi_k, see
 // closed_loop.hpp); with inputs the oracle is the input-driven filter
 // x^_{k+1} = A x^_k + B u_k + K e_k.  The f-step regret is eq. (4) with Y in
 // place of y: the prediction of y_{k+j} made at time k (from y_0 ... y_{k-1})
@@ -31,6 +32,7 @@
 #include <variant>
 #include <vector>
 
+#include "onlinekf/aggregated_predictor.hpp"
 #include "onlinekf/closed_loop.hpp"
 #include "onlinekf/error.hpp"
 #include "onlinekf/input_predictor.hpp"
@@ -82,7 +84,8 @@ struct MonteCarloOptions {
 enum class PredictorKind {
   OneStep,    ///< OnlinePredictor (Algorithm 1)
   MultiStep,  ///< MultiStepPredictor with the spec's horizon (Section VI)
-  Input       ///< InputPredictor (Section VI); needs inputs
+  Input,      ///< InputPredictor (Section VI); needs inputs
+  Aggregated  ///< AggregatedPredictor over the spec's betas
 };
 
 /// One predictor of a monte_carlo() experiment.
@@ -93,6 +96,10 @@ struct PredictorSpec {
   OnlinePredictorOptions options{};
   /// Future horizon f of a MultiStep predictor (ignored otherwise).
   std::size_t horizon = 0;
+  /// The members' betas of an Aggregated predictor, which takes every other
+  /// setting from `options` (its beta is ignored, its past_horizon must be
+  /// unset); ignored by the other kinds.
+  std::vector<double> betas = AggregationOptions{}.betas;
 };
 
 /// Per-predictor output of monte_carlo(): one row per run, one column per
@@ -129,13 +136,15 @@ namespace detail {
 inline constexpr std::size_t kMonteCarloChunk = 64;
 inline constexpr std::size_t kMonteCarloSegment = 256;
 
-// One predictor of one run: the predictor (one of the three classes) and the
+// One predictor of one run: the predictor (one of the four classes) and the
 // ring of its last f + 1 predictions (f = 0 for the one-step and input
-// predictors: every predictor is scored as an f-step predictor).
+// and aggregated predictors: every predictor is scored as an f-step predictor).
 template <typename Scalar>
 struct MonteCarloSlot {
   using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
-  std::variant<OnlinePredictor<Scalar>, MultiStepPredictor<Scalar>, InputPredictor<Scalar>> predictor;
+  using Variant = std::variant<OnlinePredictor<Scalar>, MultiStepPredictor<Scalar>, InputPredictor<Scalar>,
+                               AggregatedPredictor<Scalar>>;
+  Variant predictor;
   std::size_t f = 0;
   Matrix ring;                 // (f + 1) blocks of m x (f + 1), by time k mod (f + 1)
   std::vector<double> regret;  // cumulative regret per step j
@@ -180,11 +189,12 @@ struct MonteCarloSlot {
   }
 
  private:
-  using Variant = std::variant<OnlinePredictor<Scalar>, MultiStepPredictor<Scalar>, InputPredictor<Scalar>>;
   static Variant make(const PredictorSpec& spec, Eigen::Index m, Eigen::Index q) {
     switch (spec.kind) {
       case PredictorKind::MultiStep: return Variant(std::in_place_index<1>, m, spec.horizon, spec.options);
       case PredictorKind::Input: return Variant(std::in_place_index<2>, m, q, spec.options);
+      case PredictorKind::Aggregated:
+        return Variant(std::in_place_index<3>, m, AggregationOptions{spec.betas, spec.options});
       case PredictorKind::OneStep: break;
     }
     return Variant(std::in_place_index<0>, m, spec.options);
@@ -196,10 +206,11 @@ struct MonteCarloSlot {
 /// Runs options.runs independent simulations of `system` for options.n_steps
 /// steps and scores each predictor against the Kalman filter.  Throws
 /// std::invalid_argument for an empty predictor list, zero runs or steps,
-/// invalid predictor options, inputs the system cannot take (no B, a
-/// feedback of the wrong shape or not stabilising), an Input predictor
-/// without inputs or a MultiStep predictor with them; DareError if the
-/// Kalman filter does not exist.
+/// invalid predictor options (for an Aggregated predictor: empty betas, a
+/// beta that is not positive and finite, a past_horizon), inputs the system
+/// cannot take (no B, a feedback of the wrong shape or not stabilising), an
+/// Input predictor without inputs or a MultiStep predictor with them;
+/// DareError if the Kalman filter does not exist.
 template <typename Scalar, int N, int M, int U>
 std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& system,
                                           const std::vector<PredictorSpec>& predictors,
@@ -454,5 +465,13 @@ std::vector<MonteCarloSeries> monte_carlo(const LinearSystem<Scalar, N, M, U>& s
                                           const MonteCarloOptions& options) {
   return monte_carlo(system, std::vector<OnlinePredictorOptions>(predictors), options);
 }
+
+#if defined(ONLINEKF_PRECOMPILED)
+// Compiled once in onlinekf::precompiled (src/monte_carlo.cpp): the
+// dynamic-size double system, which the Python bindings and
+// bench/paper_regret_table use.
+extern template std::vector<MonteCarloSeries> monte_carlo<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::Dynamic>(
+    const LinearSystem<double>&, const std::vector<PredictorSpec>&, const MonteCarloOptions&);
+#endif
 
 }  // namespace onlinekf

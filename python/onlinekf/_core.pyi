@@ -2,7 +2,7 @@
 
 import enum
 import os
-from typing import List, Literal, Optional, Tuple, Type, TypeVar, Union
+from typing import List, Literal, Optional, Sequence, Tuple, Type, TypeVar, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -12,6 +12,7 @@ FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.int64]
 Missing = Literal["error", "skip"]
 Method = Literal["auto", "square_root", "sherman_morrison"]
+Refit = Literal["epoch_start", "spread"]
 _T = TypeVar("_T")
 
 __version__: str
@@ -94,7 +95,8 @@ def input_markov_parameters(system_or_filter: Union[LinearSystem, SteadyStateKal
 def regret(Y: ArrayLike, Y_online: ArrayLike, Y_kalman: ArrayLike, start: int = 0) -> FloatArray: ...
 
 class _Predictor(_Persistent):
-    """The API of the three predictors, bound once (stub only: no runtime base class)."""
+    """The API of OnlinePredictor, MultiStepPredictor and InputPredictor, bound once (stub only:
+    no runtime base class)."""
 
     def predict(self, out: Optional[FloatArray] = None) -> Optional[FloatArray]: ...
     @property
@@ -123,11 +125,16 @@ class _Predictor(_Persistent):
     def recoveries(self) -> int: ...
     @property
     def auto_condition_threshold(self) -> float: ...
+    @property
+    def rounding_error_bound(self) -> float: ...
+    @property
+    def precision_exhausted(self) -> bool: ...
 
 class OnlinePredictor(_Predictor):
     def __init__(
         self, m: int, beta: float = 2.0, lam: float = 1.0, t_init: Optional[int] = None,
-        past_horizon: Optional[int] = None, method: Method = "auto",
+        past_horizon: Optional[int] = None, method: Method = "auto", max_past_horizon: Optional[int] = None,
+        refit: Refit = "epoch_start",
     ) -> None: ...
     def update(self, y: ArrayLike) -> None: ...
     def predict_sequence(self, Y: ArrayLike, missing: Missing = "error") -> FloatArray: ...
@@ -135,7 +142,8 @@ class OnlinePredictor(_Predictor):
 class MultiStepPredictor(_Predictor):
     def __init__(
         self, m: int, horizon: int, beta: float = 2.0, lam: float = 1.0, t_init: Optional[int] = None,
-        past_horizon: Optional[int] = None, method: Method = "auto",
+        past_horizon: Optional[int] = None, method: Method = "auto", max_past_horizon: Optional[int] = None,
+        refit: Refit = "epoch_start",
     ) -> None: ...
     def update(self, y: ArrayLike) -> None: ...
     def predict_sequence(self, Y: ArrayLike, missing: Missing = "error") -> FloatArray: ...
@@ -145,7 +153,8 @@ class MultiStepPredictor(_Predictor):
 class InputPredictor(_Predictor):
     def __init__(
         self, m: int, q: int, beta: float = 2.0, lam: float = 1.0, t_init: Optional[int] = None,
-        past_horizon: Optional[int] = None, method: Method = "auto",
+        past_horizon: Optional[int] = None, method: Method = "auto", max_past_horizon: Optional[int] = None,
+        refit: Refit = "epoch_start",
     ) -> None: ...
     def update(self, y: ArrayLike, u: ArrayLike) -> None: ...
     def predict_sequence(self, Y: ArrayLike, U: ArrayLike, missing: Missing = "error") -> FloatArray: ...
@@ -156,55 +165,133 @@ class InputPredictor(_Predictor):
     @property
     def G_in(self) -> FloatArray: ...
 
+class AggregatedPredictor(_Persistent):
+    """One OnlinePredictor per beta, combined by AdaHedge-weighted averaging (no runtime base class)."""
+
+    def __init__(
+        self, m: int, betas: Sequence[float] = (0.5, 1.0, 2.0, 4.0), lam: float = 1.0, t_init: Optional[int] = None,
+        method: Method = "auto", max_past_horizon: Optional[int] = None, refit: Refit = "epoch_start",
+    ) -> None: ...
+    def predict(self) -> Optional[FloatArray]: ...
+    def update(self, y: ArrayLike) -> None: ...
+    def predict_sequence(self, Y: ArrayLike, missing: Missing = "error") -> FloatArray: ...
+    @property
+    def weights(self) -> FloatArray: ...
+    @property
+    def losses(self) -> FloatArray: ...
+    @property
+    def aggregate_loss(self) -> float: ...
+    @property
+    def learning_rate(self) -> float: ...
+    @property
+    def betas(self) -> List[float]: ...
+    @property
+    def m(self) -> int: ...
+    @property
+    def t_init(self) -> int: ...
+    @property
+    def past_horizons(self) -> List[int]: ...
+
+class OnlinePredictorBank:
+    def __init__(
+        self, streams: int, m: int, beta: float = 2.0, lam: float = 1.0, t_init: Optional[int] = None,
+        past_horizon: Optional[int] = None, method: Method = "auto",
+    ) -> None: ...
+    def update(self, Y_k: ArrayLike) -> None: ...
+    def predict(self) -> Optional[FloatArray]: ...
+    def predict_sequence(self, Y: ArrayLike, threads: int = 1) -> FloatArray: ...
+    @property
+    def streams(self) -> int: ...
+    @property
+    def m(self) -> int: ...
+    @property
+    def t_init(self) -> int: ...
+    @property
+    def n_observed(self) -> int: ...
+    @property
+    def epoch(self) -> int: ...
+    @property
+    def past_horizon(self) -> int: ...
+    @property
+    def ready(self) -> bool: ...
+    def active_method(self, s: int) -> str: ...
+    def to_bytes(self) -> bytes: ...
+    @classmethod
+    def from_bytes(cls: Type[_T], data: bytes) -> _T: ...
+
 class PredictorKind(enum.Enum):
     one_step = 0
     multi_step = 1
     input = 2
+    aggregated = 3
 
 class InputMode(enum.Enum):
     none = 0
     open_loop = 1
     closed_loop = 2
 
-Kind = Union[PredictorKind, Literal["one_step", "multi_step", "input"]]
+Kind = Union[PredictorKind, Literal["one_step", "multi_step", "input", "aggregated"]]
 Mode = Union[InputMode, Literal["none", "open_loop", "closed_loop"]]
 
 class PredictorSpec:
     def __init__(
         self, kind: Kind = "one_step", beta: float = 2.0, lam: float = 1.0, t_init: Optional[int] = None,
         past_horizon: Optional[int] = None, method: Method = "auto", horizon: int = 0,
+        betas: Optional[Sequence[float]] = None,
     ) -> None: ...
-    kind: PredictorKind
-    beta: float
-    lam: float
-    t_init: Optional[int]
-    past_horizon: Optional[int]
-    method: str
-    horizon: int
+    @property
+    def kind(self) -> PredictorKind: ...
+    @property
+    def beta(self) -> float: ...
+    @property
+    def lam(self) -> float: ...
+    @property
+    def t_init(self) -> Optional[int]: ...
+    @property
+    def past_horizon(self) -> Optional[int]: ...
+    @property
+    def method(self) -> str: ...
+    @property
+    def horizon(self) -> int: ...
+    @property
+    def betas(self) -> Optional[List[float]]: ...
 
 class MonteCarloInputs:
     def __init__(self, mode: Mode = "none", excitation: float = 1.0, feedback: Optional[ArrayLike] = None) -> None: ...
-    mode: InputMode
-    excitation: float
-    feedback: FloatArray
+    @property
+    def mode(self) -> InputMode: ...
+    @property
+    def excitation(self) -> float: ...
+    @property
+    def feedback(self) -> FloatArray: ...
 
 class MonteCarloOptions:
     def __init__(
         self, n_steps: int = 1000, runs: int = 100, seed: int = 0, first_run: int = 0, threads: Optional[int] = None,
         inputs: MonteCarloInputs = ...,
     ) -> None: ...
-    n_steps: int
-    runs: int
-    seed: int
-    first_run: int
-    threads: int
-    inputs: MonteCarloInputs
+    @property
+    def n_steps(self) -> int: ...
+    @property
+    def runs(self) -> int: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def first_run(self) -> int: ...
+    @property
+    def threads(self) -> int: ...
+    @property
+    def inputs(self) -> MonteCarloInputs: ...
 
 class MonteCarloSeries:
-    t_init: int
-    regret: FloatArray
-    square_loss: FloatArray
-    regret_by_step: List[FloatArray]
+    @property
+    def t_init(self) -> int: ...
+    @property
+    def regret(self) -> FloatArray: ...
+    @property
+    def square_loss(self) -> FloatArray: ...
+    @property
+    def regret_by_step(self) -> List[FloatArray]: ...
 
 def monte_carlo(
     system: LinearSystem, predictors: List[PredictorSpec], options: MonteCarloOptions

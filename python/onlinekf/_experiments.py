@@ -27,7 +27,7 @@ __all__ = ["Experiment", "MonteCarloResult", "StderrProgress", "default_checkpoi
 ProgressArg = Union[bool, Callable[[int, int], Any], None]
 
 #: The keys of a predictor's settings dict: the arguments of :class:`onlinekf.PredictorSpec`.
-SETTINGS = ("kind", "beta", "lam", "t_init", "past_horizon", "method", "horizon")
+SETTINGS = ("kind", "beta", "lam", "t_init", "past_horizon", "method", "horizon", "betas")
 _QUANTITIES = ("regret", "square_loss")
 _PROGRESS_CHUNKS = 20
 
@@ -67,9 +67,9 @@ class MonteCarloResult:
     ``T_init``); ``n_steps``, ``runs``, ``seed``; ``settings`` (name -> the settings run
     with); ``regret_by_step`` (name -> ``(f + 1, runs, n_steps - t_init)``, f-step
     predictors only, summing to ``regret``); ``kind`` (name -> ``"one_step"``, the default,
-    ``"multi_step"`` or ``"input"``); ``horizon`` (name -> ``f``, 0 unless multi_step);
-    ``inputs`` (``"none"``, ``"open_loop"`` or ``"closed_loop"``); ``excitation`` (the
-    input / excitation standard deviation, None without inputs).
+    ``"multi_step"``, ``"input"`` or ``"aggregated"``); ``horizon`` (name -> ``f``, 0 unless
+    multi_step); ``inputs`` (``"none"``, ``"open_loop"`` or ``"closed_loop"``); ``excitation``
+    (the input / excitation standard deviation, None without inputs).
     """
 
     def __init__(
@@ -288,7 +288,7 @@ def _spec(name: str, given: Any) -> tuple[dict[str, Any], Any]:
     The one place where a settings dict becomes a PredictorSpec: keys set to None take the
     default, ``horizon`` implies ``kind="multi_step"`` and belongs to that kind only."""
     if isinstance(given, _core.PredictorSpec):
-        return {key: getattr(getattr(given, key), "name", getattr(given, key)) for key in SETTINGS}, given
+        return _spec_settings(given), given
     if not isinstance(given, Mapping):
         raise ValueError(f"predictors[{name!r}] must be a settings dict or a PredictorSpec, got {type(given).__name__}")
     setting = {key: value for key, value in given.items() if value is not None}
@@ -327,8 +327,10 @@ def monte_carlo(
         ``beta``, ``lam``, ``t_init``, ``past_horizon``, ``method`` (as in
         :class:`onlinekf.OnlinePredictor`) and ``kind``: ``"one_step"`` (the default),
         ``"multi_step"`` (:class:`onlinekf.MultiStepPredictor`; needs ``horizon``, which
-        implies it) or ``"input"`` (:class:`onlinekf.InputPredictor`; needs ``inputs``).  Keys
-        set to None take the default.  The names keep the mapping's order.
+        implies it), ``"input"`` (:class:`onlinekf.InputPredictor`; needs ``inputs``) or
+        ``"aggregated"`` (:class:`onlinekf.AggregatedPredictor` over ``betas``, default
+        ``(0.5, 1, 2, 4)``; its ``beta`` is unused).  Keys set to None take the default.  The
+        names keep the mapping's order.
     seed : int, optional
         Base seed; run ``r`` uses a seed derived from ``(seed, r)``, so the results depend
         neither on ``threads`` nor on ``progress``.

@@ -49,6 +49,14 @@ def _delimiter(text: str) -> str:
     return text
 
 
+def _betas(text: str) -> list[float]:
+    """Parse ``--betas``: comma-separated numbers (their values are checked by the library)."""
+    try:
+        return [float(b) for b in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be comma-separated numbers, e.g. 0.5,1,2,4, got {text!r}") from None
+
+
 def _version() -> str:
     """The installed version of the package, else ``onlinekf.__version__``."""
     from importlib.metadata import PackageNotFoundError, version
@@ -99,7 +107,9 @@ _OPTIONS: dict[str, list[tuple[str, Any, Any, str]]] = {
         ("--excitation", float, 1.0, "standard deviation of the open-loop input and of the closed-loop "
                                      "excitation (default: 1)")],
     "predict": [
-        ("--beta", float, 2.0, "past horizon p = ceil(beta ln T) per epoch (default: 2)"),
+        ("--beta", float, None, "past horizon p = ceil(beta ln T) per epoch (default: 2)"),
+        ("--betas", _betas, None, "no beta to choose: mix one predictor per beta of this comma-separated list, e.g. "
+                                  "0.5,1,2,4 (onlinekf.AggregatedPredictor); not with --beta or --past-horizon"),
         ("--lam", float, 1.0, "ridge regularization lambda (default: 1)"),
         ("--t-init", int, None, "warm-up length T_init (default: ceil(2 beta ln 2 beta), raised until the "
                                 "first past horizon fits)"),
@@ -114,7 +124,8 @@ _OPTIONS: dict[str, list[tuple[str, Any, Any, str]]] = {
 
 _PREDICT_HELP = """\
 Run the online predictor (Algorithm 1) over a CSV file of observations and write the
-one-step-ahead predictions to stdout as CSV.
+one-step-ahead predictions to stdout as CSV.  With --betas the predictions are those of
+onlinekf.AggregatedPredictor: one predictor per beta, mixed online, so that no beta is chosen.
 
 Input: one row per time step k, one numeric column per output (m columns), and with
 --time-column one more column of time stamps (any text, e.g. 2024-01-31T12:00).  An optional
@@ -383,8 +394,14 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         raise InputError(f"{label}: not UTF-8 text ({error.reason})") from None
     from . import _core
 
-    predictor = _core.OnlinePredictor(observations.shape[1], beta=args.beta, lam=args.lam, t_init=args.t_init,
-                                      past_horizon=args.past_horizon, method=args.method)
+    shared = dict(lam=args.lam, t_init=args.t_init, method=args.method)
+    if args.betas is None:
+        predictor = _core.OnlinePredictor(observations.shape[1], beta=2.0 if args.beta is None else args.beta,
+                                          past_horizon=args.past_horizon, **shared)
+    elif args.beta is not None or args.past_horizon is not None:
+        raise ValueError("--betas replaces --beta and --past-horizon; give one of them")
+    else:
+        predictor = _core.AggregatedPredictor(observations.shape[1], betas=args.betas, **shared)
     predictions = predictor.predict_sequence(observations)
     d = args.delimiter
     writer = csv.writer(sys.stdout, delimiter=d, lineterminator="\n")

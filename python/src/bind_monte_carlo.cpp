@@ -9,20 +9,31 @@
 namespace onlinekf_py {
 
 void bind_monte_carlo(py::module_& m) {
-  using onlinekf::MonteCarloInputs, onlinekf::MonteCarloOptions, onlinekf::MonteCarloSeries, onlinekf::PredictorSpec;
-  bind_enum<onlinekf::PredictorKind>(m, "PredictorKind", "OnlinePredictor, MultiStepPredictor or InputPredictor.");
+  using onlinekf::MonteCarloInputs, onlinekf::MonteCarloOptions, onlinekf::MonteCarloSeries, onlinekf::PredictorSpec,
+      onlinekf::PredictorKind;
+  bind_enum<PredictorKind>(m, "PredictorKind", "OnlinePredictor, MultiStepPredictor, InputPredictor or "
+                                               "AggregatedPredictor.");
   bind_enum<onlinekf::InputMode>(m, "InputMode", "The inputs of the runs: none, white N(0, excitation^2 I) (open "
                                                  "loop) or -L x^_k + excitation xi_k (closed loop).");
   auto optional = [](const std::optional<std::size_t>& v) { return v ? py::cast(*v) : py::none(); };
+  auto betas = [](const PredictorSpec& s) { return s.kind == PredictorKind::Aggregated ? py::cast(s.betas) : py::none(); };
   py::class_<PredictorSpec>(m, "PredictorSpec", "One predictor of a Monte Carlo experiment: its kind, its options (as "
-                                                "in OnlinePredictor; checked when\nmonte_carlo runs) and the horizon f "
-                                                "of a multi_step one.  Enums may be given by name.")
+                                                "in OnlinePredictor; checked when\nmonte_carlo runs), the horizon f of "
+                                                "a multi_step one and the betas of an aggregated one\n(default (0.5, 1, "
+                                                "2, 4)).  Enums may be given by name.")
       .def(py::init([](py::handle kind, py::handle beta, py::handle lam, py::handle t_init, py::handle past_horizon,
-                       py::handle method, py::handle horizon) {
-             return PredictorSpec{to_enum<onlinekf::PredictorKind>(kind),
-                                  make_options(beta, lam, t_init, past_horizon, method), to_count(horizon, "horizon")};
+                       py::handle method, py::handle horizon, py::handle betas) {
+             PredictorSpec s{to_enum<PredictorKind>(kind), make_options(beta, lam, t_init, past_horizon, method),
+                             to_count(horizon, "horizon")};
+             if (betas.is_none()) return s;
+             if (s.kind != PredictorKind::Aggregated) value_error("betas is a setting of aggregated predictors only");
+             const CArray a = as_real_array(betas, "betas");  // the values are checked when monte_carlo runs
+             if (a.ndim() != 1) value_error("betas must be 1-D, got shape " + std::string(py::str(a.attr("shape"))));
+             s.betas.assign(a.data(), a.data() + a.size());
+             return s;
            }), py::arg("kind") = "one_step", py::arg("beta") = 2.0, py::arg("lam") = 1.0, py::arg("t_init") = py::none(),
-           py::arg("past_horizon") = py::none(), py::arg("method") = "auto", py::arg("horizon") = 0)
+           py::arg("past_horizon") = py::none(), py::arg("method") = "auto", py::arg("horizon") = 0,
+           py::arg("betas") = py::none())
       .def_readonly("kind", &PredictorSpec::kind, "The predictor class.")
       .def_property_readonly("beta", [](const PredictorSpec& s) { return s.options.beta; }, "beta.")
       .def_property_readonly("lam", [](const PredictorSpec& s) { return s.options.lambda; }, "lambda.")
@@ -32,11 +43,12 @@ void bind_monte_carlo(py::module_& m) {
       .def_property_readonly("method", [](const PredictorSpec& s) { return onlinekf::to_string(s.options.method); },
                              "The update method.")
       .def_readonly("horizon", &PredictorSpec::horizon, "The future horizon f of a multi_step predictor.")
+      .def_property_readonly("betas", betas, "The members' betas of an aggregated predictor (None for the other kinds).")
       .def("__repr__", [=](const PredictorSpec& s) {
         return py::str("PredictorSpec(kind='{}', beta={!r}, lam={!r}, t_init={!r}, past_horizon={!r}, method='{}', "
-                       "horizon={})").format(py::cast(s.kind).attr("name"), s.options.beta, s.options.lambda,
-                       optional(s.options.t_init), optional(s.options.past_horizon),
-                       onlinekf::to_string(s.options.method), s.horizon);
+                       "horizon={}, betas={!r})").format(py::cast(s.kind).attr("name"), s.options.beta,
+                       s.options.lambda, optional(s.options.t_init), optional(s.options.past_horizon),
+                       onlinekf::to_string(s.options.method), s.horizon, betas(s));
       });
 
   py::class_<MonteCarloInputs>(m, "MonteCarloInputs", "The inputs of the runs: mode, excitation sigma, feedback L.")

@@ -116,7 +116,8 @@ ONLINEKF_PY_NAMES(onlinekf::UpdateMethod, "method", {"auto", onlinekf::UpdateMet
                   {"square_root", onlinekf::UpdateMethod::SquareRoot},
                   {"sherman_morrison", onlinekf::UpdateMethod::ShermanMorrison});
 ONLINEKF_PY_NAMES(onlinekf::PredictorKind, "kind", {"one_step", onlinekf::PredictorKind::OneStep},
-                  {"multi_step", onlinekf::PredictorKind::MultiStep}, {"input", onlinekf::PredictorKind::Input});
+                  {"multi_step", onlinekf::PredictorKind::MultiStep}, {"input", onlinekf::PredictorKind::Input},
+                  {"aggregated", onlinekf::PredictorKind::Aggregated});
 ONLINEKF_PY_NAMES(onlinekf::InputMode, "inputs", {"none", onlinekf::InputMode::None},
                   {"open_loop", onlinekf::InputMode::OpenLoop}, {"closed_loop", onlinekf::InputMode::ClosedLoop});
 ONLINEKF_PY_NAMES(MissingPolicy, "missing", {"error", MissingPolicy::Error}, {"skip", MissingPolicy::Skip});

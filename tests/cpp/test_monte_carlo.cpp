@@ -1,11 +1,12 @@
 // monte_carlo() (onlinekf/monte_carlo.hpp): thread-count independence, and
 // agreement with single runs reproduced by hand from derive_seed (independent
 // loops over the public Simulator, SteadyStateKalmanFilter and predictors),
-// for one-step, f-step and input predictors, open and closed loop; the
-// one-step predictors, which monte_carlo runs as banks over chunks of runs,
-// bit for bit against scalar predictors.
+// for one-step, f-step, input and aggregated predictors, open and closed
+// loop; the one-step predictors, which monte_carlo runs as banks over chunks
+// of runs, bit for bit against scalar predictors.
 #include <catch2/catch.hpp>
 
+#include <onlinekf/aggregated_predictor.hpp>
 #include <onlinekf/example_systems.hpp>
 #include <onlinekf/kalman_filter.hpp>
 #include <onlinekf/monte_carlo.hpp>
@@ -19,6 +20,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <limits>
 #include <vector>
 
 #include "support.hpp"
@@ -36,7 +38,42 @@ std::vector<onlinekf::OnlinePredictorOptions> two_predictors() {
   return {a, b};
 }
 
+// ||a - b||^2 entry by entry.  (Eigen's vectorised (a - b).squaredNorm() of
+// the 1-vectors below makes GCC 12 report a -Warray-bounds false positive at
+// -O3: it cannot see that the 2-double packet path needs two entries.)
+double squared_distance(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
+  double s = 0;
+  for (Eigen::Index i = 0; i < a.size(); ++i) s += (a(i) - b(i)) * (a(i) - b(i));
+  return s;
+}
+
 }  // namespace
+
+/// monte_carlo(sys, predictors, o) with 1 and 3 threads, and split at run
+/// `split` into two calls (first_run), equals `res` (the run with o) bit for bit.
+template <typename System, typename Predictors>
+void check_threads_and_split(const System& sys, const Predictors& predictors, onlinekf::MonteCarloOptions o,
+                             const std::vector<onlinekf::MonteCarloSeries>& res, std::size_t split) {
+  const std::size_t runs = o.runs;
+  o.threads = 1;
+  const auto one = onlinekf::monte_carlo(sys, predictors, o);
+  o.threads = 3;
+  const auto three = onlinekf::monte_carlo(sys, predictors, o);
+  o.runs = split;
+  const auto head = onlinekf::monte_carlo(sys, predictors, o);
+  o.first_run = o.first_run + split;
+  o.runs = runs - split;
+  const auto tail = onlinekf::monte_carlo(sys, predictors, o);
+  const auto h = static_cast<Eigen::Index>(split), t = static_cast<Eigen::Index>(runs - split);
+  for (std::size_t j = 0; j < res.size(); ++j) {
+    CHECK(one[j].regret == res[j].regret);
+    CHECK(three[j].regret == res[j].regret);
+    CHECK(three[j].square_loss == res[j].square_loss);
+    CHECK(head[j].regret == res[j].regret.topRows(h));
+    CHECK(tail[j].regret == res[j].regret.bottomRows(t));
+    CHECK(tail[j].square_loss == res[j].square_loss.bottomRows(t));
+  }
+}
 
 TEST_CASE("monte_carlo: bit-identical for 1, 2 and 3 threads and for chunked runs", "[monte_carlo]") {
   const auto sys = onlinekf::paper_system<double>();
@@ -248,8 +285,8 @@ TEST_CASE("monte_carlo: one-step predictors run as banks equal scalar predictors
       const Eigen::VectorXd yk = kf.predict();
       for (std::size_t j = 0; j < 4; ++j) {
         if (const auto yo = online[j].predict()) {
-          regret[j] += (y - *yo).squaredNorm() - (y - yk).squaredNorm();  // eq. (4)
-          loss[j] += (yk - *yo).squaredNorm();                             // eq. (16)
+          regret[j] += squared_distance(y, *yo) - squared_distance(y, yk);  // eq. (4)
+          loss[j] += squared_distance(yk, *yo);                              // eq. (16)
           const Eigen::Index row = Eigen::Index(r), col = static_cast<Eigen::Index>(k - res[j].t_init);
           const double got = res[j].regret(row, col), l = res[j].square_loss(row, col);
           if (got != regret[j] || l != loss[j]) ++differ;
@@ -264,21 +301,86 @@ TEST_CASE("monte_carlo: one-step predictors run as banks equal scalar predictors
   CHECK(differ == 0);
   // Neither the threads nor the chunks nor a split of the runs at a run that
   // is not a multiple of the bank's lanes change a bit.
-  o.threads = 1;
-  const auto one = onlinekf::monte_carlo(sys, preds, o);
-  o.threads = 3;
-  const auto three = onlinekf::monte_carlo(sys, preds, o);
-  o.runs = 13;
-  const auto head = onlinekf::monte_carlo(sys, preds, o);
-  o.first_run = 13;
-  o.runs = 51;
-  const auto tail = onlinekf::monte_carlo(sys, preds, o);
-  for (std::size_t j = 0; j < 4; ++j) {
-    CHECK(one[j].regret == res[j].regret);
-    CHECK(three[j].regret == res[j].regret);
-    CHECK(three[j].square_loss == res[j].square_loss);
-    CHECK(head[j].regret == res[j].regret.topRows(13));
-    CHECK(tail[j].regret == res[j].regret.bottomRows(51));
-    CHECK(tail[j].square_loss == res[j].square_loss.bottomRows(51));
+  check_threads_and_split(sys, preds, o, res, 13);
+}
+
+TEST_CASE("monte_carlo: an aggregated predictor equals an AggregatedPredictor driven by hand",
+          "[monte_carlo][aggregated]") {
+  // The aggregate of four betas next to a one-step predictor (so that the
+  // scalar and the banked paths share the chunks), on the paper's system:
+  // each run is simulated here from derive_seed with its own Kalman filter
+  // and AggregatedPredictor, and eq. (4) / eq. (16) are summed by hand.
+  const auto sys = onlinekf::paper_system<double>();
+  onlinekf::PredictorSpec agg{onlinekf::PredictorKind::Aggregated, {}, 0, {0.5, 1.0, 2.0, 4.0}};
+  agg.options.t_init = 20;
+  agg.options.lambda = 1;
+  onlinekf::PredictorSpec one{onlinekf::PredictorKind::OneStep, {}, 0};
+  one.options.t_init = 20;
+  const std::vector<onlinekf::PredictorSpec> specs{agg, one};
+  onlinekf::MonteCarloOptions o;
+  o.n_steps = 400;
+  o.runs = 6;
+  o.seed = 21;
+  o.threads = 2;
+  const auto res = onlinekf::monte_carlo(sys, specs, o);
+  REQUIRE(res.size() == 2);
+  const onlinekf::AggregationOptions ao{agg.betas, agg.options};
+  REQUIRE(res[0].t_init == onlinekf::AggregatedPredictor<double>(1, ao).t_init());
+  REQUIRE(res[0].regret.cols() == static_cast<Eigen::Index>(o.n_steps - res[0].t_init));
+  CHECK(res[0].regret_by_step.empty());
+  const onlinekf::SteadyStateKalmanFilter<double> kf0(sys);
+  std::size_t checked = 0;
+  for (std::size_t r = 0; r < o.runs; ++r) {
+    onlinekf::Simulator<double> sim(sys, onlinekf::derive_seed(o.seed, r), kf0.error_covariance());
+    onlinekf::SteadyStateKalmanFilter<double> kf = kf0;
+    onlinekf::AggregatedPredictor<double> pred(1, ao);
+    double regret = 0, loss = 0;
+    Eigen::VectorXd y(1);
+    for (std::size_t k = 0; k < o.n_steps; ++k) {
+      sim.step_into(y);
+      const Eigen::VectorXd yk = kf.predict();
+      if (const auto yo = pred.predict()) {
+        regret += squared_distance(y, *yo) - squared_distance(y, yk);  // eq. (4)
+        loss += squared_distance(yk, *yo);                              // eq. (16)
+        const Eigen::Index row = Eigen::Index(r), col = static_cast<Eigen::Index>(k - res[0].t_init);
+        CHECK(res[0].regret(row, col) == Approx(regret).epsilon(1e-12).margin(1e-12));
+        CHECK(res[0].square_loss(row, col) == Approx(loss).epsilon(1e-12).margin(1e-12));
+        ++checked;
+      }
+      pred.update(y);
+      kf.update(y);
+    }
   }
+  CHECK(checked == o.runs * (o.n_steps - res[0].t_init));
+  // The runs differ, and the aggregate is not its one-step neighbour.
+  CHECK(res[0].regret(0, 299) != res[0].regret(1, 299));
+  CHECK(res[0].regret(0, 299) != res[1].regret(0, 299 + res[0].t_init - res[1].t_init));
+  // Neither the threads nor a split of the runs change a bit.
+  check_threads_and_split(sys, specs, o, res, 2);
+}
+
+TEST_CASE("monte_carlo: bad betas of an aggregated predictor are refused, naming them", "[monte_carlo][aggregated]") {
+  const auto sys = onlinekf::paper_system<double>();
+  onlinekf::MonteCarloOptions o;
+  o.n_steps = 50;
+  o.runs = 2;
+  onlinekf::PredictorSpec one{onlinekf::PredictorKind::OneStep, {}, 0};
+  onlinekf::PredictorSpec agg{onlinekf::PredictorKind::Aggregated, {}, 0};
+  auto message = [&](const onlinekf::PredictorSpec& bad) {
+    return onlinekf_test::invalid_argument_message([&] { onlinekf::monte_carlo(sys, {one, bad}, o); });
+  };
+  agg.betas = {};
+  CHECK_THAT(message(agg), Catch::Contains("predictors[1]") && Catch::Contains("betas must not be empty"));
+  agg.betas = {1.0, -2.0};
+  CHECK_THAT(message(agg), Catch::Contains("predictors[1]") && Catch::Contains("betas[1]") &&
+                               Catch::Contains("positive and finite"));
+  agg.betas = {std::numeric_limits<double>::quiet_NaN()};
+  CHECK_THAT(message(agg), Catch::Contains("betas[0]"));
+  agg.betas = {1.0, 2.0};
+  agg.options.past_horizon = 4;
+  CHECK_THAT(message(agg), Catch::Contains("predictors[1]") && Catch::Contains("past_horizon"));
+  // Betas are a setting of the aggregate: the other kinds ignore them.
+  one.betas = {};
+  agg.options.past_horizon.reset();
+  CHECK(onlinekf::monte_carlo(sys, {one, agg}, o).size() == 2);
 }

@@ -337,6 +337,35 @@ def test_predict_round_trip_with_header_options_and_delimiter(tmp_path, capsys):
     assert np.array_equal(_parse_predictions(capsys.readouterr().out, 2), expected, equal_nan=True)
 
 
+def test_predict_with_betas_writes_the_aggregated_predictions(tmp_path, capsys):
+    Y = onlinekf.stable_two_output_system().simulate(200, seed=6)
+    path = tmp_path / "obs.csv"
+    _write_csv(path, Y)
+    assert cli.main(["predict", str(path), "--betas", "0.5,1,3", "--t-init", "20", "--lam", "0.5"]) == 0
+    expected = onlinekf.AggregatedPredictor(2, betas=(0.5, 1.0, 3.0), t_init=20, lam=0.5).predict_sequence(Y)
+    out = capsys.readouterr().out
+    assert out.split("\n")[:20] == [","] * 20
+    assert np.array_equal(_parse_predictions(out, 2), expected, equal_nan=True)
+    # Not the one-beta predictor: the mixture differs from each of its members.
+    for beta in (0.5, 1.0, 3.0):
+        member = onlinekf.OnlinePredictor(2, beta=beta, t_init=20, lam=0.5).predict_sequence(Y)
+        assert not np.array_equal(member[20:], expected[20:])
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [(["--betas", "1,x"], "--betas: must be comma-separated numbers"), (["--betas", ""], "--betas"),
+     (["--betas", "1,-2"], "betas[1] must be positive"), (["--betas", "1,2", "--beta", "3"], "--betas replaces"),
+     (["--betas", "1,2", "--past-horizon", "3"], "--betas replaces")],
+)
+def test_predict_with_bad_betas_exits_2_naming_them(tmp_path, capsys, extra, message):
+    path = tmp_path / "obs.csv"
+    _write_csv(path, np.arange(40.0)[:, None])
+    assert cli.main(["predict", str(path), *extra]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and message in captured.err
+
+
 def test_predict_reads_stdin_and_loose_number_formats(monkeypatch, capsys):
     # Integers, exponents, a leading '+', surrounding spaces, CRLF line ends,
     # a byte order mark and trailing blank lines are all valid input.

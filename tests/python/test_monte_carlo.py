@@ -10,6 +10,7 @@ against log^2) with a Student-t band from the standard error over the runs.
 
 from __future__ import annotations
 
+import concurrent.futures
 import math
 import re
 
@@ -321,11 +322,15 @@ def test_the_core_runner_returns_one_series_per_spec():
 @pytest.mark.parametrize(
     ("make", "pattern"),
     [
-        (lambda: onlinekf.PredictorSpec(kind="two_step"), r"^kind must be 'one_step', 'multi_step' or 'input'"),
+        (lambda: onlinekf.PredictorSpec(kind="two_step"), r"^kind must be 'one_step', 'multi_step', 'input' or 'aggregated'"),
         (lambda: onlinekf.PredictorSpec(method="qr"), r"^method must be"),
         (lambda: onlinekf.PredictorSpec(beta="two"), r"^beta must be a real number"),
         (lambda: onlinekf.PredictorSpec(t_init=-1), r"^t_init must be a non-negative integer"),
         (lambda: onlinekf.PredictorSpec(horizon=1.5), r"^horizon\b"),
+        (lambda: onlinekf.PredictorSpec(betas=[1.0]), r"^betas is a setting of aggregated predictors only"),
+        (lambda: onlinekf.PredictorSpec(kind="aggregated", betas="12"), r"^betas must be a real numeric array"),
+        (lambda: onlinekf.PredictorSpec(kind="aggregated", betas=[1.0, "a"]), r"^betas must be a real numeric array"),
+        (lambda: onlinekf.PredictorSpec(kind="aggregated", betas=[[1.0]]), r"^betas must be 1-D"),
         (lambda: onlinekf.MonteCarloOptions(runs=True), r"^runs\b"),
         (lambda: onlinekf.MonteCarloOptions(threads=0), r"^threads must be >= 1"),
         (lambda: onlinekf.MonteCarloOptions(seed=2**64), r"^seed must be at most"),
@@ -409,3 +414,71 @@ def test_fig1_constant_horizon_regret_is_linear_not_polylogarithmic(fig1_result)
     assert rho_lin == 16.0
     mean, se, d_first, d_last = _fig1_statistic(fig1_result, "p=4", math.sqrt(rho_log * rho_lin))
     assert mean - support.t_margin(FIG1_RUNS) * se > 0, (mean, se, d_first, d_last)
+
+
+# ---------------------------------------------------------------------------
+# kind="aggregated": one AggregatedPredictor per run
+
+AGGREGATED = {"kind": "aggregated", "betas": [0.5, 1.0, 2.0, 4.0], "t_init": 20}
+
+
+def test_the_aggregated_kind_equals_a_python_loop_over_aggregated_predictor():
+    system = onlinekf.paper_system()
+    res = onlinekf.monte_carlo(system, 300, REPRO_RUNS, {"agg": AGGREGATED, "beta=2": PREDICTORS["beta=2"]},
+                               seed=REPRO_SEED, threads=2)
+    assert res.kind == {"agg": "aggregated", "beta=2": "one_step"} and res.regret_by_step == {}
+    assert res.settings["agg"] == AGGREGATED
+    for r in range(REPRO_RUNS):
+        Y = system.simulate(300, seed=derive_seed(REPRO_SEED, r)).reshape(300, 1)
+        Yk = onlinekf.SteadyStateKalmanFilter(system).predict_sequence(Y)
+        agg = onlinekf.AggregatedPredictor(1, betas=AGGREGATED["betas"], t_init=20)
+        Yo = np.full_like(Y, np.nan)
+        for k in range(300):
+            prediction = agg.predict()
+            if prediction is not None:
+                Yo[k] = prediction
+            agg.update(Y[k])
+        t0 = agg.t_init
+        assert res.t_init["agg"] == t0 and np.isnan(Yo[:t0]).all() and not np.isnan(Yo[t0:]).any()
+        regret = _regret_reference(Y, Yo, Yk, t0)  # eq. (4)
+        loss = np.cumsum(np.sum((Yk - Yo)[t0:] ** 2, axis=1))  # eq. (16)
+        np.testing.assert_allclose(res.regret["agg"][r], regret, rtol=1e-12, atol=1e-12 * np.abs(regret).max())
+        np.testing.assert_allclose(res.square_loss["agg"][r], loss, rtol=1e-12)
+    # The aggregate is not one of its members: the beta = 2 member alone scores differently.
+    assert not np.array_equal(res.regret["agg"][:, -1], res.regret["beta=2"][:, -1])
+
+
+def test_the_aggregated_kind_is_independent_of_threads_chunks_and_the_spec_form():
+    system = onlinekf.paper_system()
+    typed = onlinekf.PredictorSpec(kind="aggregated", betas=(1.0, 3.0), t_init=20, lam=0.5)
+    dicts = {"agg": {"kind": "aggregated", "betas": [1.0, 3.0], "t_init": 20, "lam": 0.5}}
+    kwargs = dict(n_steps=250, runs=9, seed=8)
+    one = onlinekf.monte_carlo(system, predictors=dicts, threads=1, **kwargs)
+    two = onlinekf.monte_carlo(system, predictors={"agg": typed}, threads=2, **kwargs)
+    with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:  # through _run_chunk's plain settings
+        pooled = onlinekf.monte_carlo(system, predictors={"agg": typed}, threads=1, executor=pool, chunk_runs=4,
+                                      **kwargs)
+    assert len({float(v) for v in one.regret["agg"][:, -1]}) == 9
+    for other in (two, pooled):
+        assert other.t_init == one.t_init and other.kind == one.kind == {"agg": "aggregated"}
+        assert np.array_equal(other.regret["agg"], one.regret["agg"])
+        assert np.array_equal(other.square_loss["agg"], one.square_loss["agg"])
+    assert two.settings["agg"]["betas"] == [1.0, 3.0] and two.settings["agg"]["kind"] == "aggregated"
+    assert typed.betas == [1.0, 3.0] and typed.kind == onlinekf.PredictorKind.aggregated
+    assert onlinekf.PredictorSpec(kind="aggregated").betas == [0.5, 1.0, 2.0, 4.0]
+    assert onlinekf.PredictorSpec().betas is None and "betas=[1.0, 3.0]" in repr(typed)
+
+
+@pytest.mark.parametrize(
+    ("settings", "pattern"),
+    [
+        ({"kind": "aggregated", "betas": []}, r"predictors\[0\].*betas must not be empty"),
+        ({"kind": "aggregated", "betas": [1.0, -1.0]}, r"predictors\[0\].*betas\[1\] must be positive and finite"),
+        ({"kind": "aggregated", "betas": [math.inf]}, r"betas\[0\] must be positive and finite"),
+        ({"kind": "aggregated", "past_horizon": 4}, r"predictors\[0\].*past_horizon must be unset"),
+        ({"betas": [1.0, 2.0]}, r"^predictors\['a'\]: betas is a setting of aggregated predictors only"),
+    ],
+)
+def test_the_aggregated_kind_refuses_bad_betas_naming_them(settings, pattern):
+    with pytest.raises(ValueError, match=pattern):
+        onlinekf.monte_carlo(onlinekf.paper_system(), 50, 2, {"a": settings})
