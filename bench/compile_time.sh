@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Seconds to compile (-c, no link) a user's translation unit:
-#   * the README's C++ example (between the readme-example markers);
+#   * the README's C++ example (between the readme-example markers), and the
+#     same example including only the headers it uses instead of the
+#     umbrella onlinekf.hpp;
 #   * one small file per public header, each a minimal real use of the
 #     header's main class or function;
 #   * the Eigen baseline: a TU that only uses Eigen's LLT, HouseholderQR and
@@ -18,7 +20,11 @@
 #
 # Environment: CXX (default g++), CXXFLAGS (default -O2), EIGEN3_INCLUDE_DIR
 # (default: /usr/include/eigen3, else pkg-config eigen3), RUNS (default 3),
-# KEEP=1 keeps the scratch directory.
+# KEEP=1 keeps the scratch directory, ONLY (an extended regular expression on
+# the file names: readme, readme_own_headers, eigen_baseline, h_<header>,
+# readme_precompiled) times only the matching files (the baseline always; the
+# precompiled library is built only when readme_precompiled is timed), e.g.
+# ONLY='^readme' for the README example's three variants.
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -46,6 +52,15 @@ sed -n '/<!-- readme-example:begin -->/,/<!-- readme-example:end -->/p' "$root/R
   sed '/<!--/d; /^```/d' >"$work/readme.cpp"
 grep -q 'int main' "$work/readme.cpp" || { echo "compile_time.sh: no example between the README markers" >&2; exit 1; }
 cp "$work/readme.cpp" "$work/readme_precompiled.cpp"
+# The example with the headers of the names it uses instead of the umbrella.
+sed 's|^#include <onlinekf/onlinekf.hpp>$|#include <onlinekf/kalman_filter.hpp>\
+#include <onlinekf/linear_system.hpp>\
+#include <onlinekf/online_predictor.hpp>\
+#include <onlinekf/options.hpp>\
+#include <onlinekf/regret.hpp>\
+#include <onlinekf/simulator.hpp>|' "$work/readme.cpp" >"$work/readme_own_headers.cpp"
+grep -q 'online_predictor.hpp' "$work/readme_own_headers.cpp" ||
+  { echo "compile_time.sh: the README example does not include onlinekf/onlinekf.hpp" >&2; exit 1; }
 
 cat >"$work/eigen_baseline.cpp" <<'EOF'
 #include <Eigen/Dense>
@@ -143,8 +158,20 @@ add_header random '  onlinekf::NormalGenerator normal(1);
   std::cout << x << "\n";'
 add_header example_systems '  std::cout << onlinekf::paper_system<double>().A() << "\n";'
 
+# --- the files to time ------------------------------------------------------
+all_files=(readme readme_own_headers eigen_baseline)
+for h in "${headers[@]}"; do all_files+=("h_$h"); done
+all_files+=(readme_precompiled)
+files=()
+for f in "${all_files[@]}"; do
+  if [[ $f == eigen_baseline || -z ${ONLY:-} ]] || [[ $f =~ ${ONLY} ]]; then files+=("$f"); fi
+done
+timed() { [[ " ${files[*]} " == *" $1 "* ]]; }
+
 # --- the precompiled library (same compiler and flags) ---------------------
 pc_flags=("${flags[@]}" -DONLINEKF_PRECOMPILED=1)
+lib_seconds=-
+if timed readme_precompiled; then
 echo "building the precompiled library (src/*.cpp) ..."
 lib_start=$(date +%s)
 pc_objects=()
@@ -161,11 +188,9 @@ lib_seconds=$(($(date +%s) - lib_start))
   -o "$work/readme_precompiled"
 "$work/readme_precompiled" >"$work/readme_precompiled.out" ||
   { echo "compile_time.sh: the README example linked against the library failed" >&2; exit 1; }
+fi
 
 # --- timing ----------------------------------------------------------------
-files=(readme eigen_baseline)
-for h in "${headers[@]}"; do files+=("h_$h"); done
-files+=(readme_precompiled)
 declare -A wall cpu
 TIMEFORMAT='%R %U %S'
 load_before=$(cut -d' ' -f1-3 /proc/loadavg 2>/dev/null || echo '?')
@@ -208,6 +233,8 @@ row() {  # row LABEL FILE
     "$c" "$(awk -v a="$c" -v b="$base_cpu" 'BEGIN { print a / b }')"
 }
 row "Eigen baseline (LLT, HouseholderQR, EigenSolver)" eigen_baseline
-row "README example, header-only" readme
-row "README example, onlinekf::precompiled" readme_precompiled
-for h in "${headers[@]}"; do row "$h.hpp" "h_$h"; done
+timed readme && row "README example, header-only" readme
+timed readme_own_headers && row "README example, own headers, header-only" readme_own_headers
+timed readme_precompiled && row "README example, onlinekf::precompiled" readme_precompiled
+for h in "${headers[@]}"; do timed "h_$h" && row "$h.hpp" "h_$h"; done
+exit 0

@@ -13,11 +13,13 @@
 //   G_{k+1} = G_k + A_k W_k^{-1} G_k A_k^T
 //   H_{k+1} = H_k + A_k^T H_k W_k^{-1} A_k
 // H_k converges quadratically to the stabilizing solution X.  W_k is never
-// inverted: we solve with its LU factorisation.
+// inverted: we solve with its LU factorisation (partial pivoting,
+// detail::lu_factor).
 #pragma once
 
 #include <Eigen/Dense>
 
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <limits>
@@ -56,10 +58,11 @@ struct DareGain {
 
 /// DareGain of X for (A, B, R), with Bt = B^T.
 ///
-/// Numerical choice: S is factored by Cholesky (LLT), not LDLT: for R > 0 and
-/// X >= 0 it is symmetric positive definite, and LLT is backward stable
-/// there; a candidate X that makes S indefinite is no stabilizing solution
-/// (`ok` is false, and the callers treat its residual as infinite).  One
+/// Numerical choice: S is factored by Cholesky (detail::cholesky_in_place),
+/// not LDLT: for R > 0 and X >= 0 it is symmetric positive definite, and
+/// Cholesky is backward stable there; a candidate X that makes S indefinite
+/// is no stabilizing solution (`ok` is false, and the callers treat its
+/// residual as infinite).  One
 /// factorisation type for the whole solver (G_0 = B R^{-1} B^T uses it too).
 template <typename Scalar>
 DareGain<Scalar> dare_gain(const Matrix<Scalar>& A, const Matrix<Scalar>& B, const Matrix<Scalar>& Bt,
@@ -68,9 +71,9 @@ DareGain<Scalar> dare_gain(const Matrix<Scalar>& A, const Matrix<Scalar>& B, con
   const Matrix<Scalar> BtX = multiply(Bt, X);
   g.S = R + multiply(BtX, B);
   g.BtXA = multiply(BtX, A);
-  const Eigen::LLT<Matrix<Scalar>> llt(g.S);
-  g.ok = llt.info() == Eigen::Success;
-  if (g.ok) g.L = llt.solve(g.BtXA);
+  Matrix<Scalar> chol = g.S;
+  g.ok = cholesky_in_place(chol);
+  if (g.ok) g.L = cholesky_solve(chol, g.BtXA);
   return g;
 }
 
@@ -120,19 +123,23 @@ DareAttempt<Scalar> solve_dare_attempt(const Matrix<Scalar>& A, const Matrix<Sca
   const char* who = "solve_dare";
   const Eigen::Index n = A.rows();
   DareAttempt<Scalar> out;
-  // SDA initial values.  G_0 = B R^{-1} B^T via a Cholesky solve, not an inverse.
+  // SDA initial values.  G_0 = B R^{-1} B^T via a Cholesky solve, not an
+  // inverse (R > 0 was checked, or the caller asked for no checks; a failed
+  // factorisation leaves non-finite entries that stop the iteration below).
   Mat Ak = A;
-  Mat Gk = multiply<Scalar>(B, R.llt().solve(Bt));
+  Mat chol_r = R;
+  Mat Gk = cholesky_in_place(chol_r)
+               ? multiply<Scalar>(B, cholesky_solve(chol_r, Bt))
+               : Mat(Mat::Constant(n, n, std::numeric_limits<Scalar>::quiet_NaN()));
   Mat Hk = Q;
-  Eigen::PartialPivLU<Mat> lu(n);
   // Converged when the relative change of H is at rounding level.
   const Scalar tol = Scalar(10) * Scalar(n) * detail::eps<Scalar>();
   for (int it = 0; it < options.max_iterations; ++it) {
     Mat W = multiply(Gk, Hk);  // W_k = I + G_k H_k
     W.diagonal().array() += Scalar(1);
-    lu.compute(W);
-    const Mat V1 = lu.solve(Ak);  // W^{-1} A_k
-    const Mat V2 = lu.solve(Gk);  // W^{-1} G_k
+    const LuFactor<Scalar> lu = lu_factor(W);
+    const Mat V1 = lu_solve(lu, Ak);  // W^{-1} A_k
+    const Mat V2 = lu_solve(lu, Gk);  // W^{-1} G_k
     const Mat AkT = transposed(Ak);
     const Mat Hn = Hk + multiply(multiply(AkT, Hk), V1);
     const Mat Gn = Gk + multiply(multiply(Ak, V2), AkT);
@@ -190,10 +197,17 @@ DareAttempt<Scalar> solve_dare_attempt(const Matrix<Scalar>& A, const Matrix<Sca
     out.failure = os.str();
     return out;
   }
-  const Scalar rho = detail::spectral_radius_dynamic<Scalar>(A - multiply(B, gain.L));
-  if (!(rho < Scalar(1))) {
+  // Stable beyond rounding: a closed-loop eigenvalue on the unit circle is
+  // computed within about n eps ||A_c|| of modulus 1, on either side, so a
+  // closed loop that is marginal (e.g. a marginal mode that Q does not see
+  // and the gain leaves alone) is not called stable by the rounding of its
+  // eigenvalues; a genuinely stable one is far inside that margin.
+  const Mat Ac = A - multiply(B, gain.L);
+  const Scalar rho = detail::spectral_radius_dynamic<Scalar>(Ac);
+  const Scalar margin = Scalar(10) * Scalar(n) * detail::eps<Scalar>() * std::max(Scalar(1), Ac.norm());
+  if (!(rho < Scalar(1) - margin)) {
     std::ostringstream os;
-    os << who << ": no stabilizing solution (closed-loop spectral radius " << rho << " >= 1)";
+    os << who << ": no stabilizing solution (closed-loop spectral radius " << rho << " >= 1 to rounding)";
     out.failure = os.str();
     return out;
   }
@@ -259,18 +273,16 @@ DareSolution<Scalar> solve_dare_dynamic(const Matrix<Scalar>& A, const Matrix<Sc
     // A stabilizing solution exists, but detectability of (A, Q) is a
     // precondition of its own (it makes X the unique PSD solution, the LQR
     // optimum).  It is refused only for a mode unstable beyond the PBH
-    // tolerance: the test runs on A / (1 + 2 sqrt(eps)), whose modes are
-    // those of A moved inwards, so a stable or marginal mode of A (within
-    // the eigenvalue tolerance of the test, sqrt(eps)) is never the one
-    // blamed; a marginal unobservable mode leaves no stabilizing solution
-    // and is reported by the branch below.
+    // tolerance: the PBH test here looks at the modes with |lambda| >=
+    // 1 + sqrt(eps) (instead of 1 - sqrt(eps)), so a stable or marginal mode
+    // of A (within the eigenvalue tolerance of the test, sqrt(eps)) is never
+    // the one blamed; a marginal unobservable mode leaves no stabilizing
+    // solution and is reported by the branch below.
     std::complex<Scalar> mode;
-    if (options.check_preconditions) {
-      const Scalar shrink = Scalar(1) / (Scalar(1) + Scalar(2) * std::sqrt(detail::eps<Scalar>()));
-      const Mat At_inner = shrink * At;
-      if (detail::find_uncontrollable_unstable_mode_dynamic(At_inner, Q, &mode))
-        throw_not_detectable<Scalar>(who, mode / shrink);
-    }
+    if (options.check_preconditions &&
+        detail::find_uncontrollable_unstable_mode_dynamic(At, Q, &mode,
+                                                          Scalar(1) + std::sqrt(detail::eps<Scalar>())))
+      throw_not_detectable<Scalar>(who, mode);
     return std::move(*attempt.solution);
   }
   if (options.check_preconditions) {

@@ -580,19 +580,20 @@ TEST_CASE("riccati: a stable mode close to the unit circle with a tiny input is 
 //   3        2    no   yes   1.5e-18    0         -         RNotPositiveDefinite
 //   4        2    no   no    1.5e-14    1.55e-15  -         RNotPositiveDefinite
 //   5        2    yes  yes   1.5e-14    4.44e-16  6.66e-16  solved
-//   6        4    yes  yes   1.5e-13    6.92e-14  2.22e-15  solved
-//   7        4    yes  yes   1.5e-14    1.38e-15  9.37e-16  solved
-//   8        4    yes  yes   2.5e-13    7.11e-15  7.11e-15  solved
-//   9        5    yes  yes   1.5e-13    5.86e-14  7.99e-15  solved
+//   6        4    yes  yes   1.5e-13    6.92e-14  3.11e-15  solved
+//   7        4    yes  yes   1.5e-14    1.38e-15  7.81e-16  solved
+//   8        4    yes  yes   2.5e-13    7.11e-15  1.42e-14  solved
+//   9        5    yes  yes   1.5e-13    5.86e-14  1.72e-14  solved
 //   10       6    yes  yes   1.5e-14    6.66e-16  1.11e-16  solved
-//   11       9    yes  yes   1.5e-12    2.20e-13  7.82e-14  solved
+//   11       9    yes  yes   1.5e-12    2.20e-13  9.95e-14  solved
 //   12       2    yes  yes   2.0e-2     8.54e-4   0         solved
-//   13       3    yes  yes   2.0e-4     1.61e-6   5.59e-9   solved
+//   13       3    yes  yes   2.0e-4     1.61e-6   3.73e-9   solved
 //   14       4    yes  yes   1.5e-6     2.47e-8   1.32e-10  solved (refused before: "not stabilizable")
 //   15       100  yes  yes   1.5e-10    5.78e-12  0         solved
 //
-// onlinekf's residual is at most scipy's on 11 of the 13 solved examples and
-// within a factor 1.5 on the other two (1 and 5).
+// onlinekf's residual is at most scipy's on 10 of the 13 solved examples and
+// within a factor 2 on the other three (1, 5 and 8).  (`test_riccati
+// "[darex]" -s` prints them.)
 //
 // (Example 3 has R = 0 and example 4 the singular R = [9 3; 3 1] and an
 // indefinite Q: both outside the problem class; scipy solves them anyway.)

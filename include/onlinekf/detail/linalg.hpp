@@ -7,12 +7,15 @@
 // each Eigen decomposition once per Scalar whatever the fixed sizes of its
 // models, and the precompiled library (ONLINEKF_PRECOMPILED) can hold them
 // for double.  The front ends taking Eigen::MatrixBase only copy and forward.
-// The decompositions used are SelfAdjointEigenSolver (symmetric eigenvalues,
-// PSD square root), EigenSolver (eigenvalues) and JacobiSVD without a QR
-// preconditioner (singular values); JacobiSVD's default preconditioner
-// instantiates two column-pivoting QRs (one for each shape) and costs several
-// seconds of compile time, so a non-square matrix is reduced to a square
-// triangular factor by Givens rotations first (see singular_values_dynamic).
+// One Eigen decomposition serves the eigenvalue questions: the real Schur
+// form (RealSchur), from which the general eigenvalues, the symmetric
+// eigenvalues of the PSD/PD checks, the PSD square root and the PBH test's
+// smallest singular value are read (see real_schur_dynamic).  The DARE's LU
+// and Cholesky solves are small plain-loop kernels (lu_factor,
+// cholesky_in_place), and every product goes through multiply().  JacobiSVD
+// (without a QR preconditioner) is left to the rank tests of is_observable()
+// and is_noise_controllable(), which need its accuracy on exactly
+// rank-deficient matrices.
 // IWYU pragma: private, include "onlinekf/linear_system.hpp"
 #pragma once
 
@@ -25,6 +28,8 @@
 #include <sstream>
 #include <string>
 #include <type_traits>
+#include <utility>
+#include <vector>
 
 #include "onlinekf/detail/types.hpp"
 #include "onlinekf/error.hpp"
@@ -119,54 +124,274 @@ Matrix<Scalar> transposed(const Matrix<Scalar>& a) {
   return a.transpose();
 }
 
-/// Eigenvalues of a symmetric matrix, ascending.
+/// The real Schur form M = U T U^T of a square matrix: U orthogonal, T upper
+/// quasi-triangular (1 x 1 blocks for real eigenvalues, 2 x 2 blocks for
+/// complex pairs), by Eigen's RealSchur (Hessenberg reduction and Francis
+/// double-shift QR, backward stable: T = U^T (M + E) U with ||E|| = O(eps
+/// ||M||)).  U is computed only when asked for; `ok` is false when the QR
+/// iteration did not converge.
+///
+/// Compile time: this is the one eigenvalue decomposition of the headers.
+/// The general eigenvalues, the symmetric eigenvalues of the PSD and PD checks,
+/// the PSD square root and the PBH rank test all read their results off it,
+/// so a translation unit instantiates RealSchur once per Scalar (Eigen's
+/// EigenSolver and SelfAdjointEigenSolver would each add about as much).
 template <typename Scalar>
-Vector<Scalar> symmetric_eigenvalues_dynamic(const Matrix<Scalar>& M) {
-  Eigen::SelfAdjointEigenSolver<Matrix<Scalar>> es(M, Eigen::EigenvaluesOnly);
-  return es.eigenvalues();
+struct SchurForm {
+  Matrix<Scalar> T, U;
+  bool ok = false;
+};
+
+/// See SchurForm.
+template <typename Scalar>
+EIGEN_DONT_INLINE SchurForm<Scalar> real_schur_dynamic(const Matrix<Scalar>& M, bool compute_u) {
+  SchurForm<Scalar> out;
+  Eigen::RealSchur<Matrix<Scalar>> schur(M.rows());
+  schur.compute(M, compute_u);
+  out.ok = schur.info() == Eigen::Success;
+  out.T = schur.matrixT();
+  if (compute_u) out.U = schur.matrixU();
+  return out;
 }
 
-/// Principal square root of a symmetric PSD matrix (negative rounding-level
-/// eigenvalues are clamped to 0: the caller has validated PSD already).
+/// Whether T(i, i) starts a 2 x 2 block of the quasi-triangular T.
+template <typename Scalar>
+bool starts_block(const Matrix<Scalar>& T, Eigen::Index i) {
+  return i + 1 < T.rows() && T(i + 1, i) != Scalar(0);
+}
+
+/// Eigenvalues of a symmetric matrix from its real Schur form, ascending
+/// (NaN if the Schur iteration failed).
+///
+/// Numerical choice: for a symmetric M, U^T M U is symmetric, so the computed
+/// T differs from a symmetric matrix by O(eps ||M||) (the backward error): its
+/// entries above the diagonal blocks are O(eps ||M||), and a 2 x 2 block
+/// (which rounding can produce only for two eigenvalues within O(eps ||M||) of
+/// each other) is its mean diagonal value times I up to O(eps ||M||).  The
+/// diagonal of T, each 2 x 2 block replaced by its mean, is thus within
+/// O(eps ||M||) of M's eigenvalues (Weyl), the accuracy of a symmetric
+/// eigensolver.
+template <typename Scalar>
+Vector<Scalar> symmetric_schur_diagonal(const Matrix<Scalar>& T) {
+  const Eigen::Index n = T.rows();
+  Vector<Scalar> d(n);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (starts_block(T, i)) {
+      d(i) = d(i + 1) = Scalar(0.5) * (T(i, i) + T(i + 1, i + 1));
+      ++i;
+    } else {
+      d(i) = T(i, i);
+    }
+  }
+  return d;
+}
+
+/// Eigenvalues of a symmetric matrix, ascending (see symmetric_schur_diagonal).
+template <typename Scalar>
+Vector<Scalar> symmetric_eigenvalues_dynamic(const Matrix<Scalar>& M) {
+  const SchurForm<Scalar> s = real_schur_dynamic(M, false);
+  if (!s.ok) return Vector<Scalar>::Constant(M.rows(), std::numeric_limits<Scalar>::quiet_NaN());
+  Vector<Scalar> d = symmetric_schur_diagonal(s.T);
+  std::sort(d.data(), d.data() + d.size());
+  return d;
+}
+
+/// Principal square root of a symmetric PSD matrix, U diag(sqrt(d)) U^T from
+/// the real Schur form M = U T U^T with d = symmetric_schur_diagonal(T) (see
+/// there: M = U diag(d) U^T + O(eps ||M||)); negative rounding-level entries of
+/// d are clamped to 0 (the caller has validated PSD already).  The result is
+/// symmetrised, (X + X^T) / 2.
 template <typename Scalar>
 Matrix<Scalar> psd_sqrt_dynamic(const Matrix<Scalar>& M) {
   if (M.size() == 0) return Matrix<Scalar>(M.rows(), M.cols());
-  Eigen::SelfAdjointEigenSolver<Matrix<Scalar>> es(M);
-  return es.eigenvectors() * es.eigenvalues().cwiseMax(0).cwiseSqrt().asDiagonal() * es.eigenvectors().transpose();
+  const SchurForm<Scalar> s = real_schur_dynamic(M, true);
+  if (!s.ok) throw_domain_error("psd_sqrt: the Schur decomposition did not converge");
+  const Vector<Scalar> d = symmetric_schur_diagonal(s.T);
+  Matrix<Scalar> Us = s.U;
+  for (Eigen::Index j = 0; j < Us.cols(); ++j) Us.col(j) *= std::sqrt(std::max(d(j), Scalar(0)));
+  const Matrix<Scalar> X = multiply(Us, transposed(s.U));
+  return Scalar(0.5) * (X + X.transpose());
 }
 
-/// Lower Cholesky factor L, L L^T = M, of a symmetric positive definite M.
+/// Cholesky factorisation M = L L^T of a symmetric matrix, in place: on
+/// return the lower triangle of L holds L (the strict upper triangle is set
+/// to 0).  Returns false, leaving L partly overwritten, when a pivot is not
+/// positive (M is not numerically positive definite) or not finite.
+///
+/// Plain loops (the right-looking, unblocked algorithm: column j of L is
+/// column j of the updated M divided by the square root of its pivot).  The
+/// matrices factored here (R, R + B^T X B, the noise covariances) are small;
+/// Eigen's blocked LLT would add its triangular-solve and rank-update kernels
+/// to every translation unit for nothing.  Cholesky is backward stable
+/// without pivoting for a positive definite matrix.
+template <typename Scalar>
+EIGEN_DONT_INLINE bool cholesky_in_place(Matrix<Scalar>& L) {
+  const Eigen::Index n = L.rows();
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const Scalar pivot = L(j, j);
+    if (!(pivot > Scalar(0)) || !(pivot <= std::numeric_limits<Scalar>::max())) return false;
+    const Scalar root = std::sqrt(pivot);
+    L(j, j) = root;
+    for (Eigen::Index i = j + 1; i < n; ++i) L(i, j) /= root;
+    // Trailing update: M(i, k) -= L(i, j) L(k, j), lower triangle only.
+    for (Eigen::Index k = j + 1; k < n; ++k) {
+      const Scalar lkj = L(k, j);
+      for (Eigen::Index i = k; i < n; ++i) L(i, k) -= L(i, j) * lkj;
+    }
+    for (Eigen::Index i = 0; i < j; ++i) L(i, j) = Scalar(0);
+  }
+  return true;
+}
+
+/// X = M^{-1} B for M = L L^T, L from cholesky_in_place(): forward
+/// substitution with L, then back substitution with L^T, column by column.
+template <typename Scalar>
+EIGEN_DONT_INLINE Matrix<Scalar> cholesky_solve(const Matrix<Scalar>& L, const Matrix<Scalar>& B) {
+  const Eigen::Index n = L.rows();
+  Matrix<Scalar> X = B;
+  for (Eigen::Index c = 0; c < X.cols(); ++c) {
+    for (Eigen::Index i = 0; i < n; ++i) {  // L z = b
+      Scalar v = X(i, c);
+      for (Eigen::Index k = 0; k < i; ++k) v -= L(i, k) * X(k, c);
+      X(i, c) = v / L(i, i);
+    }
+    for (Eigen::Index i = n - 1; i >= 0; --i) {  // L^T x = z
+      Scalar v = X(i, c);
+      for (Eigen::Index k = i + 1; k < n; ++k) v -= L(k, i) * X(k, c);
+      X(i, c) = v / L(i, i);
+    }
+  }
+  return X;
+}
+
+/// Lower Cholesky factor L, L L^T = M, of a symmetric positive definite M
+/// (the caller has validated M; see cholesky_in_place).
 template <typename Scalar>
 Matrix<Scalar> cholesky_lower_dynamic(const Matrix<Scalar>& M) {
-  return Eigen::LLT<Matrix<Scalar>>(M).matrixL();
+  Matrix<Scalar> L = M;
+  if (!cholesky_in_place(L)) throw_domain_error("cholesky: the matrix is not numerically positive definite");
+  return L;
 }
 
-/// Eigenvalues of a square, non-empty matrix (EigenSolver, no eigenvectors).
+/// LU factorisation with partial (row) pivoting, P W = L U, of a square W:
+/// LU holds L below the diagonal (unit diagonal implied) and U on and above
+/// it; row i of P W is row perm[i] of W.
+template <typename Scalar>
+struct LuFactor {
+  Matrix<Scalar> LU;
+  std::vector<Eigen::Index> perm;
+};
+
+/// See LuFactor.  Plain loops (Gaussian elimination with the largest pivot of
+/// each column, backward stable in practice; the DARE's W_k are small).  A
+/// zero pivot is not treated: the solve then gives non-finite entries, which
+/// the caller checks for.  (Eigen's PartialPivLU, blocked, would add its
+/// own kernels to every translation unit that solves a DARE.)
+template <typename Scalar>
+EIGEN_DONT_INLINE LuFactor<Scalar> lu_factor(const Matrix<Scalar>& W) {
+  const Eigen::Index n = W.rows();
+  LuFactor<Scalar> f{W, std::vector<Eigen::Index>(static_cast<std::size_t>(n))};
+  Matrix<Scalar>& a = f.LU;
+  for (Eigen::Index i = 0; i < n; ++i) f.perm[static_cast<std::size_t>(i)] = i;
+  for (Eigen::Index j = 0; j < n; ++j) {
+    Eigen::Index p = j;
+    for (Eigen::Index i = j + 1; i < n; ++i)
+      if (std::abs(a(i, j)) > std::abs(a(p, j))) p = i;
+    if (p != j) {
+      a.row(p).swap(a.row(j));
+      std::swap(f.perm[static_cast<std::size_t>(p)], f.perm[static_cast<std::size_t>(j)]);
+    }
+    const Scalar pivot = a(j, j);
+    for (Eigen::Index i = j + 1; i < n; ++i) a(i, j) /= pivot;
+    for (Eigen::Index k = j + 1; k < n; ++k) {
+      const Scalar ajk = a(j, k);
+      for (Eigen::Index i = j + 1; i < n; ++i) a(i, k) -= a(i, j) * ajk;
+    }
+  }
+  return f;
+}
+
+/// X = W^{-1} B from lu_factor(W): X = U^{-1} L^{-1} P B, column by column.
+template <typename Scalar>
+EIGEN_DONT_INLINE Matrix<Scalar> lu_solve(const LuFactor<Scalar>& f, const Matrix<Scalar>& B) {
+  const Matrix<Scalar>& a = f.LU;
+  const Eigen::Index n = a.rows();
+  Matrix<Scalar> X(n, B.cols());
+  for (Eigen::Index c = 0; c < B.cols(); ++c) {
+    for (Eigen::Index i = 0; i < n; ++i) X(i, c) = B(f.perm[static_cast<std::size_t>(i)], c);
+    for (Eigen::Index i = 0; i < n; ++i) {  // L z = P b (unit diagonal)
+      Scalar v = X(i, c);
+      for (Eigen::Index k = 0; k < i; ++k) v -= a(i, k) * X(k, c);
+      X(i, c) = v;
+    }
+    for (Eigen::Index i = n - 1; i >= 0; --i) {  // U x = z
+      Scalar v = X(i, c);
+      for (Eigen::Index k = i + 1; k < n; ++k) v -= a(i, k) * X(k, c);
+      X(i, c) = v / a(i, i);
+    }
+  }
+  return X;
+}
+
+/// Eigenvalues of a square, non-empty matrix, read off its real Schur form
+/// (NaN if the Schur iteration failed): T(i, i) for a 1 x 1 block; for a
+/// 2 x 2 block [[a, b], [c, d]], the pair m +- i sqrt(-(p^2 + b c)) with
+/// m = (a + d) / 2 and p = (a - d) / 2 (its characteristic polynomial; the
+/// block is scaled by its largest entry first so that p^2 and b c cannot
+/// overflow).  Eigen's RealSchur leaves 2 x 2 blocks only for complex pairs;
+/// should p^2 + b c be >= 0 the two real roots m +- sqrt(p^2 + b c) are taken.
 template <typename Scalar>
 Eigen::Matrix<std::complex<Scalar>, Eigen::Dynamic, 1> eigenvalues_dynamic(const Matrix<Scalar>& A) {
-  Eigen::EigenSolver<Matrix<Scalar>> es(A, false);
-  return es.eigenvalues();
+  using Complex = std::complex<Scalar>;
+  const Eigen::Index n = A.rows();
+  const SchurForm<Scalar> s = real_schur_dynamic(A, false);
+  const Matrix<Scalar>& T = s.T;
+  const Scalar nan = std::numeric_limits<Scalar>::quiet_NaN();
+  Eigen::Matrix<Complex, Eigen::Dynamic, 1> ev(n);
+  if (!s.ok) return ev.setConstant(Complex(nan, nan));
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (!starts_block(T, i)) {
+      ev(i) = Complex(T(i, i), Scalar(0));
+      continue;
+    }
+    const Scalar a = T(i, i), b = T(i, i + 1), c = T(i + 1, i), d = T(i + 1, i + 1);
+    const Scalar m = Scalar(0.5) * (a + d);
+    Scalar p = Scalar(0.5) * (a - d);
+    const Scalar w = std::max({std::abs(p), std::abs(b), std::abs(c)});
+    p /= w;
+    const Scalar disc = p * p + (b / w) * (c / w);  // (p^2 + b c) / w^2
+    const Scalar r = w * std::sqrt(std::abs(disc));
+    if (disc < Scalar(0)) {
+      ev(i) = Complex(m, r);
+      ev(i + 1) = Complex(m, -r);
+    } else {
+      ev(i) = Complex(m + r, Scalar(0));
+      ev(i + 1) = Complex(m - r, Scalar(0));
+    }
+    ++i;
+  }
+  return ev;
 }
 
-/// Spectral radius max |lambda_i(A)| of a square matrix (0 if empty).
+/// Spectral radius max |lambda_i(A)| of a square matrix (0 if empty; NaN if
+/// the Schur iteration failed, which every caller's `rho < 1` test rejects).
 template <typename Scalar>
 Scalar spectral_radius_dynamic(const Matrix<Scalar>& A) {
   if (A.size() == 0) return Scalar(0);
-  return eigenvalues_dynamic(A).cwiseAbs().maxCoeff();
+  const auto ev = eigenvalues_dynamic(A);
+  Scalar rho = 0;
+  for (Eigen::Index i = 0; i < ev.size(); ++i) {
+    const Scalar r = std::abs(ev(i));
+    if (!(r <= rho)) rho = r;  // NaN propagates
+  }
+  return rho;
 }
 
-/// Singular values of M, descending (min(rows, cols) of them).
-///
-/// Numerical choice: a non-square M (transposed first if wide) is reduced to
-/// its square upper-triangular factor R, M = Q [R; 0], by Givens rotations,
-/// and R goes to JacobiSVD without a QR preconditioner.  Q is orthogonal, so
-/// R has M's singular values, and both steps are backward stable: the result
-/// agrees with JacobiSVD's own (column-pivoting) QR preconditioning to
-/// rounding error, O(eps ||M||).  (The default preconditioner would
-/// instantiate a column-pivoting QR for each shape, the single most
-/// expensive template of these headers to compile.)
+/// The square upper-triangular factor R of M = Q [R; 0] (M transposed first
+/// if it is wide), by Givens rotations: min(rows, cols) square, with M's
+/// singular values (Q is orthogonal; backward stable).
 template <typename Scalar>
-Vector<Scalar> singular_values_dynamic(const Matrix<Scalar>& M) {
+Matrix<Scalar> triangular_factor_dynamic(const Matrix<Scalar>& M) {
   Matrix<Scalar> T = M.rows() >= M.cols() ? M : Matrix<Scalar>(M.transpose());
   const Eigen::Index r = T.rows(), c = T.cols();
   if (r > c) {
@@ -181,15 +406,56 @@ Vector<Scalar> singular_values_dynamic(const Matrix<Scalar>& M) {
       }
     T.conservativeResize(c, c);
   }
-  Eigen::JacobiSVD<Matrix<Scalar>, Eigen::NoQRPreconditioner> svd(T);
+  return T;
+}
+
+/// Singular values of M, descending (min(rows, cols) of them), for the rank
+/// tests of numerical_rank().
+///
+/// Numerical choice: M is reduced to its square triangular factor R
+/// (triangular_factor_dynamic) and R goes to JacobiSVD without a QR
+/// preconditioner.  Both steps are backward stable: the result agrees with
+/// JacobiSVD's own (column-pivoting) QR preconditioning to rounding error,
+/// O(eps ||M||).  (The default preconditioner would instantiate a
+/// column-pivoting QR for each shape.)  Only is_observable() and
+/// is_noise_controllable() use it, whose default tolerance (numpy's, at the
+/// rounding level) needs the SVD's accuracy on exactly rank-deficient
+/// matrices; the PBH test uses smallest_singular_value_dynamic().
+template <typename Scalar>
+Vector<Scalar> singular_values_dynamic(const Matrix<Scalar>& M) {
+  Eigen::JacobiSVD<Matrix<Scalar>, Eigen::NoQRPreconditioner> svd(triangular_factor_dynamic(M));
   return svd.singularValues();
 }
 
+/// The smallest of the min(rows, cols) singular values of M, for the PBH test.
+///
+/// Numerical choice: with R = triangular_factor_dynamic(M) (k x k, M's
+/// singular values), the symmetric matrix [[0, R], [R^T, 0]] has the
+/// eigenvalues +-sigma_i(R); its k-th largest eigenvalue, from the real Schur
+/// form (symmetric_eigenvalues_dynamic), is sigma_k to O(eps ||M||), the
+/// absolute accuracy of an SVD.  The PBH tolerance is sqrt(eps) ||M||, far
+/// above that.  (This reuses the one eigenvalue decomposition instead of
+/// instantiating an SVD.)
+template <typename Scalar>
+Scalar smallest_singular_value_dynamic(const Matrix<Scalar>& M) {
+  const Matrix<Scalar> R = triangular_factor_dynamic(M);
+  const Eigen::Index k = R.rows();
+  if (k == 0) return Scalar(0);
+  Matrix<Scalar> S = Matrix<Scalar>::Zero(2 * k, 2 * k);
+  S.topRightCorner(k, k) = R;
+  S.bottomLeftCorner(k, k) = R.transpose();
+  const Vector<Scalar> ev = symmetric_eigenvalues_dynamic(S);  // ascending
+  return ev(k);  // the k-th largest of 2k
+}
+
 /// The PBH test of find_uncontrollable_unstable_mode() (see there) on
-/// dynamic-size matrices; Real is the input's type.
+/// dynamic-size matrices; Real is the input's type.  The modes tested are
+/// those with |lambda| >= min_modulus (default 1 - sqrt(eps), "unstable or
+/// marginal"; the DARE's detectability check after a solve passes
+/// 1 + sqrt(eps), "unstable beyond the eigenvalue tolerance").
 template <typename Real>
 bool find_uncontrollable_unstable_mode_dynamic(const Matrix<Real>& A, const Matrix<Real>& B,
-                                               std::complex<Real>* mode) {
+                                               std::complex<Real>* mode, Real min_modulus = Real(-1)) {
   // Working precision: double for float input (see the front end), else Real.
   using Work = std::conditional_t<std::is_same<Real, float>::value, double, Real>;
   using Mat = Matrix<Work>;
@@ -200,6 +466,7 @@ bool find_uncontrollable_unstable_mode_dynamic(const Matrix<Real>& A, const Matr
   const auto lambdas = eigenvalues_dynamic<Work>(Aw);
   // Tolerances of the input type Real.
   const Work root_eps = std::sqrt(Work(eps<Real>()));
+  const Work from = min_modulus < Real(0) ? Work(1) - root_eps : Work(min_modulus);
   Work scale = std::max(Work(1), max_abs(Aw));
   if (Bw.size() > 0) scale = std::max(scale, max_abs(Bw));
   // [lambda I - A, B] = Mr + i Mi, Mr = [Re(lambda) I - A, B] and
@@ -213,13 +480,13 @@ bool find_uncontrollable_unstable_mode_dynamic(const Matrix<Real>& A, const Matr
   E0.bottomRightCorner(n, w) = E0.topLeftCorner(n, w);
   for (Eigen::Index i = 0; i < n; ++i) {
     const std::complex<Work> lambda = lambdas(i);
-    if (std::abs(lambda) < Work(1) - root_eps) continue;
+    if (!(std::abs(lambda) >= from)) continue;
     Mat E = E0;
     E.topLeftCorner(n, n).diagonal().array() += lambda.real();
     E.block(n, w, n, n).diagonal().array() += lambda.real();
     E.block(0, w, n, n).diagonal().setConstant(-lambda.imag());  // -Mi
     E.block(n, 0, n, n).diagonal().setConstant(lambda.imag());   //  Mi
-    if (singular_values_dynamic<Work>(E)(2 * n - 1) <= root_eps * scale * Work(n)) {
+    if (smallest_singular_value_dynamic<Work>(E) <= root_eps * scale * Work(n)) {
       if (mode) *mode = std::complex<Real>(static_cast<Real>(lambda.real()), static_cast<Real>(lambda.imag()));
       return true;
     }
@@ -230,18 +497,25 @@ bool find_uncontrollable_unstable_mode_dynamic(const Matrix<Real>& A, const Matr
 /// The cores held by the precompiled library for double.  KEYWORD is
 /// `extern template` (declarations, below) or `template` (src/linalg.cpp).
 #define ONLINEKF_LINALG_INSTANTIATIONS(KEYWORD)                                                              \
+  KEYWORD SchurForm<double> real_schur_dynamic<double>(const Matrix<double>&, bool);                         \
   KEYWORD Vector<double> symmetric_eigenvalues_dynamic<double>(const Matrix<double>&);                       \
   KEYWORD Matrix<double> psd_sqrt_dynamic<double>(const Matrix<double>&);                                    \
+  KEYWORD bool cholesky_in_place<double>(Matrix<double>&);                                                   \
+  KEYWORD Matrix<double> cholesky_solve<double>(const Matrix<double>&, const Matrix<double>&);               \
   KEYWORD Matrix<double> cholesky_lower_dynamic<double>(const Matrix<double>&);                              \
+  KEYWORD LuFactor<double> lu_factor<double>(const Matrix<double>&);                                         \
+  KEYWORD Matrix<double> lu_solve<double>(const LuFactor<double>&, const Matrix<double>&);                   \
   KEYWORD Matrix<double> multiply<double>(const Matrix<double>&, const Matrix<double>&);                      \
   KEYWORD Eigen::Matrix<std::complex<double>, Eigen::Dynamic, 1> eigenvalues_dynamic<double>(                \
       const Matrix<double>&);                                                                                \
   KEYWORD double spectral_radius_dynamic<double>(const Matrix<double>&);                                     \
+  KEYWORD Matrix<double> triangular_factor_dynamic<double>(const Matrix<double>&);                           \
   KEYWORD Vector<double> singular_values_dynamic<double>(const Matrix<double>&);                             \
+  KEYWORD double smallest_singular_value_dynamic<double>(const Matrix<double>&);                             \
   KEYWORD bool find_uncontrollable_unstable_mode_dynamic<double>(const Matrix<double>&, const Matrix<double>&, \
-                                                                 std::complex<double>*);                     \
+                                                                 std::complex<double>*, double);             \
   KEYWORD bool find_uncontrollable_unstable_mode_dynamic<float>(const Matrix<float>&, const Matrix<float>&,    \
-                                                                std::complex<float>*);
+                                                                std::complex<float>*, float);
 
 #if defined(ONLINEKF_PRECOMPILED)
 ONLINEKF_LINALG_INSTANTIATIONS(extern template)
@@ -267,7 +541,7 @@ void check_symmetric_psd(const char* who, const char* name, const Eigen::MatrixB
   if (M.size() == 0) return;
   const auto ev = symmetric_eigenvalues(M);
   const Scalar scale = std::max(std::abs(ev(0)), std::abs(ev(ev.size() - 1)));
-  if (ev(0) < -Scalar(10) * Scalar(M.rows()) * eps<Scalar>() * scale) {
+  if (!(ev(0) >= -Scalar(10) * Scalar(M.rows()) * eps<Scalar>() * scale)) {  // NaN: no convergence
     std::ostringstream os;
     os << who << ": " << name << " must be positive semidefinite (smallest eigenvalue " << ev(0) << ")";
     throw_invalid_argument(os.str());
