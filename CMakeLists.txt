@@ -174,7 +174,11 @@ endif()
 if((ONLINEKF_BUILD_EXAMPLES OR ONLINEKF_BUILD_BENCHMARKS)
    AND EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/bench/paper_regret_table.cpp")
   add_executable(paper_regret_table bench/paper_regret_table.cpp)
-  target_link_libraries(paper_regret_table PRIVATE onlinekf::onlinekf onlinekf_warnings)
+  if(TARGET onlinekf::precompiled)
+    target_link_libraries(paper_regret_table PRIVATE onlinekf::precompiled onlinekf_warnings)
+  else()
+    target_link_libraries(paper_regret_table PRIVATE onlinekf::onlinekf onlinekf_warnings)
+  endif()
 endif()
 # long_run_accuracy : accuracy of the update methods up to N = 1e6
 # against a long double reference; a plain program like paper_regret_table.

@@ -163,7 +163,10 @@ configure_file("${CMAKE_CURRENT_BINARY_DIR}/readme_example.cpp.tmp"
                "${CMAKE_CURRENT_BINARY_DIR}/readme_example.cpp" COPYONLY)
 
 add_executable(readme_example "${CMAKE_CURRENT_BINARY_DIR}/readme_example.cpp")
-target_link_libraries(readme_example PRIVATE onlinekf::onlinekf onlinekf_warnings)
+# With the precompiled library when there is one (the README's fast path);
+# header-only compiles of the umbrella header are the subdirectory consumer's
+# and bench/compile_time.sh's.
+target_link_libraries(readme_example PRIVATE ${ONLINEKF_TEST_LIBRARY} onlinekf_warnings)
 add_test(NAME readme_example COMMAND readme_example)
 
 # ---------------------------------------------------------------------------
@@ -199,6 +202,7 @@ if(ONLINEKF_INSTALL)
   add_test(NAME installed_package_consumer
     COMMAND "${CMAKE_COMMAND}" ${_onlinekf_consumer_args}
             -DONLINEKF_CONSUMER_MODE=install
+            -DONLINEKF_CONSUMER_PRECOMPILED=$<BOOL:$<TARGET_EXISTS:onlinekf_precompiled>>
             -DONLINEKF_WORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer-install
             -P "${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake")
 endif()

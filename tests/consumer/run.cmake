@@ -63,6 +63,11 @@ if(ONLINEKF_CONSUMER_MODE STREQUAL "install")
     endif()
   endforeach()
   list(APPEND _configure "-DCMAKE_PREFIX_PATH=${_prefix}")
+  # The installed package is used with its precompiled library (checks that
+  # the export works); the subdirectory consumer uses the headers alone.
+  if(ONLINEKF_CONSUMER_PRECOMPILED)
+    list(APPEND _configure "-DONLINEKF_CONSUMER_PRECOMPILED=ON")
+  endif()
 elseif(ONLINEKF_CONSUMER_MODE STREQUAL "subdirectory")
   if(NOT ONLINEKF_SOURCE_DIR)
     message(FATAL_ERROR "run.cmake: ONLINEKF_SOURCE_DIR is not set")
