@@ -89,7 +89,8 @@ def test_readme_persistence_example(tmp_path, subprocess_env):
 def test_readme_has_no_python_block_that_no_test_runs():
     # Every block is found by one of the tests of this file (by the text it contains).
     keys = ("regret after", "step j = ", "bit-identical after restore", "predict_sequence(Y)             # DataFrame",
-            "onlinekf.river", "onlinekf.sktime", "p.predict(out)", "LocalCluster", "OnlinePredictorBank(", "AggregatedPredictor(1")
+            "onlinekf.river", "onlinekf.sktime", "p.predict(out)", "LocalCluster", "OnlinePredictorBank(", "AggregatedPredictor(1",
+            '"kind": "aggregated"')
     for block in _python_blocks():
         assert sum(key in block for key in keys) >= 1, block[:200]
 
@@ -144,3 +145,17 @@ def test_readme_long_lived_streams_example(tmp_path, subprocess_env):
     assert match, out
     weights = [float(v) for v in match.group(1).split()]
     assert len(weights) == 4 and abs(sum(weights) - 1) < 2e-3 and min(weights) >= 0  # a mixture (rounded)
+
+
+def test_readme_aggregated_monte_carlo_example(tmp_path, subprocess_env):
+    out = _run_block(tmp_path, subprocess_env, _block_with('"kind": "aggregated"'))
+    header = next(line for line in out.splitlines() if line.split()[:1] == ["t"])
+    assert header.split() == ["t", "aggregate", "beta=0.5", "beta=1", "beta=2", "beta=4"], out
+    row = next(line for line in out.splitlines() if line.split()[:1] == ["1000"])
+    means = [float(v) for v in re.findall(r"(-?[0-9.]+) ±", row)]
+    assert len(means) == 5, out
+    aggregate, members = means[0], sorted(means[1:])
+    # The README's claim (and the aggregate's goal): within 1.1x of the best beta in
+    # hindsight and below the median member, at N = 1000 for these fixed seeds.
+    assert aggregate <= 1.1 * members[0], out
+    assert aggregate < (members[1] + members[2]) / 2, out
