@@ -1,12 +1,6 @@
-"""Monte Carlo regret experiments (the paper's Sections V and VI), their results, and the
-experiments of the paper's figures as data.
-
-The compiled ``onlinekf._core.monte_carlo`` simulates, runs every predictor and the Kalman
-filter on the same data, records the regret (eq. 4) and square loss (eq. 16) -- per step j
-for f-step predictors -- and checks every argument.  This module turns settings dicts into
-``PredictorSpec`` objects, reports progress between chunks of runs, and wraps the arrays in
-a :class:`MonteCarloResult` with summary statistics and a text table.
-"""
+"""Monte Carlo regret experiments (Sections V and VI): the compiled ``_core.monte_carlo`` run in
+chunks (locally or on an executor, with progress), its results as :class:`MonteCarloResult`,
+and the experiments of the paper's figures as a table."""
 
 from __future__ import annotations
 
@@ -48,28 +42,22 @@ def default_checkpoints(n_steps: int) -> list[int]:
     return sorted(set(points)) + ([] if n_steps in points else [n_steps])
 
 
+def align(lines: Sequence[Sequence[str]]) -> str:
+    """Right-align columns of text cells, two spaces apart."""
+    widths = [max(len(line[i]) for line in lines) for i in range(len(lines[0]))]
+    return "\n".join("  ".join(cell.rjust(width) for cell, width in zip(line, widths)) for line in lines)
+
+
 class MonteCarloResult:
     """Regret and square loss of several predictors over Monte Carlo runs.
 
-    Column ``c`` of ``regret[name]`` holds, for every run, the cumulative regret R (eq. 4)
-    summed over the scored steps ``t_init[name] ... k`` with ``k = t_init[name] + c``: the
-    regret after the first ``t = k + 1`` observations (the paper's ``R_t``, 1-based time).
-    The warm-up steps ``k < t_init`` are not scored.  For an f-step predictor (``kind ==
-    "multi_step"``) the regret is eq. (4) with ``Y_k = [y_k; ...; y_{k+f}]`` in place of
-    ``y_k``: every prediction of ``y_{k+j}`` made at a time ``k >= t_init`` is scored against
-    the Kalman oracle ``C A^j x^_k`` when ``y_{k+j}`` arrives; column ``c`` of
-    ``regret_by_step[name][j]`` sums the step-``j`` terms of the targets ``y_{t_init + j} ...
-    y_k`` (zero while ``c < j``), and ``regret[name]`` is the sum over ``j``.
-
-    The keyword-only parameters become the attributes: ``names`` (display order);
-    ``regret`` and ``square_loss`` (name -> ``(runs, n_steps - t_init)`` cumulative regret,
-    eq. 4, and square loss against the Kalman prediction, eq. 16); ``t_init`` (name ->
-    ``T_init``); ``n_steps``, ``runs``, ``seed``; ``settings`` (name -> the settings run
-    with); ``regret_by_step`` (name -> ``(f + 1, runs, n_steps - t_init)``, f-step
-    predictors only, summing to ``regret``); ``kind`` (name -> ``"one_step"``, the default,
-    ``"multi_step"``, ``"input"`` or ``"aggregated"``); ``horizon`` (name -> ``f``, 0 unless
-    multi_step); ``inputs`` (``"none"``, ``"open_loop"`` or ``"closed_loop"``); ``excitation``
-    (the input / excitation standard deviation, None without inputs).
+    ``regret[name]`` and ``square_loss[name]`` are ``(runs, n_steps - t_init[name])``: column
+    ``c`` is the cumulative regret (eq. 4) or square loss against the Kalman prediction (eq.
+    16) over the steps ``t_init ... k``, ``k = t_init + c``, i.e. the paper's ``R_t`` at ``t = k
+    + 1``.  For an f-step predictor (``kind[name] == "multi_step"``, ``horizon[name] = f``)
+    ``Y_k = [y_k; ...; y_{k+f}]`` replaces ``y_k`` and ``regret_by_step[name]`` (``(f + 1,
+    runs, columns)``) holds the step-``j`` terms, summing to ``regret``.  Also: ``names``,
+    ``t_init``, ``n_steps``, ``runs``, ``seed``, ``settings``, ``inputs``, ``excitation``.
     """
 
     def __init__(
@@ -112,40 +100,30 @@ class MonteCarloResult:
         return self.regret_by_step[name][step] if name in self.regret_by_step else self.regret[name]
 
     def times(self, name: str) -> np.ndarray:
-        """The time index ``k`` of each column of ``name``'s arrays, ``np.arange(t_init, n_steps)``:
-        column ``c`` is the regret after ``y_0 ... y_k``.  ValueError for an unknown name."""
+        """The time index ``k`` of each column of ``name``'s arrays, ``np.arange(t_init, n_steps)``."""
         self._data(name)
         return np.arange(self.t_init[name], self.n_steps)
 
     def mean(self, name: str, quantity: str = "regret", step: int | None = None) -> np.ndarray:
-        """The mean over runs per column, shape ``(n_steps - t_init,)``.
-
-        ``quantity`` is ``"regret"`` (default) or ``"square_loss"``; ``step=j`` selects the
-        regret of step ``j`` of an f-step predictor (``0`` is the regret itself for the other
-        kinds).  ValueError for an unknown name or quantity, or a step the predictor lacks.
-        """
+        """The mean over runs per column of ``quantity`` (``"regret"`` or ``"square_loss"``);
+        ``step=j``: the regret of step ``j`` of an f-step predictor (0: the regret, other kinds)."""
         data = self._data(name, quantity, step)
         return data.mean(axis=0) if data.shape[1] else np.zeros(0)
 
     def std(self, name: str, quantity: str = "regret", step: int | None = None) -> np.ndarray:
-        """The sample standard deviation over runs (``ddof=1``) per column; zeros for one run.
-        Arguments as in :meth:`mean`."""
+        """The sample standard deviation over runs (``ddof=1``; zeros for one run), as :meth:`mean`."""
         data = self._data(name, quantity, step)
         return data.std(axis=0, ddof=1) if self.runs > 1 and data.shape[1] else np.zeros(data.shape[1])
 
     def table(
         self, checkpoints: Iterable[int] | None = None, quantity: str = "regret", step: int | None = None
     ) -> list[tuple[int, dict[str, tuple[float, float]]]]:
-        """Mean and standard deviation over runs at the checkpoints: a ``(t, {name: (mean,
-        std)})`` row per checkpoint ``t`` (``1 <= t <= n_steps``; the value after ``y_0 ...
-        y_{t-1}``; default :func:`default_checkpoints`).  A predictor is left out of a row when
-        ``t < t_init`` (or it lacks ``step``); at ``t == t_init`` its entry is ``(0.0, 0.0)``.
-        ``quantity`` and ``step`` as in :meth:`mean`."""
+        """``(t, {name: (mean, std)})`` per checkpoint ``t`` in ``[1, n_steps]`` (the value after
+        ``y_0 ... y_{t-1}``; default :func:`default_checkpoints`); a predictor is left out while
+        ``t < t_init`` (or without ``step``) and is ``(0.0, 0.0)`` at ``t == t_init``."""
         step = _check_quantity(quantity, step)
-        if checkpoints is None:
-            points = default_checkpoints(self.n_steps)
-        else:
-            points = [_integer(t, "checkpoints", 1, self.n_steps) for t in checkpoints]
+        points = (default_checkpoints(self.n_steps) if checkpoints is None
+                  else [_integer(t, "checkpoints", 1, self.n_steps) for t in checkpoints])
         rows = []
         for t in points:
             cells = {}
@@ -162,9 +140,8 @@ class MonteCarloResult:
         self, checkpoints: Iterable[int] | None = None, quantity: str = "regret", decimals: int = 1,
         step: int | None = None,
     ) -> str:
-        """:meth:`table` as aligned text: a header ``t`` and the names, then one line per
-        checkpoint of ``mean ± std`` cells (``decimals`` digits; ``-`` where a predictor has no
-        value), right-aligned, two spaces apart, no trailing newline."""
+        """:meth:`table` as right-aligned text: ``t`` and the names, then ``mean ± std`` cells
+        (``-`` where a predictor has no value); no trailing newline."""
         digits = _integer(decimals, "decimals", 0, 17)
         lines = [["t", *self.names]]
         for t, cells in self.table(checkpoints, quantity=quantity, step=step):
@@ -173,7 +150,6 @@ class MonteCarloResult:
         return align(lines)
 
     def __repr__(self) -> str:
-        """A short description: names, sizes, seed, warm-up lengths (and the inputs)."""
         extra = "" if self.inputs == "none" else f", inputs={self.inputs!r}"
         return (f"{type(self).__name__}(names={self.names!r}, runs={self.runs}, n_steps={self.n_steps}, "
                 f"seed={self.seed}, t_init={self.t_init!r}{extra})")
@@ -188,16 +164,9 @@ def _check_quantity(quantity: str, step: Any) -> int | None:
     return None if step is None else _integer(step, "step", 0)
 
 
-def align(lines: Sequence[Sequence[str]]) -> str:
-    """Right-align columns of text cells, two spaces apart."""
-    widths = [max(len(line[i]) for line in lines) for i in range(len(lines[0]))]
-    return "\n".join("  ".join(cell.rjust(width) for cell, width in zip(line, widths)) for line in lines)
-
-
 class StderrProgress:
     """``progress=True`` without tqdm: ``[onlinekf] runs done/total`` on stderr, rewritten in
-    place with carriage returns on a terminal, otherwise one line per tenth of the runs (a
-    log file or a pipe gets whole lines)."""
+    place on a terminal, otherwise one line per tenth of the runs."""
 
     def __init__(self) -> None:
         self.tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
@@ -207,11 +176,8 @@ class StderrProgress:
         text = f"[onlinekf] runs {done}/{total}"
         if self.tty:
             sys.stderr.write("\r" + text + ("\n" if done >= total else ""))
-        else:
-            tenth = 10 * done // max(total, 1)
-            if tenth <= self.tenths:
-                return
-            self.tenths = tenth
+        elif 10 * done // max(total, 1) > self.tenths:
+            self.tenths = 10 * done // max(total, 1)
             sys.stderr.write(text + "\n")
         sys.stderr.flush()
 
@@ -235,22 +201,17 @@ class _TqdmProgress:
             self.bar = self.tqdm(total=total, unit="run", desc="onlinekf", file=sys.stderr)
         self.bar.update(done - self.bar.n)
 
-    def abort(self) -> None:
-        """Leave the bar where it stopped."""
-        self.close()
-
     def close(self) -> None:
-        """Close the bar."""
         if self.bar is not None:
             self.bar.close()
 
+    abort = close  # leave the bar where it stopped
+
 
 def _reporter(progress: ProgressArg) -> Any:
-    """The object that reports progress: None, a callable's wrapper, tqdm's bar or stderr lines."""
-    if not progress:
-        return None
-    if callable(progress):
-        return progress
+    """The object that reports progress: None, the callable, tqdm's bar or stderr lines."""
+    if not progress or callable(progress):
+        return progress or None
     try:
         from tqdm.auto import tqdm
     except ImportError:
@@ -258,22 +219,12 @@ def _reporter(progress: ProgressArg) -> Any:
     return _TqdmProgress(tqdm)
 
 
-def _system_data(system: Any) -> tuple[Any, ...]:
-    """The matrices that rebuild ``system`` in another process (A, C, Q, R, B or None)."""
-    if not isinstance(system, _core.LinearSystem):  # as the compiled runner says it
-        raise ValueError(f"system must be an onlinekf.LinearSystem, got {type(system).__name__}")
-    return (system.A, system.C, system.Q, system.R, system.B if system.q else None)
-
-
 def _run_chunk(system: tuple[Any, ...], settings: Sequence[Mapping[str, Any]], n_steps: int, runs: int, seed: int,
                first_run: int, threads: int | None, signal: tuple[str, float, Any]) -> list[tuple[Any, ...]]:
-    """Runs ``first_run ... first_run + runs - 1`` of a Monte Carlo experiment: the unit of work
-    handed to an executor.  Arguments and results are plain Python and numpy values, so any
-    executor (threads, processes, a Dask cluster) can carry them.  One tuple per predictor:
-    ``(t_init, regret, square_loss, regret_by_step)``."""
+    """Runs ``first_run ... first_run + runs - 1``, from plain Python and numpy values that any
+    executor can carry: ``(t_init, regret, square_loss, regret_by_step)`` per predictor."""
     options = _core.MonteCarloOptions(n_steps, runs, seed, first_run, threads, _core.MonteCarloInputs(*signal))
-    specs = [_core.PredictorSpec(**s) for s in settings]
-    series = _core.monte_carlo(_core.LinearSystem(*system), specs, options)
+    series = _core.monte_carlo(_core.LinearSystem(*system), [_core.PredictorSpec(**s) for s in settings], options)
     return [(s.t_init, s.regret, s.square_loss, list(s.regret_by_step)) for s in series]
 
 
@@ -283,10 +234,8 @@ def _spec_settings(spec: Any) -> dict[str, Any]:
 
 
 def _spec(name: str, given: Any) -> tuple[dict[str, Any], Any]:
-    """One predictor of monte_carlo: (its settings as given, its PredictorSpec).
-
-    The one place where a settings dict becomes a PredictorSpec: keys set to None take the
-    default, ``horizon`` implies ``kind="multi_step"`` and belongs to that kind only."""
+    """One predictor of monte_carlo: (its settings as given, its PredictorSpec).  Keys set to
+    None take the default; ``horizon`` implies ``kind="multi_step"`` and belongs to it only."""
     if isinstance(given, _core.PredictorSpec):
         return _spec_settings(given), given
     if not isinstance(given, Mapping):
@@ -312,59 +261,15 @@ def monte_carlo(
 ) -> MonteCarloResult:
     """Run a Monte Carlo regret experiment (the paper's Sections V and VI).
 
-    Every run simulates ``system`` for ``n_steps`` steps from its own seed and scores each
-    predictor, on the same data, against the Kalman filter that knows the model (with
-    inputs, the filter driven by them; for f-step predictors its forecast ``C A^j x^_k``).
-
-    Parameters
-    ----------
-    system : onlinekf.LinearSystem
-        The simulated system, e.g. :func:`onlinekf.paper_system`.
-    n_steps, runs : int
-        Time steps per run (``N``) and number of runs, both >= 1.
-    predictors : mapping of str to dict or PredictorSpec
-        Name -> one predictor: a :class:`onlinekf.PredictorSpec`, or a dict of its arguments
-        ``beta``, ``lam``, ``t_init``, ``past_horizon``, ``method`` (as in
-        :class:`onlinekf.OnlinePredictor`) and ``kind``: ``"one_step"`` (the default),
-        ``"multi_step"`` (:class:`onlinekf.MultiStepPredictor`; needs ``horizon``, which
-        implies it), ``"input"`` (:class:`onlinekf.InputPredictor`; needs ``inputs``) or
-        ``"aggregated"`` (:class:`onlinekf.AggregatedPredictor` over ``betas``, default
-        ``(0.5, 1, 2, 4)``; its ``beta`` is unused).  Keys set to None take the default.  The
-        names keep the mapping's order.
-    seed : int, optional
-        Base seed; run ``r`` uses a seed derived from ``(seed, r)``, so the results depend
-        neither on ``threads`` nor on ``progress``.
-    threads : int, optional
-        Worker threads; None (default) uses all cores.
-    progress : bool or callable, optional
-        If true, the runs are done in about 20 chunks (of at least as many runs as worker
-        threads), reporting after each: ``True`` shows a tqdm bar when tqdm is installed, and
-        otherwise writes ``[onlinekf] runs i/n`` on stderr (rewritten in place on a terminal,
-        one line per tenth of the runs otherwise); a callable is called as
-        ``progress(done, total)`` (first with ``done = 0``, then as chunks finish).
-    inputs : {None, "open_loop", "closed_loop"}, optional
-        The runs' inputs (Section VI; the system needs ``B``): none; white ``u_k ~ N(0,
-        excitation^2 I)``; or ``u_k = -L x^_k + excitation xi_k`` with ``L = feedback``, as
-        :meth:`onlinekf.LinearSystem.simulate` with ``feedback``.  Not with f-step predictors.
-    excitation : float, optional
-        Standard deviation of the open-loop input or the closed-loop excitation (default 1).
-    feedback : array_like, (q, n), optional
-        The stabilising feedback gain ``L`` of ``inputs="closed_loop"``.
-    executor : concurrent.futures.Executor, optional
-        Runs the chunks of runs there instead of in this process: any object with
-        ``submit(fn, *args)`` returning a ``concurrent.futures.Future``, e.g. a
-        ``ProcessPoolExecutor`` or ``dask.distributed.Client(...).get_executor()``.  Each
-        chunk is one call of the compiled runner with ``threads`` worker threads (None: every
-        core of the worker); the results are bit-identical to the local run whatever the
-        executor, the chunking and the number of workers.  Chunks are about 20 unless
-        ``chunk_runs`` is given.
-    chunk_runs : int, optional
-        Runs per chunk (>= 1); by default all runs in one chunk, or about 20 chunks with
-        ``progress`` or an ``executor``.
-
-    Returns a :class:`MonteCarloResult`; raises ValueError for invalid arguments, naming
-    them (bad settings, an input predictor without inputs or an f-step one with them, a
-    feedback that does not stabilise).
+    Every run simulates ``system`` for ``n_steps`` steps from a seed derived from ``(seed, run)``
+    and scores each predictor on the same data against the Kalman filter.  ``predictors``: name
+    -> a :class:`onlinekf.PredictorSpec` or a dict of its arguments (None: the default;
+    ``horizon`` implies ``kind="multi_step"``).  ``progress``: True (a tqdm bar, or lines on
+    stderr) or ``callable(done, total)``.  ``inputs``: None, ``"open_loop"`` (white, standard
+    deviation ``excitation``) or ``"closed_loop"`` (``u_k = -L x^_k + excitation xi_k``, ``L =
+    feedback``).  ``executor``: a ``concurrent.futures.Executor`` running chunks of
+    ``chunk_runs`` runs (default about 20 chunks with progress or an executor).  The results
+    are bit-identical whatever ``threads`` (None: every core), chunks and executor.
     """
     if not isinstance(predictors, Mapping):
         raise ValueError(f"predictors must be a mapping of name -> settings, got {type(predictors).__name__}")
@@ -379,49 +284,44 @@ def monte_carlo(
         chunk_runs = _integer(chunk_runs, "chunk_runs", 1)
     if executor is not None and not callable(getattr(executor, "submit", None)):
         raise ValueError(f"executor must be a concurrent.futures.Executor (with submit), got {type(executor).__name__}")
+    if not isinstance(system, _core.LinearSystem):  # as the compiled runner says it, before submitting
+        raise ValueError(f"system must be an onlinekf.LinearSystem, got {type(system).__name__}")
     report = _reporter(progress)
-    if chunk_runs is not None:
-        size = chunk_runs
-    elif report is None and executor is None:
-        size = whole.runs
-    else:  # About 20 chunks, but never fewer runs per chunk than worker threads.
-        size = max(1, -(-whole.runs // _PROGRESS_CHUNKS), min(whole.threads or os.cpu_count() or 1, whole.runs))
-    chunks = [(first, min(size, whole.runs - first)) for first in range(0, max(whole.runs, 1), max(size, 1))]
+    if chunk_runs is None and report is None and executor is None:
+        chunk_runs = whole.runs
+    elif chunk_runs is None:  # about 20 chunks, but never fewer runs per chunk than worker threads
+        chunk_runs = max(1, -(-whole.runs // _PROGRESS_CHUNKS), min(whole.threads or os.cpu_count() or 1, whole.runs))
+    chunks = [(first, min(chunk_runs, whole.runs - first)) for first in range(0, max(whole.runs, 1), max(chunk_runs, 1))]
     # Every run's seed is derived from (seed, run index) in C++, so a chunk's results do not
-    # depend on how the runs are split or where a chunk runs: the concatenation below is
-    # bit-identical to one local call.
+    # depend on how the runs are split or where a chunk runs: the concatenation is
+    # bit-identical to one local call.  Chunks are plain data, the same locally and remotely.
+    plain = ((system.A, system.C, system.Q, system.R, system.B if system.q else None),
+             [_spec_settings(spec) for spec in specs], whole.n_steps)
+    mode = (signal.mode.name, signal.excitation, signal.feedback if signal.feedback.size else None)
+    work = [(*plain, count, whole.seed, first, threads, mode) for first, count in chunks]
     parts: list[Any] = [None] * len(chunks)
     futures: dict[Any, int] = {}
     try:
         if report:
             report(0, whole.runs)
         if executor is None:
-            for i, (first, count) in enumerate(chunks):
-                options = _core.MonteCarloOptions(whole.n_steps, count, whole.seed, first, threads, signal)
-                parts[i] = [(s.t_init, s.regret, s.square_loss, list(s.regret_by_step))
-                            for s in _core.monte_carlo(system, list(specs), options)]
-                if report:
-                    report(first + count, whole.runs)
+            finished: Iterable[tuple[int, Any]] = ((i, _run_chunk(*args)) for i, args in enumerate(work))
         else:
-            plain = (_system_data(system), [_spec_settings(spec) for spec in specs], whole.n_steps)
-            mode = (signal.mode.name, signal.excitation, signal.feedback if signal.mode.name == "closed_loop" else None)
-            futures = {executor.submit(_run_chunk, *plain, count, whole.seed, first, threads, mode): i
-                       for i, (first, count) in enumerate(chunks)}
-            done = 0
-            for future in concurrent.futures.as_completed(futures):
-                i = futures[future]
-                parts[i] = future.result()
-                done += chunks[i][1]
-                if report:
-                    report(done, whole.runs)
+            futures = {executor.submit(_run_chunk, *args): i for i, args in enumerate(work)}
+            finished = ((futures[f], f.result()) for f in concurrent.futures.as_completed(futures))
+        done = 0
+        for i, part in finished:
+            parts[i], done = part, done + chunks[i][1]
+            if report:
+                report(done, whole.runs)
     except BaseException:
         for future in futures:  # a failed chunk: do not leave the others running
             future.cancel()
-        if report is not None and hasattr(report, "abort"):
+        if hasattr(report, "abort"):
             report.abort()
         raise
     finally:
-        if report is not None and hasattr(report, "close"):
+        if hasattr(report, "close"):
             report.close()
     series = dict(zip(names, zip(*parts)))  # name -> its (t_init, regret, square_loss, by step) of each chunk
     kinds = {n: s.kind.name for n, s in zip(names, specs)}
@@ -438,9 +338,8 @@ def monte_carlo(
 
 
 class Experiment(NamedTuple):
-    """One Monte Carlo experiment of a figure: its title, the system (a function of
-    ``onlinekf`` that returns it), the predictors (name -> settings) and the runs' inputs
-    (None, ``"open_loop"``, or ``"closed_loop"`` under :func:`lqr_feedback`)."""
+    """One Monte Carlo experiment of a figure: title, system (the name of an ``onlinekf``
+    function), predictors (name -> settings), inputs (None, ``"open_loop"``, ``"closed_loop"``)."""
 
     title: str
     system: str
@@ -449,14 +348,14 @@ class Experiment(NamedTuple):
 
 
 #: figure-fstep's systems: name -> (function of onlinekf, description).
-FSTEP_SYSTEMS = {"paper": ("paper_system", "Section V system"), "stable": ("stable_two_output_system",
-                                                                          "stable two-output system")}
+FSTEP_SYSTEMS = {"paper": ("paper_system", "Section V system"),
+                 "stable": ("stable_two_output_system", "stable two-output system")}
 
 
 def figure_experiments(figure: str, beta: float = 2.0, horizon: int = 2, past_horizon: int = 4,
                        system: str = "paper") -> list[Experiment]:
-    """The experiments of one of the paper's figures (figure1, figure2, figure-fstep or figure-inputs), for the options
-    of its command; every predictor has T_init = 20 and lambda = 1."""
+    """The experiments of figure1, figure2, figure-fstep or figure-inputs for its command's
+    options; every predictor has T_init = 20 and lambda = 1."""
     b = f"\u03b2={beta:g}"
     table = {
         "figure1": [Experiment("", "paper_system", {**{f"\u03b2={k}": {"beta": float(k)} for k in (1, 2, 3)},
@@ -478,8 +377,7 @@ def lqr_feedback(system: Any) -> np.ndarray:
 
 
 def run_experiment(experiment: Experiment, n_steps: int, runs: int, **kwargs: Any) -> MonteCarloResult:
-    """Run one :class:`Experiment` with :func:`monte_carlo` (``kwargs``: seed, threads,
-    progress, excitation)."""
+    """Run one :class:`Experiment` with :func:`monte_carlo` (``kwargs``: seed, threads, progress, excitation)."""
     system = getattr(_core, experiment.system)()
     feedback = lqr_feedback(system) if experiment.inputs == "closed_loop" else None
     return monte_carlo(system, n_steps, runs, experiment.predictors, inputs=experiment.inputs, feedback=feedback,

@@ -1,19 +1,9 @@
-"""pandas in and out of every ``predict_sequence``: a thin adapter around the compiled methods.
-
-``accept_pandas(cls)`` replaces ``cls.predict_sequence`` by a wrapper that, when the
-observations (or the inputs) are a pandas Series or DataFrame, passes their values to the
-compiled method and wraps its result in the same pandas type with the same index:
-
-* one-step predictions, (N, m): a Series (m = 1, same name) for a Series, a DataFrame (same
-  columns) for a DataFrame;
-* f-step predictions, (N, f + 1, m) (MultiStepPredictor, SteadyStateKalmanFilter with
-  ``horizon``): a DataFrame with MultiIndex columns ``(step, output)``, step-major: column
-  ``(j, c)`` predicts column ``c`` of y_{k+j}; ``out[j]`` is the DataFrame of step j.  For a
-  Series the output level holds the Series' name.
-
-Everything else -- the checks, the loop, the errors -- is the compiled method's.  pandas is
-never imported here: an object is recognised by the module of its type, so the package does
-not depend on pandas and a call with numpy arrays costs one type check more.
+"""pandas in and out of every ``predict_sequence``: ``accept_pandas(cls)`` wraps the compiled
+method so that pandas Series/DataFrame observations (and inputs) pass their values to it and
+get its result back as Y's type with Y's index: ``(N, m)`` as a Series or DataFrame, ``(N, f + 1,
+m)`` as a DataFrame with MultiIndex columns ``(step, output)``.  The checks, the loop and the
+errors stay the compiled method's; pandas is never imported here (objects are recognised by
+their type's module), so numpy calls cost one type check more.
 """
 
 from __future__ import annotations
@@ -52,13 +42,12 @@ def _wrap(Y: Any, result: np.ndarray) -> Any:
     import pandas as pd  # Y is a pandas object, so pandas is installed
 
     series = isinstance(Y, pd.Series)
-    labels = pd.Index([Y.name]) if series else Y.columns
     if result.ndim == 2:
         if series:
             return pd.Series(result[:, 0], index=Y.index, name=Y.name)
         return pd.DataFrame(result, index=Y.index, columns=Y.columns)
-    steps = result.shape[1]
-    columns = pd.MultiIndex.from_product([range(steps), labels], names=["step", labels.name or "output"])
+    labels = pd.Index([Y.name]) if series else Y.columns
+    columns = pd.MultiIndex.from_product([range(result.shape[1]), labels], names=["step", labels.name or "output"])
     return pd.DataFrame(result.reshape(len(result), -1), index=Y.index, columns=columns)
 
 
@@ -69,17 +58,13 @@ def accept_pandas(cls: type, inputs: str | None = None) -> None:
 
     @functools.wraps(compiled)
     def predict_sequence(self, Y, *args, **kwargs):
-        if not _is_pandas(Y) and not any(map(_is_pandas, args)) and not any(map(_is_pandas, kwargs.values())):
-            return compiled(self, Y, *args, **kwargs)
         args = list(args)
-        U = None  # where the inputs were passed, to check their index
-        if inputs is not None and args:
-            U, args[0] = args[0], _values(args[0], inputs) if _is_pandas(args[0]) else args[0]
-        elif inputs is not None and inputs in kwargs:
-            U = kwargs[inputs]
-            kwargs[inputs] = _values(U, inputs) if _is_pandas(U) else U
-        if _is_pandas(Y) and _is_pandas(U) and not Y.index.equals(U.index):
-            raise ValueError(f"{inputs} must have the index of Y (the rows are matched by position)")
+        place, key = (args, 0) if args else (kwargs, inputs)  # where the inputs were passed, if they were
+        U = place[key] if inputs is not None and (args or inputs in kwargs) else None
+        if _is_pandas(U):
+            place[key] = _values(U, inputs)
+            if _is_pandas(Y) and not Y.index.equals(U.index):
+                raise ValueError(f"{inputs} must have the index of Y (the rows are matched by position)")
         if not _is_pandas(Y):
             return compiled(self, Y, *args, **kwargs)
         return _wrap(Y, compiled(self, _values(Y, "Y"), *args, **kwargs))

@@ -1,11 +1,10 @@
-"""Command line interface: ``onlinekf`` (also ``python -m onlinekf``).
+"""Command line interface ``onlinekf`` (also ``python -m onlinekf``): argument parsing and dispatch.
 
-Subcommands: ``figure1``, ``figure2``, ``figure-fstep`` and ``figure-inputs`` run the
-experiments of the paper's figures (the table ``onlinekf._experiments.figure_experiments``),
-print their tables and draw them; ``predict`` runs the online predictor over a CSV file.
-Exit codes: 0 success, 1 missing matplotlib or a figure that cannot be written, 2 invalid
-arguments or input (a one-line message on stderr), 130 interrupted.  At module level it
-imports only the standard library and numpy (tests/fuzz/fuzz_csv.py fuzzes the CSV reader).
+figure1, figure2, figure-fstep and figure-inputs run, print and draw the experiments of the
+paper's figures (``_experiments.figure_experiments``); predict runs the predictor over a CSV
+file.  Exit codes: 0, 1 (no matplotlib, figure not written), 2 (invalid arguments or input,
+one line on stderr), 130 (interrupted).  Imports only the standard library and numpy at module
+level (tests/fuzz/fuzz_csv.py fuzzes the CSV reader).
 """
 
 from __future__ import annotations
@@ -74,27 +73,42 @@ _COMMANDS = {  # name: (summary, default figure file, description)
     "figure2": ("Fig. 2: regret of beta = 2 normalized by log^k t, k = 1 .. 4", "fig2.png", ""),
     "figure-fstep": ("Section VI: regret of the f-step-ahead predictor per step j and summed, past horizons beta ln t "
                      "vs a short constant one", "fig_fstep.png", f"""
-Section VI of Tsiamis & Pappas, "f-steps ahead predictor": at each time k the predictor
-forecasts y_k ... y_(k+f) from y_0 ... y_(k-1) by regressing the future outputs on the past
-p ones.  Its regret is eq. (4) with Y_k = [y_k; ...; y_(k+f)] in place of y_k, against the
-Kalman forecast C A^j x^_k, per step j and summed over j, for the past horizons
-p = ceil(beta ln T) of Algorithm 1 and for a short constant past horizon.
-Systems: paper = the Section V system (A = [[1, 1, 0], [0, 1, 1], [0, 0, 0.9]],
-C = [1, 0, 0], Q = I, R = 1); stable = {_STABLE}.
-T_init = 20, lambda = 1.  Prints the summed regret (mean +- std over runs) and the mean
-regret of each step; writes the figure."""),
+Section VI of Tsiamis & Pappas, "f-steps ahead predictor": at each time k, y_k ... y_(k+f)
+regressed on the past p outputs; regret eq. (4) with Y_k = [y_k; ...; y_(k+f)] against the
+Kalman forecast C A^j x^_k, per step j and summed, for p = ceil(beta ln T) (Algorithm 1) and
+a short constant p.  Systems: paper = the Section V system (A = [[1, 1, 0], [0, 1, 1],
+[0, 0, 0.9]], C = [1, 0, 0], Q = I, R = 1); stable = {_STABLE}.
+T_init = 20, lambda = 1.  Prints the summed (mean +- std over runs) and per-step mean regret."""),
     "figure-inputs": ("Section VI: regret of the predictor with inputs vs the output-only predictor, with open-loop "
                       "and closed-loop inputs", "fig_inputs.png", """
-Section VI of Tsiamis & Pappas, "Prediction with inputs", on the Section V system driven
-through B = [0; 0; 1]: x_(k+1) = A x_k + B u_k + w_k, y_k = C x_k + v_k.  The predictor
-with inputs regresses y_k on the past p outputs and inputs; the output-only predictor
-(Algorithm 1) sees the outputs alone.  Both are scored against the Kalman filter driven by
-the inputs, with open loop: white inputs u_k ~ N(0, excitation^2), and closed loop:
-u_k = -L x^_k + excitation * xi_k, L the LQR gain of Q_c = I, R_c = 1 (onlinekf.lqr_gain),
-which stabilises the marginally stable plant.  T_init = 20, lambda = 1.  Prints one regret
-table per experiment (mean +- std over runs); writes the figure (log-log, one panel each)."""),
+Section VI of Tsiamis & Pappas, "Prediction with inputs": the Section V system driven through
+B = [0; 0; 1].  The predictor with inputs (past p outputs and inputs) and the output-only one
+(Algorithm 1) against the Kalman filter driven by the inputs, in open loop (u_k white, of
+standard deviation excitation) and closed loop (u_k = -L x^_k + excitation * xi_k, L the LQR
+gain of Q_c = I, R_c = 1, which stabilises the plant).  T_init = 20, lambda = 1.  Prints one
+regret table per loop (mean +- std over runs); the figure has one log-log panel each."""),
+    "predict": ("one-step-ahead predictions for a CSV of observations", None, """\
+Write the one-step-ahead predictions of the online predictor (Algorithm 1; with --betas
+onlinekf.AggregatedPredictor, one predictor per beta mixed online) for a CSV file to stdout.
+
+Input ('-': stdin): one row per time step, one numeric column per output, with --time-column
+one more column of time stamps (any text).  A header line (no field a number) is echoed.
+Ragged rows, empty or non-numeric cells, NaN or Inf: a one-line error naming the row, exit 2.
+
+Output: row k predicts y_k from rows 0 .. k-1 (shortest round-trip repr), in the input's
+delimiter; the t_init warm-up rows have empty fields (",," for three outputs); with
+--time-column each row starts with its time stamp.
+"""),
 }
-#: The options of each command beyond the common ones: (flags, type, default, help).
+_FIGURE = [  # the options of every figure command: (flags, type, default, help)
+    ("--runs", int, 1000, "Monte Carlo runs (default: 1000)"),
+    ("--n-steps", int, 1000, "time steps N per run (default: 1000)"),
+    ("--seed", int, 0, "base seed (default: 0)"),
+    ("--threads", int, None, "worker threads (default: all cores)"),
+    ("--out", str, "{out}", "figure file; the format follows the extension (default: {out})"),
+    ("--progress", argparse.BooleanOptionalAction, None,
+     f"show progress on stderr (default: when runs * n_steps >= {_AUTO_PROGRESS_WORK})")]
+#: The options of each command beyond the common ones.
 _OPTIONS: dict[str, list[tuple[str, Any, Any, str]]] = {
     "figure-fstep": [
         ("--horizon", int, 2, "future horizon f: predictions of y_k ... y_{k+f} (default: 2)"),
@@ -107,6 +121,7 @@ _OPTIONS: dict[str, list[tuple[str, Any, Any, str]]] = {
         ("--excitation", float, 1.0, "standard deviation of the open-loop input and of the closed-loop "
                                      "excitation (default: 1)")],
     "predict": [
+        ("observations", str, None, "CSV file of observations, '-' for stdin"),
         ("--beta", float, None, "past horizon p = ceil(beta ln T) per epoch (default: 2)"),
         ("--betas", _betas, None, "no beta to choose: mix one predictor per beta of this comma-separated list, e.g. "
                                   "0.5,1,2,4 (onlinekf.AggregatedPredictor); not with --beta or --past-horizon"),
@@ -122,25 +137,6 @@ _OPTIONS: dict[str, list[tuple[str, Any, Any, str]]] = {
                                      "not an observation, copied to the first output column (default: none)")],
 }
 
-_PREDICT_HELP = """\
-Run the online predictor (Algorithm 1) over a CSV file of observations and write the
-one-step-ahead predictions to stdout as CSV.  With --betas the predictions are those of
-onlinekf.AggregatedPredictor: one predictor per beta, mixed online, so that no beta is chosen.
-
-Input: one row per time step k, one numeric column per output (m columns), and with
---time-column one more column of time stamps (any text, e.g. 2024-01-31T12:00).  An optional
-single header line is allowed when none of its fields is a number; it is then echoed as the
-first output line.  Blank lines at the end are ignored.  Ragged rows, empty or non-numeric
-cells, NaN or Inf give a one-line error naming the file and the row, and exit code 2.  '-'
-reads stdin.
-
-Output: one row per input row and one column per output, separated by the input delimiter.
-Row k is the prediction of y_k from rows 0 .. k-1, written with full precision (shortest
-repr that round-trips).  The first t_init rows (the warm-up, where there is no prediction
-yet) have empty fields, e.g. ",," for three outputs (an empty line for one output).  With
---time-column each output row starts with the row's time stamp.
-"""
-
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``onlinekf`` argument parser: subcommands figure1, figure2, figure-fstep,
@@ -154,23 +150,13 @@ def build_parser() -> argparse.ArgumentParser:
     for name, (summary, out, description) in _COMMANDS.items():
         sub = commands.add_parser(name, help=summary, description=description.strip() or summary,
                                   formatter_class=argparse.RawDescriptionHelpFormatter)
-        sub.add_argument("--runs", type=int, default=1000, help="Monte Carlo runs (default: 1000)")
-        sub.add_argument("--n-steps", type=int, default=1000, help="time steps N per run (default: 1000)")
-        sub.add_argument("--seed", type=int, default=0, help="base seed (default: 0)")
-        sub.add_argument("--threads", type=int, default=None, help="worker threads (default: all cores)")
-        sub.add_argument("--out", default=out, help=f"figure file; the format follows the extension (default: {out})")
-        sub.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                         help=f"show progress on stderr (default: when runs * n_steps >= {_AUTO_PROGRESS_WORK})")
-        sub.set_defaults(func=_cmd_figure)
-    predict = commands.add_parser("predict", help="one-step-ahead predictions for a CSV of observations",
-                                  description=_PREDICT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    predict.add_argument("observations", help="CSV file of observations, '-' for stdin")
-    predict.set_defaults(func=_cmd_predict)
-    for name, options in _OPTIONS.items():
-        sub = commands.choices[name]
-        for flag, kind, default, text in options:
+        sub.set_defaults(func=_cmd_figure if out else _cmd_predict)
+        for flag, kind, default, text in (_FIGURE if out else []) + _OPTIONS.get(name, []):
             typed = {"choices": kind} if isinstance(kind, tuple) else {"type": kind}
-            sub.add_argument(flag, default=default, help=text, **typed)
+            if kind is argparse.BooleanOptionalAction:
+                typed = {"action": kind}
+            sub.add_argument(flag, default=out if default == "{out}" else default,
+                             help=text.replace("{out}", str(out)), **typed)
     return parser
 
 
@@ -199,16 +185,16 @@ def _check_figure_output(path: str) -> None:
 
 
 def _report(args: argparse.Namespace, experiments: list, results: list) -> tuple[list[str], list, str]:
-    """The text of a figure command and its panels, (draw(ax), title, log y) each, and the title."""
+    """The text of a figure command, its panels ((draw(ax), title, log y) each) and the figure's title."""
     from . import _core, plotting
     from ._experiments import align, lqr_feedback
 
     size = f"{args.runs} runs x {args.n_steps} steps, T_init = 20, lambda = 1, seed {args.seed}"
-    result, runs = results[0], f"{args.runs} runs"
+    result, runs, mean_std = results[0], f"{args.runs} runs", f"mean {_PM} std over runs"
+    regret = (lambda ax: plotting.plot_regret(result, ax=ax), f"Section V system, {runs}", False)
     if args.command == "figure1":
         return ([f"Fig. 1 (Tsiamis & Pappas, Section V): regret R_t of Algorithm 1 vs the Kalman filter, {size}; "
-                 f"mean {_PM} std over runs", result.format_table()],
-                [(lambda ax: plotting.plot_regret(result, ax=ax), f"Section V system, {runs}", False)], "")
+                 f"{mean_std}", result.format_table()], [regret], "")
     if args.command == "figure2":
         name, powers = result.names[0], (1, 2, 3, 4)
         lines = [["t", "R_t", *(f"R_t/log^{k} t" for k in powers)]]
@@ -216,8 +202,7 @@ def _report(args: argparse.Namespace, experiments: list, results: list) -> tuple
                                                   for k in powers)] for t, c in result.table() if name in c]
         return ([f"Fig. 2 (Tsiamis & Pappas, Section V): mean regret R_t of {name} normalized by log^k t "
                  f"(natural log), {size}", align(lines)],
-                [(lambda ax: plotting.plot_normalized_regret(result, name, powers, ax), f"Section V system, {runs}",
-                  False)], "")
+                [(lambda ax: plotting.plot_normalized_regret(result, name, powers, ax), regret[1], False)], "")
     if args.command == "figure-fstep":
         f, label = args.horizon, experiments[0].title
         columns = [(n, j) for n in result.names for j in range(result.horizon[n] + 1)]
@@ -226,9 +211,9 @@ def _report(args: argparse.Namespace, experiments: list, results: list) -> tuple
         lines += [[str(t), *(f"{steps[j][t][n][0]:.1f}" if n in steps[j][t] else "-" for n, j in columns)]
                   for t, _ in result.table()]
         return ([f"f-step-ahead prediction (Tsiamis & Pappas, Section VI): regret of Y_k = [y_k ... y_k+{f}] vs the "
-                 f"Kalman forecast C A^j x^_k, {label}, {size}", f"Summed over j = 0 .. {f} (mean {_PM} std over runs):",
+                 f"Kalman forecast C A^j x^_k, {label}, {size}", f"Summed over j = 0 .. {f} ({mean_std}):",
                  result.format_table(), "Per step j (mean over runs):", align(lines)],
-                [(lambda ax: plotting.plot_regret(result, ax=ax), f"summed over j = 0 .. {f}", False),
+                [(regret[0], f"summed over j = 0 .. {f}", False),
                  (lambda ax: plotting.plot_step_regret(result, ax=ax), "per step j", True)],
                 f"f-step-ahead prediction, {label}, {runs}")
     system = _core.paper_system_with_input()
@@ -238,7 +223,7 @@ def _report(args: argparse.Namespace, experiments: list, results: list) -> tuple
              f"{args.excitation:g}, {size}", f"Closed loop: u_k = -L x^_k + excitation xi_k, L = "
              f"[{', '.join(f'{v:.4f}' for v in L[0])}] (LQR, Q_c = I, R_c = 1), rho(A - B L) = {rho:.4f}"]
     for e, r in zip(experiments, results):
-        lines += [f"{e.title.capitalize()}, regret R_t (mean {_PM} std over runs):", r.format_table()]
+        lines += [f"{e.title.capitalize()}, regret R_t ({mean_std}):", r.format_table()]
     return (lines, [(lambda ax, r=r: plotting.plot_regret(r, ax=ax), e.title, True) for e, r in zip(experiments, results)],
             f"Prediction with inputs, Section V system with B = [0; 0; 1], {runs}")
 
@@ -252,8 +237,7 @@ def _cmd_figure(args: argparse.Namespace) -> int:
     options = {k: getattr(args, k) for k in ("beta", "horizon", "past_horizon", "system") if hasattr(args, k)}
     experiments = figure_experiments(args.command, **options)
     show = args.progress if args.progress is not None else args.runs * args.n_steps >= _AUTO_PROGRESS_WORK
-    # Lines on stderr (carriage returns on a terminal, one line per tenth otherwise), also
-    # when tqdm is installed: a command's output stays plain text.
+    # Lines on stderr, also when tqdm is installed: a command's output stays plain text.
     results = [run_experiment(e, args.n_steps, args.runs, seed=args.seed, threads=args.threads,
                               progress=StderrProgress() if show else None,
                               excitation=getattr(args, "excitation", 1.0)) for e in experiments]
@@ -300,26 +284,19 @@ def _load(lines: list[str], delimiter: str, **kwargs: Any) -> np.ndarray:
 
 
 def read_observations(stream: IO[str], label: str, delimiter: str = ",") -> tuple[list[str] | None, np.ndarray]:
-    """Parse a numeric CSV of observations with numpy.
-
-    Returns ``(header, observations)``: the header fields when the first line is a header
-    (none of its fields is a number), else None, and the ``(N, m)`` float64 observations,
-    all finite.  Raises InputError, naming ``label`` and the row, for an empty file, a blank
-    line before the end, ragged rows, empty or non-numeric cells, or NaN/Inf.
-    """
+    """Parse a numeric CSV of observations: ``(header, observations)``, the header fields (when
+    none of the first line's fields is a number) or None, and the finite ``(N, m)`` float64
+    values.  InputError naming ``label`` and the row for an empty file, a blank line before
+    the end, ragged rows, empty or non-numeric cells, or NaN/Inf."""
     header, _, values = read_table(stream, label, delimiter)
     return header, values
 
 
 def read_table(stream: IO[str], label: str, delimiter: str = ",",
                time_column: str | None = None) -> tuple[list[str] | None, list[str] | None, np.ndarray]:
-    """read_observations with an optional column of time stamps: ``(header, times,
-    observations)``.  ``time_column`` names that column by a header field or a 1-based
-    number; its cells are any text (returned stripped in ``times``, None without the
-    column) and the header is then the time column's field followed by the others', the
-    order of the predict output.  The errors are read_observations', columns counted in
-    the file, plus one for an unknown time column.
-    """
+    """read_observations with an optional column of time stamps (a header field or a 1-based
+    number): ``(header, times, observations)``, ``times`` the stripped cells (None without the
+    column), the header then the time column's field followed by the others'."""
     lines = stream.read().lstrip("\ufeff").splitlines()
     while lines and not lines[-1].strip():
         lines.pop()
@@ -367,8 +344,8 @@ def read_table(stream: IO[str], label: str, delimiter: str = ",",
 
 
 def _time_index(time_column: str, cells: list[str], label: str) -> int:
-    """The 0-based index of --time-column among the first line's cells (a header field or a
-    1-based number); InputError naming it otherwise, or when no other column is left."""
+    """The 0-based index of --time-column among the first line's cells; InputError naming it
+    when there is no such column or no other column is left."""
     if time_column.isdigit() and 1 <= int(time_column) <= len(cells):  # (a header field is never a number)
         index = int(time_column) - 1
     elif not time_column.isdigit() and time_column in cells:
@@ -394,14 +371,14 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         raise InputError(f"{label}: not UTF-8 text ({error.reason})") from None
     from . import _core
 
-    shared = dict(lam=args.lam, t_init=args.t_init, method=args.method)
+    m, shared = observations.shape[1], dict(lam=args.lam, t_init=args.t_init, method=args.method)
     if args.betas is None:
-        predictor = _core.OnlinePredictor(observations.shape[1], beta=2.0 if args.beta is None else args.beta,
+        predictor = _core.OnlinePredictor(m, beta=2.0 if args.beta is None else args.beta,
                                           past_horizon=args.past_horizon, **shared)
     elif args.beta is not None or args.past_horizon is not None:
         raise ValueError("--betas replaces --beta and --past-horizon; give one of them")
     else:
-        predictor = _core.AggregatedPredictor(observations.shape[1], betas=args.betas, **shared)
+        predictor = _core.AggregatedPredictor(m, betas=args.betas, **shared)
     predictions = predictor.predict_sequence(observations)
     d = args.delimiter
     writer = csv.writer(sys.stdout, delimiter=d, lineterminator="\n")
@@ -409,10 +386,10 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         writer.writerow(header)
     warm_up = min(predictor.t_init, len(predictions))
     if times is None:
-        sys.stdout.writelines([d * (observations.shape[1] - 1) + "\n"] * warm_up)
+        sys.stdout.writelines([d * (m - 1) + "\n"] * warm_up)
         sys.stdout.writelines(d.join(map(repr, row)) + "\n" for row in predictions[warm_up:].tolist())
     else:  # the time stamp first, quoted as the csv module does
-        writer.writerows([t, *[""] * observations.shape[1]] for t in times[:warm_up])
+        writer.writerows([t, *[""] * m] for t in times[:warm_up])
         writer.writerows([t, *map(repr, row)] for t, row in zip(times[warm_up:], predictions[warm_up:].tolist()))
     sys.stdout.flush()
     return 0
@@ -423,9 +400,9 @@ def _cmd_predict(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``onlinekf`` command line on ``argv`` (default ``sys.argv[1:]``); returns the
-    exit status: 0 on success, 1 when matplotlib is missing or the figure cannot be written,
-    2 for invalid arguments or input (the message goes to stderr), 130 when interrupted."""
+    """Run the ``onlinekf`` command line on ``argv`` (default ``sys.argv[1:]``) and return the
+    exit status (0, 1: no matplotlib or the figure not written, 2: invalid arguments or input
+    with the message on stderr, 130: interrupted)."""
     for stream in (sys.stdout, sys.stderr):  # let β and ± degrade where the encoding lacks them
         if getattr(stream, "errors", "strict") != "strict" or not hasattr(stream, "reconfigure"):
             continue

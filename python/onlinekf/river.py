@@ -1,9 +1,5 @@
-"""onlinekf as a river forecaster: ``OnlineKalmanForecaster``.
-
-Needs the ``river`` extra (``pip install onlinekf[river]``).  It adapts the online
-predictors to river's ``time_series.base.Forecaster`` interface -- ``learn_one(y, x)`` and
-``forecast(horizon, xs)`` -- and does no computation of its own.
-"""
+"""onlinekf as a river forecaster (the ``river`` extra): ``OnlineKalmanForecaster`` adapts the
+online predictors to ``river.time_series.base.Forecaster`` and computes nothing itself."""
 
 from __future__ import annotations
 
@@ -38,55 +34,24 @@ def _inputs(keys: list, x: dict, name: str) -> list:
 class OnlineKalmanForecaster(Forecaster):
     """Online learning of the Kalman filter (Tsiamis & Pappas) as a river forecaster.
 
-    Learns one observation at a time, knowing nothing of the system, with regret against the
-    Kalman filter that grows only polylogarithmically (Algorithm 1 and Section VI).
+    Without features, ``forecast(h)`` is a ``MultiStepPredictor``'s direct forecast; a longer
+    horizon than before rebuilds it with f = h - 1 and replays the observations (in C++).
+    With features ``x`` (a dict; its numeric entries, keys fixed and sorted at the first
+    ``learn_one``) they are the input u_t of an ``InputPredictor``, acting on y_{t+1} onward;
+    ``forecast(h, xs)`` then feeds a copy of the predictor its own forecasts and the inputs
+    ``xs[0] ... xs[h - 2]``.  In the warm-up a forecast repeats the last observation (0.0
+    before any).  Parameters as in ``onlinekf.OnlinePredictor``: ``beta``, ``lam``,
+    ``t_init``, ``past_horizon``, ``method``.
 
-    * Without exogenous features: `forecast(horizon)` is that of a `MultiStepPredictor`,
-      which regresses y_t ... y_{t+f} directly on the past p observations (no recursion).
-      Its horizon f is grown on demand: the first `forecast(h)` with h > f + 1 rebuilds the
-      predictor with f = h - 1 and replays the observations into it (in C++), so a forecaster
-      always asked for the same horizon builds it once.
-    * With exogenous features (`x`, a dict): its numeric entries are the input u_t of an
-      `InputPredictor`, the keys fixed at the first `learn_one` (sorted; non-numeric
-      entries such as dates are ignored, and with none the forecaster has no inputs).  As in
-      the paper, u_t acts on y_{t+1} onward.  `forecast(h, xs)` predicts y_{t+1} from the
-      data learnt, then y_{t+2} ... y_{t+h} by running a copy of the predictor over its own
-      predictions and the future inputs `xs[0] ... xs[h - 2]` (`xs[j]` holds the features of
-      time t + 1 + j; the last one cannot act inside the horizon and is not used).  The copy
-      costs O(observations stored).
-    * In the warm-up (the first `t_init` observations, before any regression) a forecast
-      repeats the last observation (0.0 before any).
-
-    Parameters
-    ----------
-    beta
-        Horizon growth rate: past horizon p_i = max(1, ceil(beta ln T_i)) (eq. 12).
-    lam
-        Ridge regularisation lambda > 0 (eq. 10).
-    t_init
-        Warm-up length; default ceil(2 beta ln 2 beta), raised until the first past horizon
-        and the forecast horizon fit.
-    past_horizon
-        A constant past horizon p instead of beta ln T.
-    method
-        Rank-one update inside an epoch: "auto", "square_root" or "sherman_morrison".
-
-    Examples
-    --------
     >>> from river import datasets, metrics
     >>> from river.evaluate import evaluate
     >>> from onlinekf.river import OnlineKalmanForecaster
     >>> result = evaluate(datasets.AirlinePassengers(), OnlineKalmanForecaster(), metrics.MAE(), horizon=12)
-
     """
 
     def __init__(self, beta: float = 2.0, lam: float = 1.0, t_init: int | None = None,
                  past_horizon: int | None = None, method: str = "auto"):
-        self.beta = beta
-        self.lam = lam
-        self.t_init = t_init
-        self.past_horizon = past_horizon
-        self.method = method
+        self.beta, self.lam, self.t_init, self.past_horizon, self.method = beta, lam, t_init, past_horizon, method
         _core.OnlinePredictor(1, **self._options())  # a bad option is a ValueError now, not at the first call
         self._keys: list | None = None  # the numeric features of x (None until the first learn_one)
         self._predictor = None  # MultiStepPredictor(1, f) or InputPredictor(1, q), made at the first learn_one
@@ -94,12 +59,10 @@ class OnlineKalmanForecaster(Forecaster):
         self._last = 0.0  # the last observation: the forecast of the warm-up
 
     def _options(self) -> dict:
-        return {"beta": self.beta, "lam": self.lam, "t_init": self.t_init, "past_horizon": self.past_horizon,
-                "method": self.method}
+        return {key: getattr(self, key) for key in ("beta", "lam", "t_init", "past_horizon", "method")}
 
     def learn_one(self, y: float, x: dict | None = None) -> None:
-        """Consume the observation y_t (and the features x_t).  ValueError, changing nothing,
-        for a non-finite y or a missing or non-numeric feature."""
+        """Consume y_t (and the features x_t); ValueError, changing nothing, for bad input."""
         predictor, keys = self._predictor, self._keys
         if keys is None:  # the first call fixes the inputs (kept only if it succeeds)
             keys = sorted((k for k, v in (x or {}).items() if isinstance(v, numbers.Real)), key=str)
@@ -115,8 +78,7 @@ class OnlineKalmanForecaster(Forecaster):
         self._predictor, self._keys, self._last = predictor, keys, float(y)
 
     def forecast(self, horizon: int, xs: list[dict] | None = None) -> list[float]:
-        """Forecasts of y_{t+1} ... y_{t+horizon}, a list of floats (see the class docstring
-        for xs).  Does not change what the forecaster has learnt."""
+        """Forecasts of y_{t+1} ... y_{t+horizon}, a list of floats; changes nothing learnt."""
         if isinstance(horizon, bool) or not isinstance(horizon, numbers.Integral) or horizon < 1:
             raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
         if self._predictor is None:
@@ -128,9 +90,7 @@ class OnlineKalmanForecaster(Forecaster):
             grown.predict_sequence(np.frombuffer(self._history, dtype=np.float64))
             self._predictor = grown
         prediction = self._predictor.predict()
-        if prediction is None:
-            return [self._last] * horizon
-        return prediction[:horizon, 0].tolist()
+        return [self._last] * horizon if prediction is None else prediction[:horizon, 0].tolist()
 
     def _forecast_with_inputs(self, horizon: int, xs: list[dict] | None) -> list[float]:
         if horizon > 1 and (xs is None or len(xs) < horizon - 1):

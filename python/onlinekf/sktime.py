@@ -1,11 +1,7 @@
-"""onlinekf as an sktime forecaster: ``OnlineKalmanForecaster``.
-
-Needs the ``sktime`` extra (``pip install onlinekf[sktime]``).  It adapts the online
-predictors to sktime's ``BaseForecaster`` interface and does no computation of its own.
-"""
+"""onlinekf as an sktime forecaster (the ``sktime`` extra): ``OnlineKalmanForecaster`` adapts the
+online predictors to sktime's ``BaseForecaster`` and computes nothing itself."""
 
 from __future__ import annotations
-
 
 try:
     from sktime.forecasting.base import BaseForecaster
@@ -24,43 +20,16 @@ __all__ = ["OnlineKalmanForecaster"]
 class OnlineKalmanForecaster(BaseForecaster):
     """Online learning of the Kalman filter (Tsiamis & Pappas) as an sktime forecaster.
 
-    Learns, knowing nothing of the system, a predictor whose regret against the Kalman filter
-    grows only polylogarithmically (Algorithm 1 and Section VI).  ``update`` continues the
-    online predictor with the new rows (O(1) amortised per row): nothing is re-fitted.
+    Without X, a ``MultiStepPredictor`` of f + 1 = the largest step of the ``fh`` given to
+    ``fit`` (1 without); a longer horizon at ``predict`` replays the observations into a
+    temporary predictor.  With X (numeric columns, the input u_t acting on y_{t+1} onward), an
+    ``InputPredictor``: ``predict(fh, X)`` feeds a copy of it its own predictions and the rows
+    of X after the cutoff (every step up to the last but one of fh).  ``update`` continues the
+    online predictor with the new rows (whatever ``update_params``): nothing is re-fitted.  y
+    may have m columns, no missing values; in the warm-up a prediction repeats the last
+    observation.  Parameters as in ``onlinekf.OnlinePredictor``: ``beta``, ``lam``,
+    ``t_init``, ``past_horizon``, ``method``.
 
-    * Without X: a ``MultiStepPredictor``, which regresses y_t ... y_{t+f} directly on the
-      past p observations (no recursion); f + 1 is the largest step of the ``fh`` given to
-      ``fit`` (1 without).  ``predict`` with a longer horizon replays the observations into
-      a temporary predictor of that horizon (O(rows seen) per call; pass fh to fit instead).
-    * With X (numeric columns): an ``InputPredictor``, X_t being the input u_t, which acts
-      on y_{t+1} onward (Section VI).  ``predict(fh, X)`` predicts the first step from the
-      data seen, then each next one by running a copy of the predictor over its own
-      predictions and the rows of X after the cutoff (X must hold every step up to the last
-      but one of fh: ``capability:non_contiguous_X`` is False).  The copy costs
-      O(rows seen).
-    * y may be univariate or multivariate (m columns); no missing values; no in-sample
-      predictions and no prediction intervals.
-    * In the warm-up (the first ``t_init`` rows, before any regression) a prediction
-      repeats the last observation.
-    * ``update(y, X, update_params=False)`` consumes the rows as True does: the predictor's
-      coefficients are its state (conditioning on new rows is learning from them).
-
-    Parameters
-    ----------
-    beta : float, default 2.0
-        Horizon growth rate: past horizon p_i = max(1, ceil(beta ln T_i)) (eq. 12).
-    lam : float, default 1.0
-        Ridge regularisation lambda > 0 (eq. 10).
-    t_init : int or None, default None
-        Warm-up length; default ceil(2 beta ln 2 beta), raised until the first past horizon
-        and the forecast horizon fit.
-    past_horizon : int or None, default None
-        A constant past horizon p instead of beta ln T.
-    method : {"auto", "square_root", "sherman_morrison"}, default "auto"
-        Rank-one update inside an epoch.
-
-    Examples
-    --------
     >>> from sktime.datasets import load_airline
     >>> from onlinekf.sktime import OnlineKalmanForecaster
     >>> y = load_airline()
@@ -90,16 +59,11 @@ class OnlineKalmanForecaster(BaseForecaster):
     }
 
     def __init__(self, beta=2.0, lam=1.0, t_init=None, past_horizon=None, method="auto"):
-        self.beta = beta
-        self.lam = lam
-        self.t_init = t_init
-        self.past_horizon = past_horizon
-        self.method = method
+        self.beta, self.lam, self.t_init, self.past_horizon, self.method = beta, lam, t_init, past_horizon, method
         super().__init__()
 
     def _options(self) -> dict:
-        return {"beta": self.beta, "lam": self.lam, "t_init": self.t_init, "past_horizon": self.past_horizon,
-                "method": self.method}
+        return {key: getattr(self, key) for key in ("beta", "lam", "t_init", "past_horizon", "method")}
 
     def _fit(self, y, X, fh):
         Y = y.to_numpy(dtype=np.float64)
@@ -112,12 +76,9 @@ class OnlineKalmanForecaster(BaseForecaster):
             steps = fh.to_relative(self.cutoff).to_numpy() if fh is not None else np.array([1])
             predictor = _core.MultiStepPredictor(m, int(max(steps.max(), 1)) - 1, **self._options())
             predictor.predict_sequence(Y)
-        self.predictor_ = predictor
-        self._with_inputs = with_inputs
-        self._columns = y.columns
+        self.predictor_, self._with_inputs, self._columns = predictor, with_inputs, y.columns
         self._history = [] if with_inputs else [Y]  # replayed for a longer horizon (no X)
-        self._last = Y[-1].copy()
-        self._last_index = y.index[-1]
+        self._last, self._last_index = Y[-1].copy(), y.index[-1]
         return self
 
     def _update(self, y, X=None, update_params=True):
@@ -132,8 +93,7 @@ class OnlineKalmanForecaster(BaseForecaster):
         else:
             self.predictor_.predict_sequence(Y)
             self._history.append(Y)
-        self._last = Y[-1].copy()
-        self._last_index = y.index[new][-1]
+        self._last, self._last_index = Y[-1].copy(), y.index[new][-1]
         return self
 
     def _predict(self, fh, X):
@@ -162,8 +122,7 @@ class OnlineKalmanForecaster(BaseForecaster):
 
     @classmethod
     def get_test_params(cls, parameter_set="default"):
-        """Parameter sets for sktime's estimator checks: the defaults, and a constant past
-        horizon with the square-root update."""
+        """Parameter sets for sktime's estimator checks."""
         return [{}, {"beta": 1.0, "past_horizon": 2, "method": "square_root"}]
 
 
