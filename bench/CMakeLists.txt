@@ -14,8 +14,16 @@ list(SORT ONLINEKF_BENCH_SOURCES)
 foreach(_src IN LISTS ONLINEKF_BENCH_SOURCES)
   get_filename_component(_name "${_src}" NAME_WE)
   add_executable(${_name} "${_src}")
-  target_link_libraries(${_name} PRIVATE
-    benchmark::benchmark_main onlinekf::onlinekf onlinekf_warnings)
+  # onlinekf::precompiled where it exists: the bank's kernels then run at
+  # the run-time SIMD levels (onlinekf/simd.hpp), as in a pip install.  With
+  # -march=native the bench keeps the headers alone (no mixed flags).
+  if(TARGET onlinekf::precompiled AND NOT ONLINEKF_BENCH_NATIVE)
+    target_link_libraries(${_name} PRIVATE
+      benchmark::benchmark_main onlinekf::precompiled onlinekf_warnings)
+  else()
+    target_link_libraries(${_name} PRIVATE
+      benchmark::benchmark_main onlinekf::onlinekf onlinekf_warnings)
+  endif()
   if(ONLINEKF_BENCH_NATIVE)
     # GCC 12 reports -W(maybe-)uninitialized inside its own AVX-512 intrinsic
     # headers (reached through Eigen's packet math); keep it a warning there.

@@ -2,7 +2,8 @@
 # model classes, the DARE and decomposition cores (linalg.cpp, models.cpp) and
 # the three predictors with their engine (predictors.cpp), the bank
 # (predictor_bank.cpp) and monte_carlo() for dynamic-size systems
-# (monte_carlo.cpp).  PUBLIC
+# (monte_carlo.cpp), and the run-time choice of the bank kernels' vector
+# instruction set (bank_simd.cpp, onlinekf/simd.hpp).  PUBLIC
 # ONLINEKF_PRECOMPILED=1: the headers then declare these instantiations
 # extern, in the consumers and in this library's own files alike (so each is
 # compiled in exactly one of them).
@@ -12,7 +13,19 @@ else()
   set(_onlinekf_exclude EXCLUDE_FROM_ALL)
 endif()
 add_library(onlinekf_precompiled STATIC ${_onlinekf_exclude} linalg.cpp models.cpp predictors.cpp predictor_bank.cpp
-            monte_carlo.cpp)
+            bank_simd.cpp monte_carlo.cpp)
+# The bank's streams must equal scalar predictors bit for bit at every
+# vector level (bank_kernels.hpp): no a * b + c contracted into an FMA in
+# the AVX2 / AVX-512 copies of the kernels, nor in the rest of the bank.
+# The kernels' file also assumes that floating-point operations do not trap
+# and that sqrt need not set errno: neither changes a value (no
+# reassociation, signed zeros and NaN kept), both let GCC vectorise the
+# square-root step's selects and its sqrt.
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  set_source_files_properties(predictor_bank.cpp PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
+  set_source_files_properties(bank_simd.cpp PROPERTIES COMPILE_OPTIONS
+                              "-ffp-contract=off;-fno-trapping-math;-fno-math-errno")
+endif()
 unset(_onlinekf_exclude)
 add_library(onlinekf::precompiled ALIAS onlinekf_precompiled)
 set_target_properties(onlinekf_precompiled PROPERTIES

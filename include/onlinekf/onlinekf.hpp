@@ -24,3 +24,4 @@
 #include "onlinekf/aggregated_predictor.hpp"
 #include "onlinekf/regret.hpp"
 #include "onlinekf/monte_carlo.hpp"
+#include "onlinekf/simd.hpp"

@@ -23,7 +23,8 @@
 // d <= 16; at d > 16 Sherman-Morrison agrees to rounding (the scalar
 // dynamic-size kernel's Eigen dot products; see bank_kernels.hpp).
 // Predictions never depend on the number of streams, their order in the
-// bank or the number of threads.
+// bank, the number of threads or the vector instruction set the kernels
+// run at (onlinekf/simd.hpp: simd_level(), set_simd_level()).
 #pragma once
 
 #include <Eigen/Core>
@@ -49,6 +50,7 @@
 #include "onlinekf/error.hpp"
 #include "onlinekf/options.hpp"
 #include "onlinekf/serialization.hpp"
+#include "onlinekf/simd.hpp"
 
 namespace onlinekf {
 
@@ -217,6 +219,7 @@ OnlinePredictorBank<Scalar_>::OnlinePredictorBank(Eigen::Index streams, Eigen::I
                                                   const OnlinePredictorOptions& options)
     : S_(streams), m_(m), options_(options), t_init_(0), threshold_(0) {
   if (streams < 1) fail(": streams must be >= 1, got " + std::to_string(streams));
+  (void)detail::bank_kernels<Scalar>();  // a bad ONLINEKF_SIMD fails here, not in update()
   t_init_ = detail::EpochSchedule(kName(), layout(), options).t_init();
   if (options.refit != RefitSchedule::AtEpochStart)
     fail(": refit = " + std::string(to_string(options.refit)) + " is not supported; use epoch_start");
@@ -374,7 +377,7 @@ bool OnlinePredictorBank<Scalar_>::prepare(std::size_t b, const Clock& c, Staged
   }
   if (c.epoch == 0) return true;
   const Block& blk = blocks_[b];
-  if (blk.st.run_sm && detail::bank_sm_broken(blk.st, regressor(blk, k, c.p), real_lanes(b), stage.broken)) {
+  if (blk.st.run_sm && detail::bank_kernels<Scalar>().sm_broken(blk.st, regressor(blk, k, c.p), real_lanes(b), stage.broken)) {
     // Recovery (EpochRegression::advance): re-fit at the current time, from
     // the history, before anything changes.
     stage.recover = true;
@@ -398,8 +401,9 @@ void OnlinePredictorBank<Scalar_>::commit(std::size_t b, const Clock& c, Staged&
   const Scalar* z = regressor(blk, k, c.p);
   const Scalar* y = z + c.p * static_cast<std::size_t>(m_) * L;
   const Scalar* zn = z + static_cast<std::size_t>(m_) * L;  // Z_{k+1}: next update and next prediction
-  if (blk.st.run_sm) detail::bank_sm_step(blk.st, blk.scratch, z, y, zn, zn);
-  if (blk.st.run_sr) detail::bank_sr_step(blk.st, blk.scratch, z, y, zn);
+  const detail::BankKernelTable<Scalar>& kernels = detail::bank_kernels<Scalar>();  // (onlinekf/simd.hpp)
+  if (blk.st.run_sm) kernels.sm_step(blk.st, blk.scratch, z, y, zn, zn);
+  if (blk.st.run_sr) kernels.sr_step(blk.st, blk.scratch, z, y, zn);
   if (stage.recover) {
     const int real = real_lanes(b);
     for (int l = 0; l < real; ++l) {

@@ -32,6 +32,9 @@ from ._core import (
     paper_system,
     paper_system_with_input,
     regret,
+    set_simd_level,
+    simd_level,
+    simd_levels,
     solve_dare,
     stable_two_output_system,
 )
@@ -48,5 +51,6 @@ __all__ = [
     "AggregatedPredictor", "InputMode", "InputPredictor", "LinearSystem", "MonteCarloInputs", "MonteCarloOptions", "MonteCarloResult",
     "MultiStepPredictor", "OnlinePredictor", "OnlinePredictorBank", "PredictorKind", "PredictorSpec", "SteadyStateKalmanFilter",
     "__version__", "input_markov_parameters", "lqr_gain", "markov_parameters", "monte_carlo",
-    "paper_system", "paper_system_with_input", "regret", "solve_dare", "stable_two_output_system",
+    "paper_system", "paper_system_with_input", "regret", "set_simd_level", "simd_level", "simd_levels", "solve_dare",
+    "stable_two_output_system",
 ]

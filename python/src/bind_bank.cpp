@@ -5,9 +5,11 @@
 #include <pybind11/pybind11.h>
 
 #include <onlinekf/predictor_bank.hpp>
+#include <onlinekf/simd.hpp>
 
 #include <limits>
 #include <string>
+#include <vector>
 
 #include "convert.hpp"
 #include "predictor_bindings.hpp"
@@ -114,6 +116,38 @@ released.)doc")
             .format(b.streams(), b.m(), b.options().beta, onlinekf::to_string(b.options().method), b.n_observed(),
                     b.epoch());
       });
+
+  // The vector instruction set of the bank's kernels (onlinekf/simd.hpp).
+  m.def("simd_level", &onlinekf::simd_level, R"doc(
+The vector instruction set OnlinePredictorBank's kernels run at now.
+
+One of "sse2", "avx2", "avx512" (x86; "generic" elsewhere).  By default the widest the
+CPU supports; the environment variable ONLINEKF_SIMD (read at the first use) or
+set_simd_level() choose another.  Every level gives the same predictions bit for bit.
+
+Raises
+------
+ValueError
+    If ONLINEKF_SIMD names an unknown level or one this CPU lacks.
+)doc");
+  m.def("simd_levels", []() {
+        py::list out;
+        for (const std::string& l : onlinekf::simd_levels()) out.append(l);
+        return out;
+      }, R"doc(
+The levels this build can run on this CPU, narrowest first (the last is the default).
+)doc");
+  m.def("set_simd_level", [](const std::string& level) { onlinekf::set_simd_level(level); }, py::arg("level"),
+        R"doc(
+Runs every bank's kernels at `level` from now on ("auto": the widest available).
+
+Process-wide; the predictions do not depend on it (only the speed does).
+
+Raises
+------
+ValueError
+    For an unknown level or one not in simd_levels(); the level is unchanged.
+)doc");
 }
 
 }  // namespace onlinekf_py

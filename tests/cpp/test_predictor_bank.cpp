@@ -2,19 +2,24 @@
 // OnlinePredictor fed the same outputs (the independent reference: the
 // scalar predictor, a second implementation of Algorithm 1), whatever the
 // number of streams, their order and the thread count; bad input names the
-// stream and changes nothing; the state survives serialize/deserialize.
+// stream and changes nothing; the state survives serialize/deserialize;
+// every vector instruction set the build and the CPU offer gives the same bits.
 #include <catch2/catch.hpp>
 
 #include <onlinekf/example_systems.hpp>
 #include <onlinekf/online_predictor.hpp>
 #include <onlinekf/predictor_bank.hpp>
+#include <onlinekf/simd.hpp>
 
 #include <Eigen/Dense>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <fstream>
 #include <limits>
 #include <numeric>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -284,5 +289,140 @@ TEST_CASE("bank: serialize / deserialize mid-epoch continues bit for bit") {
     bytes[bytes.size() / 2] ^= 1;
     CHECK_THROWS_AS(OnlinePredictorBank<double>::deserialize(bytes), onlinekf::StateFormatError);
     CHECK_THROWS_AS(OnlinePredictor<double>::deserialize(a.serialize()), onlinekf::StateFormatError);
+  }
+}
+
+namespace {
+
+// The x86 feature flags of the first CPU in /proc/cpuinfo (Linux), an
+// independent source for which levels this machine has; empty elsewhere.
+std::vector<std::string> cpuinfo_flags() {
+  std::ifstream in("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("flags", 0) == 0) {
+      std::istringstream words(line.substr(line.find(':') + 1));
+      std::vector<std::string> v;
+      for (std::string w; words >> w;) v.push_back(w);
+      return v;
+    }
+  return {};
+}
+
+bool has(const std::vector<std::string>& v, const std::string& x) { return std::find(v.begin(), v.end(), x) != v.end(); }
+
+// Restores the default level at the end of a test case.
+struct LevelGuard {
+  ~LevelGuard() { onlinekf::set_simd_level("auto"); }
+};
+
+}  // namespace
+
+TEST_CASE("simd: the levels offered are those of the build and the CPU") {
+  const std::vector<std::string> levels = onlinekf::simd_levels();
+  REQUIRE(!levels.empty());
+  const char* env = std::getenv("ONLINEKF_SIMD");
+  if (!env || !*env) CHECK(onlinekf::simd_level() == levels.back());  // the default: the widest
+#if defined(ONLINEKF_PRECOMPILED) && (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__) && \
+    defined(__linux__) && !defined(__AVX2__)
+  // Run-time dispatch: the SSE2 baseline, and each wider level exactly when
+  // the kernel reports the CPU flag.
+  const std::vector<std::string> flags = cpuinfo_flags();
+  REQUIRE(!flags.empty());
+  CHECK(levels.front() == "sse2");
+  CHECK(has(levels, "avx2") == has(flags, "avx2"));
+  CHECK(has(levels, "avx512") == has(flags, "avx512f"));
+#elif !defined(ONLINEKF_PRECOMPILED)
+  // The headers alone: the level of this file's compile flags only.
+  CHECK(levels == std::vector<std::string>{onlinekf::detail::compiled_simd_level()});
+#endif
+  LevelGuard guard;
+  for (const std::string& l : levels) {
+    onlinekf::set_simd_level(l);
+    CHECK(onlinekf::simd_level() == l);
+  }
+  // An unknown level, or one the CPU lacks: std::invalid_argument naming
+  // it, the level unchanged.
+  onlinekf::set_simd_level(levels.front());
+  for (const std::string bad : {"avx1024", "AVX2", "", "sse2 "}) {
+    const std::string msg = onlinekf_test::invalid_argument_message([&] { onlinekf::set_simd_level(bad); });
+    CHECK(msg.find("'" + bad + "'") != std::string::npos);
+    CHECK(onlinekf::simd_level() == levels.front());
+  }
+  for (const std::string l : {"sse2", "avx2", "avx512"})
+    if (!has(levels, l)) {
+      const std::string msg = onlinekf_test::invalid_argument_message([&] { onlinekf::set_simd_level(l); });
+      CHECK(msg.find(l) != std::string::npos);
+      CHECK(onlinekf::simd_level() == levels.front());
+    }
+  onlinekf::set_simd_level("auto");
+  CHECK(onlinekf::simd_level() == levels.back());
+}
+
+TEST_CASE("simd: every level gives the same bits, equal to the scalar predictors") {
+  // The same banks at every level the build and the CPU offer: a mixed Auto
+  // bank (Sherman-Morrison and square-root lanes in one block; the re-fit's
+  // Householder pass and the breakdown test run too), square-root streams at
+  // d up to 24 and Sherman-Morrison at d <= 13, each compared bit for bit
+  // with the first level's run and, where the scalar predictor's operations
+  // are the same (bank_kernels.hpp), with the scalar predictor; and
+  // predict_sequence on two threads.
+  const std::vector<std::string> levels = onlinekf::simd_levels();
+  for (const std::string l : {"sse2", "avx2", "avx512"})
+    if (!has(levels, l)) WARN("SIMD level '" << l << "' is not available on this CPU / build: not tested");
+  const auto paper = outputs(onlinekf::paper_system(), 10, 400);
+  const auto mimo = outputs(onlinekf_test::stable_mimo_system(), 11, 500);
+  const auto siso = outputs(onlinekf_test::stable_siso_system(), 9, 500);
+  OnlinePredictorOptions mixed = opts(UpdateMethod::Auto);
+  std::vector<double> conds;
+  for (const auto& y : paper) conds.push_back(run_scalar(y, mixed).cond.back());
+  std::sort(conds.begin(), conds.end());
+  mixed.auto_condition_threshold = conds[5] * 1.5;
+  struct Case {
+    const std::vector<Matrix>* Y;
+    OnlinePredictorOptions o;
+    bool scalar_bits;  // the scalar predictor's bits are expected
+  };
+  const std::vector<Case> cases = {{&paper, mixed, false},
+                                   {&mimo, opts(UpdateMethod::SquareRoot), true},
+                                   {&siso, opts(UpdateMethod::ShermanMorrison), true}};
+  std::vector<std::vector<Matrix>> scalar;
+  for (const Case& c : cases) {
+    scalar.emplace_back();
+    for (const Matrix& y : *c.Y) scalar.back().push_back(run_scalar(y, c.o).pred);
+  }
+  LevelGuard guard;
+  std::vector<BankRun> first;
+  std::vector<Matrix> first_seq;
+  for (const std::string& level : levels) {
+    INFO("level " << level);
+    onlinekf::set_simd_level(level);
+    REQUIRE(onlinekf::simd_level() == level);
+    for (std::size_t c = 0; c < cases.size(); ++c) {
+      INFO("case " << c);
+      const std::vector<Matrix>& Y = *cases[c].Y;
+      const Eigen::Index S = static_cast<Eigen::Index>(Y.size()), m = Y[0].rows(), N = Y[0].cols();
+      const BankRun run = run_bank(Y, iota(S), cases[c].o);
+      OnlinePredictorBank<double> bank(S, m, cases[c].o);
+      Matrix all(m * N, S), seq(m * N, S);
+      for (Eigen::Index s = 0; s < S; ++s)
+        all.col(s) = Eigen::Map<const Eigen::VectorXd>(Y[static_cast<std::size_t>(s)].data(), m * N);
+      bank.predict_sequence(all, seq, 2);
+      for (std::size_t s = 0; s < Y.size(); ++s) {
+        CHECK(onlinekf_test::same_bits(Eigen::Map<const Matrix>(seq.col(static_cast<Eigen::Index>(s)).data(), m, N), run.pred[s]));
+        if (cases[c].scalar_bits) CHECK(onlinekf_test::same_bits(run.pred[s], scalar[c][s]));
+      }
+      if (first.size() < cases.size()) {
+        first.push_back(run);
+        first_seq.push_back(seq);
+        continue;
+      }
+      for (std::size_t s = 0; s < Y.size(); ++s) {
+        CHECK(onlinekf_test::same_bits(run.pred[s], first[c].pred[s]));
+        CHECK(run.method[s] == first[c].method[s]);
+        CHECK(run.cond[s] == first[c].cond[s]);
+      }
+      CHECK(onlinekf_test::same_bits(seq, first_seq[c]));
+    }
   }
 }

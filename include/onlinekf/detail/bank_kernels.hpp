@@ -29,6 +29,15 @@
 // Data-dependent branches of the scalar code become per-lane selects: the
 // skipped Householder reflection of an already-zero column (tau = 0, the
 // column kept), the Givens rotation of a zero entry (the row kept).
+//
+// Vector width (onlinekf/simd.hpp): the per-step kernels and the re-fit's
+// Householder pass are reached through a BankKernelTable.  With the headers
+// alone it holds the templates below, compiled with the user's flags.  In
+// onlinekf::precompiled the table for double is chosen at run time among
+// copies of the same templates inlined into functions compiled for SSE2,
+// AVX2 and AVX-512 (src/bank_simd.cpp, -ffp-contract=off, no FMA): the
+// lanes' operations and their order are the same at every width, so every
+// level gives the same bits.
 // IWYU pragma: private, include "onlinekf/predictor_bank.hpp"
 #pragma once
 
@@ -216,12 +225,11 @@ void bank_sr_step(BankLaneState<Scalar>& s, BankScratch<Scalar>& sc, const Scala
   Scalar* RS = s.RS.data();
   for (Eigen::Index j = 0; j < d; ++j) {
     Scalar* ONLINEKF_RESTRICT Rj = RS + j * w * L;
-    Scalar c[L], sn[L], wj[L];
-    bool nz[L];
+    Scalar c[L], sn[L], wj[L], bj[L];  // bj: the entry rotated out (0: no rotation)
     for (int l = 0; l < L; ++l) {
       const Scalar b = x[j * L + l], a = Rj[j * L + l];
-      nz[l] = b != Scalar(0);
-      const Scalar rad = nz[l] ? std::sqrt(a * a + b * b) : a;
+      bj[l] = b;
+      const Scalar rad = b != Scalar(0) ? std::sqrt(a * a + b * b) : a;
       const Scalar inv = Scalar(1) / rad;
       c[l] = a * inv;
       sn[l] = b * inv;
@@ -234,9 +242,14 @@ void bank_sr_step(BankLaneState<Scalar>& s, BankScratch<Scalar>& sc, const Scala
     for (int l0 = 0; l0 < L; l0 += H)
       for (Eigen::Index i = j + 1; i < w; ++i)
         for (int l = l0; l < l0 + H; ++l) {
+          // Both rotated entries in every lane, then a select (the scalar
+          // kernel's values where it rotates): a loop without branches, which
+          // GCC vectorises where floating-point operations may be assumed
+          // not to trap (src/bank_simd.cpp is compiled so).
           const Scalar t = Rj[i * L + l], xi = x[i * L + l];
-          const Scalar r = nz[l] ? c[l] * t + sn[l] * xi : t;
-          x[i * L + l] = nz[l] ? c[l] * xi - sn[l] * t : xi;
+          const Scalar rt = c[l] * t + sn[l] * xi, rx = c[l] * xi - sn[l] * t;
+          const Scalar r = bj[l] != Scalar(0) ? rt : t;
+          x[i * L + l] = bj[l] != Scalar(0) ? rx : xi;
           Rj[i * L + l] = r;
           wn[i * L + l] -= r * wj[l];
         }
@@ -287,6 +300,39 @@ void bank_householder(Scalar* A, Eigen::Index rows, Eigen::Index cols, Eigen::In
   }
 }
 
+/// The kernels OnlinePredictorBank calls through a pointer, so that the
+/// precompiled library can pick their instruction set at run time.
+template <typename Scalar>
+struct BankKernelTable {
+  /// bank_sm_broken
+  bool (*sm_broken)(const BankLaneState<Scalar>&, const Scalar*, int, std::array<bool, kBankLanes<Scalar>>&);
+  /// bank_sm_step
+  void (*sm_step)(BankLaneState<Scalar>&, BankScratch<Scalar>&, const Scalar*, const Scalar*, const Scalar*,
+                  const Scalar*);
+  /// bank_sr_step
+  void (*sr_step)(BankLaneState<Scalar>&, BankScratch<Scalar>&, const Scalar*, const Scalar*, const Scalar*);
+  /// bank_householder
+  void (*householder)(Scalar*, Eigen::Index, Eigen::Index, Eigen::Index);
+};
+
+/// The kernels compiled with this translation unit's flags.
+template <typename Scalar>
+inline constexpr BankKernelTable<Scalar> kPortableBankKernels{&bank_sm_broken<Scalar>, &bank_sm_step<Scalar>,
+                                                              &bank_sr_step<Scalar>, &bank_householder<Scalar>};
+
+/// The kernels the bank runs: with the headers alone the portable ones.
+template <typename Scalar>
+inline const BankKernelTable<Scalar>& bank_kernels() {
+  return kPortableBankKernels<Scalar>;
+}
+#if defined(ONLINEKF_PRECOMPILED)
+/// For double, the table of the level chosen at run time (onlinekf/simd.hpp;
+/// defined in src/bank_simd.cpp).  Throws std::invalid_argument for a bad
+/// ONLINEKF_SIMD.
+template <>
+const BankKernelTable<double>& bank_kernels<double>();
+#endif
+
 /// RidgeFactorizer of ridge_refit.hpp for every lane: the factor of
 /// [sqrt(lambda) I, 0; Z_t^T, y_t^T] accumulated chunk by chunk (the same
 /// chunks), w x w upper triangular, column-major, x L.
@@ -307,6 +353,7 @@ class BankRidgeFactorizer {
   /// lane-interleaved history of records of m entries that starts at time base.
   void add_rows(const Scalar* history, std::size_t base, std::size_t p, std::size_t t_begin, std::size_t t_end) {
     const Eigen::Index w = w_, lda = w_ + chunk_;
+    const auto householder = bank_kernels<Scalar>().householder;
     for (std::size_t t0 = t_begin; t0 < t_end; t0 += static_cast<std::size_t>(chunk_)) {
       const Eigen::Index rows = static_cast<Eigen::Index>(std::min<std::size_t>(static_cast<std::size_t>(chunk_), t_end - t0));
       Scalar* S = stack_.data();
@@ -318,7 +365,7 @@ class BankRidgeFactorizer {
           for (int l = 0; l < L; ++l) S[(c * lda + w + r) * L + l] = row[l];
         }
       }
-      bank_householder(S, w + rows, w, lda);
+      householder(S, w + rows, w, lda);
       for (Eigen::Index c = 0; c < w; ++c)
         for (Eigen::Index i = 0; i < w; ++i)
           for (int l = 0; l < L; ++l)
