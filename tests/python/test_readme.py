@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pathlib
+import platform
 import re
 import subprocess
 import sys
@@ -90,7 +91,7 @@ def test_readme_has_no_python_block_that_no_test_runs():
     # Every block is found by one of the tests of this file (by the text it contains).
     keys = ("regret after", "step j = ", "bit-identical after restore", "predict_sequence(Y)             # DataFrame",
             "onlinekf.river", "onlinekf.sktime", "p.predict(out)", "LocalCluster", "OnlinePredictorBank(", "AggregatedPredictor(1",
-            '"kind": "aggregated"')
+            '"kind": "aggregated"', "onlinekf.simd_levels()")
     for block in _python_blocks():
         assert sum(key in block for key in keys) >= 1, block[:200]
 
@@ -159,3 +160,16 @@ def test_readme_aggregated_monte_carlo_example(tmp_path, subprocess_env):
     # hindsight and below the median member, at N = 1000 for these fixed seeds.
     assert aggregate <= 1.1 * members[0], out
     assert aggregate < (members[1] + members[2]) / 2, out
+
+
+def test_readme_simd_level_example(tmp_path, subprocess_env):
+    env = {k: v for k, v in subprocess_env.items() if k != "ONLINEKF_SIMD"}  # the default level
+    out = _run_block(tmp_path, env, _block_with("onlinekf.simd_levels()"))
+    match = re.search(r"in use: (\w+) available: \[([^\]]*)\]\nforced: (\w+)", out)
+    assert match, out
+    levels = re.findall(r"'(\w+)'", match.group(2))
+    # The README: the default is the widest level the CPU supports (the last one), and
+    # forcing the narrowest takes effect.
+    assert levels and match.group(1) == levels[-1] and match.group(3) == levels[0], out
+    if platform.machine().lower() in ("x86_64", "amd64"):
+        assert "sse2" in levels, out  # the x86-64 baseline is always there
