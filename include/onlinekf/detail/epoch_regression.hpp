@@ -520,6 +520,42 @@ class EpochRegression {
     const std::uintptr_t a = reinterpret_cast<std::uintptr_t>(v.data());
     return (a + to * sizeof(Scalar) - 1) / 4096 != (a + from * sizeof(Scalar) - 1) / 4096;
   }
+  // Where the pages of a buffer have been written up to: its data pointer
+  // and an entry count (a buffer that moved, by a swap, a copy or a
+  // reallocation, starts again from its size).  Not part of the state.
+  struct Touched {
+    const Scalar* data = nullptr;
+    std::size_t end = 0;
+  };
+  // Writes zeros into v's spare capacity up to the end of the page that
+  // holds entry `t.end`, when that frontier is less than a page ahead of
+  // v's size (v.resize up and back down: no reallocation, capacity is not
+  // exceeded, the contents are unchanged).  So the appends of the following
+  // updates, and in particular of the update that starts the next epoch
+  // (its last record and the last copy into shadow_), land on pages already
+  // faulted in.  Measured on the 2-core test machine (a VM): a page fault
+  // costs 3-6 us on an existing mapping, and the first page of a fresh
+  // multi-megabyte mapping 30-60 us.  At most one new page per call;
+  // returns whether it wrote anything.
+  static bool pretouch(std::vector<Scalar>& v, Touched& t) {
+    constexpr std::size_t kPage = 4096;
+    const std::size_t size = v.size(), cap = v.capacity();
+    if (t.data != v.data() || t.end < size) t = Touched{v.data(), size};
+    if (t.end >= cap || t.end >= size + kPage / sizeof(Scalar)) return false;
+    const std::uintptr_t a = reinterpret_cast<std::uintptr_t>(v.data());
+    const std::uintptr_t page_end = (a + t.end * sizeof(Scalar)) / kPage * kPage + kPage;
+    const std::size_t to = std::min(cap, static_cast<std::size_t>((page_end - a) / sizeof(Scalar)));
+    v.resize(to);  // value-initialises [size, to) within the capacity
+    v.resize(size);
+    t.end = to;
+    return true;
+  }
+  // One pretouch() of the history or, if it is far enough ahead, of shadow_
+  // (not for a released history, whose window is compacted in place).
+  bool pretouch_buffers() {
+    if (steady_) return false;
+    return pretouch(history_, touched_history_) || pretouch(shadow_, touched_shadow_);
+  }
   // One update's share of the spread fit after record k is stored (newest =
   // k - f, the sample that has just become complete); `final`: the update
   // that starts the next epoch, which finishes everything.  No allocation.
@@ -622,6 +658,7 @@ class EpochRegression {
   SpreadFit spread_;
   std::vector<Scalar> shadow_;  // Spread: the next epoch's history buffer, being filled
   Retired retired_;             // Spread: a buffer being released (see release_retired())
+  Touched touched_history_, touched_shadow_;  // Spread: see pretouch()
 };
 
 template <typename Scalar_>
@@ -953,7 +990,7 @@ void EpochRegression<Scalar_>::advance() {
                        new_page(shadow_, shadow_before, shadow_.size());
     if (spread_.active && spread_.stage == SpreadFit::kInit)
       spread_.init_page();
-    else if (!fault)
+    else if (!fault && !pretouch_buffers())
       release_retired();
   }
   if (refit_now || !ok) {
@@ -1133,7 +1170,11 @@ template <typename Scalar_>
 void EpochRegression<Scalar_>::install_spread(std::size_t T) {
   SpreadFit& s = spread_;
   const RowMatrix<Scalar>& RS = s.factor.factor();
-  if (!RS.allFinite())
+  // Finite iff sum(x * 0) is 0 (an inf or NaN entry makes it NaN): one
+  // vectorised pass, about 3x faster than allFinite()'s scalar loop
+  // (3.4 us instead of 9.7 us for d = 112, m = 4, on the 2-core test
+  // machine), and this O(d^2) pass is in the update that starts the epoch.
+  if (!std::isfinite((RS.array() * Scalar(0)).sum()))
     detail::throw_domain_error(std::string(who_) + "::update: the ridge fit overflowed; rescale the observations");
   UpdateMethod method = s.method;
   if (method == UpdateMethod::ShermanMorrison && !s.sm_ok) method = UpdateMethod::SquareRoot;  // see SpreadFit

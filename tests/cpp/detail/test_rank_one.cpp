@@ -213,3 +213,102 @@ TEST_CASE("rank_one: square-root steps with exact zeros in the regressor (b == 0
     CHECK(worst < 1e-11);
   }
 }
+
+// The staged pieces of the spread re-fit (RefitSchedule::Spread), tested on
+// their own against references that do not use them.
+
+TEST_CASE("rank_one: rotate_in builds the factor of the stacked rows (Householder QR) and equals update()'s",
+          "[rank_one][spread]") {
+  // rotate_in() from [sqrt(lambda) I | 0] over rows [z_t^T | y_t^T] gives the
+  // first d rows of the triangular factor of the stacked matrix
+  // [sqrt(lambda) I, 0; Z^T, Y^T]; the reference is a long-double Householder
+  // QR of that matrix, whose rows are unique up to sign (the Givens factor has
+  // a positive diagonal).  rotate_in() promises update()'s arithmetic without
+  // the prediction: the same factor to the bit.  Every fourth row starts with
+  // exact zeros (the b == 0 branch of both).
+  using State = onlinekf::detail::SquareRootState<double>;
+  for (Eigen::Index d : {3, 20}) {
+    for (Eigen::Index m : {1, 3}) {
+      const Eigen::Index n = 2 * d + 5;
+      const double lambda = 0.7;
+      RegressionStream s = regression_stream(d, m, n + 1, 500 + static_cast<std::uint64_t>(10 * d + m));
+      for (Eigen::Index t = 0; t < n; t += 4) s.Z.col(t).head(std::min<Eigen::Index>(d, 1 + t % 3)).setZero();
+      State staged, stepped;
+      for (State* st : {&staged, &stepped}) {
+        st->resize(d, m);
+        std::fill(st->storage(), st->storage() + d * (d + m), 0.0);
+        st->set_ridge(std::sqrt(lambda));
+      }
+      for (Eigen::Index t = 0; t < n; ++t) {
+        const Eigen::VectorXd zt = s.Z.col(t), yt = s.Y.col(t), zn = s.Z.col(t + 1);
+        staged.rotate_in(zt.data(), yt.data());
+        REQUIRE(stepped.update(zt.data(), yt.data(), zn.data()));
+      }
+      INFO("d = " << d << ", m = " << m);
+      CHECK((staged.factor().array() == stepped.factor().array()).all());
+
+      LdMatrix A = LdMatrix::Zero(d + n, d + m);
+      A.topLeftCorner(d, d) = LdMatrix::Identity(d, d) * std::sqrt(static_cast<long double>(lambda));
+      A.bottomLeftCorner(n, d) = s.Z.leftCols(n).transpose().cast<long double>();
+      A.bottomRightCorner(n, m) = s.Y.leftCols(n).transpose().cast<long double>();
+      const Eigen::HouseholderQR<LdMatrix> qr(A);
+      LdMatrix ref = qr.matrixQR().topRows(d).triangularView<Eigen::Upper>();
+      for (Eigen::Index i = 0; i < d; ++i)
+        if (ref(i, i) < 0) ref.row(i) *= -1;
+      const Eigen::MatrixXd F = staged.factor();
+      const double scale = static_cast<double>(A.cwiseAbs().maxCoeff());
+      CHECK(F.leftCols(d).triangularView<Eigen::StrictlyLower>().toDenseMatrix().cwiseAbs().maxCoeff() == 0.0);
+      CHECK((F - ref.cast<double>()).cwiseAbs().maxCoeff() <= 1e-12 * scale);
+    }
+  }
+}
+
+TEST_CASE("rank_one: the assignment by columns gives P = V_bar^{-1} and G~^T = V_bar^{-1} Z Y^T",
+          "[rank_one][spread]") {
+  // assign_columns() over uneven slices of columns, then finish_assign(),
+  // from the factor [R | S] of n0 rows (R^T R = V_bar, checked above).
+  // Reference: the long-double normal equations solved by Cholesky against
+  // the identity and against Z Y^T.  Then rank-one updates from that state
+  // track the exact ridge solve (they read g = P z_next and all of P: the
+  // fixed-size kernels the full matrix, the dynamic one its upper triangle).
+  using State = onlinekf::detail::ShermanMorrisonState<double>;
+  for (Eigen::Index d : {5, 20}) {
+    const Eigen::Index m = 2, n0 = 3 * d + 10, steps = 30;
+    const double lambda = 0.5;
+    const RegressionStream s = regression_stream(d, m, n0 + steps + 1, 700 + static_cast<std::uint64_t>(d));
+    const auto f = batch_factor(s, n0, lambda);
+    onlinekf::detail::RowMatrix<double> RS(d, d + m);
+    RS << f.R().triangularView<Eigen::Upper>().toDenseMatrix(), f.S();
+    State st;
+    st.reserve(d, m);
+    const Eigen::Index cuts[] = {0, 1, d / 2, d - 1, d};
+    for (int c = 0; c + 1 < 5; ++c) st.assign_columns(RS, cuts[c], cuts[c + 1]);
+    const Eigen::VectorXd z_next = s.Z.col(n0);
+    st.finish_assign(RS, z_next.data(), z_next.data());
+
+    const LdMatrix Z = s.Z.leftCols(n0).cast<long double>(), Y = s.Y.leftCols(n0).cast<long double>();
+    LdMatrix V = LdMatrix::Identity(d, d) * static_cast<long double>(lambda);
+    V.noalias() += Z * Z.transpose();
+    const Eigen::LLT<LdMatrix> llt(V);
+    const Eigen::MatrixXd P_ref = llt.solve(LdMatrix::Identity(d, d)).cast<double>();
+    const Eigen::MatrixXd Gt_ref = llt.solve(LdMatrix(Z * Y.transpose())).cast<double>();
+    INFO("d = " << d);
+    // cond(V_bar) < 1e3: the forward error of the triangular solves ~ cond * eps.
+    CHECK((st.inverse_gram() - P_ref).cwiseAbs().maxCoeff() <= 1e-12 * P_ref.cwiseAbs().maxCoeff());
+    CHECK((st.coefficients().transpose() - Gt_ref).cwiseAbs().maxCoeff() <= 1e-12 * Gt_ref.cwiseAbs().maxCoeff());
+    const Eigen::VectorXd pred_ref = Gt_ref.transpose() * z_next;
+    CHECK((st.prediction() - pred_ref).cwiseAbs().maxCoeff() <=
+          1e-12 * std::max(1.0, pred_ref.cwiseAbs().maxCoeff()));
+
+    double worst = 0.0;
+    for (Eigen::Index t = n0; t < n0 + steps; ++t) {
+      const Eigen::VectorXd zt = s.Z.col(t), yt = s.Y.col(t), zn = s.Z.col(t + 1);
+      REQUIRE(st.update(zt.data(), yt.data(), zn.data()));
+      const Eigen::VectorXd exact = exact_prediction(s, t + 1, lambda, zn);
+      const double scale = std::max(1.0, exact.cwiseAbs().maxCoeff());
+      worst = std::max(worst, (st.prediction() - exact).cwiseAbs().maxCoeff() / scale);
+    }
+    INFO("worst relative error of the updates after the assignment " << worst);
+    CHECK(worst < 1e-11);
+  }
+}
