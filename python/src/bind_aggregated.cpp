@@ -51,10 +51,8 @@ lam, t_init, method, max_past_horizon, refit
         return predict_rows(p, rows, 1, false, [&](Eigen::Map<Eigen::MatrixXd> block) {
           if (!p.predict(block.col(0))) block.setConstant(std::numeric_limits<double>::quiet_NaN());
         }, [&](py::ssize_t k) { p.update(rows.y(k)); });
-      }, py::arg("Y"), py::arg("missing") = "error", docstring({
-          "Predict each row of Y from the rows before it, consuming them (predict(), then update() per row).\n\n"
-          "Y : array_like, (N, m); (N,) when m = 1\n    Observations y_k, one row per time step, any real dtype.\n",
-          kMissingDoc, "Returns (N, m) float64: row k predicts y_k; NaN before t_init.\n", kRaisesDoc}))
+      }, py::arg("Y"), py::arg("missing") = "error",
+         sequence_doc(false, "Returns (N, m) float64: row k predicts y_k; NaN before t_init.\n"))
       .def_property_readonly("weights", [](const Bound& p) { return Eigen::VectorXd(p.weights()); },
                              "The mixture (K,) the next prediction uses (sums to 1).")
       .def_property_readonly("losses", [](const Bound& p) { return Eigen::VectorXd(p.cumulative_losses()); },

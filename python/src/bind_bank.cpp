@@ -1,61 +1,30 @@
 // onlinekf Python bindings: OnlinePredictorBank, S one-step predictors
 // (Algorithm 1) with one schedule, computed side by side.  Arguments are
 // parsed here; every check of the values is the C++ bank's.
-#include <pybind11/numpy.h>
-#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
 
 #include <onlinekf/predictor_bank.hpp>
 #include <onlinekf/simd.hpp>
 
-#include <limits>
 #include <string>
-#include <vector>
 
-#include "convert.hpp"
 #include "predictor_bindings.hpp"
 
 namespace onlinekf_py {
 
-namespace {
-
 using Bank = onlinekf::OnlinePredictorBank<double>;
 using ColMatrix = Eigen::MatrixXd;
-
-// A (rows, cols) float64 array (C order), ValueError naming `name` otherwise.
-CArray shaped(py::handle obj, const char* name, py::ssize_t rows, py::ssize_t cols) {
-  CArray a = as_real_array(obj, name);
-  if (a.ndim() == 1 && cols == 1 && a.shape(0) == rows) return a;
-  if (a.ndim() != 2 || a.shape(0) != rows || a.shape(1) != cols)
-    value_error(std::string(name) + " must have shape (" + std::to_string(rows) + ", " + std::to_string(cols) +
-                "), got " + std::string(py::str(a.attr("shape"))));
-  return a;
-}
-
-}  // namespace
 
 void bind_bank(py::module_& m) {
   py::class_<Bank>(m, "OnlinePredictorBank", R"doc(
 S independent one-step predictors (Algorithm 1) with the same settings and one schedule.
-
 Stream s is exactly an OnlinePredictor fed its own outputs: the same epochs, past horizons,
 batch re-fits (eq. 10) and rank-one updates; with method "auto" each stream chooses its
 update form as the single predictor would.  The streams are computed side by side in
 SIMD lanes, which makes many streams much cheaper than as many predictors.
-
-Parameters
-----------
-streams : int
-    Number of streams S >= 1.
-m : int
-    Outputs per stream.
-beta, lam, t_init, past_horizon, method
-    As for OnlinePredictor.
-
-Raises
-------
-ValueError
-    For a bad setting, a wrong shape, or a NaN, infinite or too large entry (the message
-    names the stream); the bank is then unchanged.
+streams: the number of streams S >= 1; m: the outputs per stream; beta, lam, t_init,
+past_horizon, method: as for OnlinePredictor.  ValueError for a bad setting, a wrong shape,
+or a NaN, infinite or too large entry (the message names the stream); the bank is then unchanged.
 )doc")
       .def(py::init([](py::handle streams, py::handle m_, py::handle beta, py::handle lam, py::handle t_init,
                        py::handle past_horizon, py::handle method) {
@@ -66,7 +35,7 @@ ValueError
            py::arg("streams"), py::arg("m"), py::arg("beta") = 2.0, py::arg("lam") = 1.0, py::arg("t_init") = py::none(),
            py::arg("past_horizon") = py::none(), py::arg("method") = "auto")
       .def("update", [](Bank& b, py::handle Y) {
-             const CArray a = shaped(Y, "Y_k", b.streams(), b.m());
+             const CArray a = shaped(Y, "Y_k", {b.streams(), b.m()});
              // (S, m) C order is the m x S column-major matrix of the bank: no copy.
              b.update(Eigen::Map<const ColMatrix>(a.data(), b.m(), b.streams()));
            }, py::arg("Y_k"), "Consumes y_k of every stream: Y_k has shape (S, m) (row s for stream s; (S,) when m = 1).")
@@ -77,12 +46,8 @@ ValueError
              return std::move(out);
            }, "The predictions of y_k (eq. 11), shape (S, m), or None during the warm-up.")
       .def("predict_sequence", [](Bank& b, py::handle Y, py::handle threads) {
-             CArray a = as_real_array(Y, "Y");
              const py::ssize_t S = b.streams(), mm = b.m();
-             if (a.ndim() == 2 && mm == 1 && a.shape(0) == S) a = a.reshape({S, a.shape(1), py::ssize_t(1)}).cast<CArray>();
-             if (a.ndim() != 3 || a.shape(0) != S || a.shape(2) != mm)
-               value_error("Y must have shape (" + std::to_string(S) + ", N, " + std::to_string(mm) + "), got " +
-                           std::string(py::str(a.attr("shape"))));
+             const CArray a = shaped(Y, "Y", {S, -1, mm});
              const unsigned nt = static_cast<unsigned>(to_count(threads, "threads", 1024));
              const py::ssize_t N = a.shape(1);
              py::array_t<double> out({S, N, mm});
@@ -119,34 +84,19 @@ released.)doc")
 
   // The vector instruction set of the bank's kernels (onlinekf/simd.hpp).
   m.def("simd_level", &onlinekf::simd_level, R"doc(
-The vector instruction set OnlinePredictorBank's kernels run at now.
-
-One of "sse2", "avx2", "avx512" (x86; "generic" elsewhere).  By default the widest the
-CPU supports; the environment variable ONLINEKF_SIMD (read at the first use) or
-set_simd_level() choose another.  Every level gives the same predictions bit for bit.
-
-Raises
-------
-ValueError
-    If ONLINEKF_SIMD names an unknown level or one this CPU lacks.
+The vector instruction set OnlinePredictorBank's kernels run at now: one of "sse2", "avx2",
+"avx512" (x86; "generic" elsewhere).  By default the widest the CPU supports; the environment
+variable ONLINEKF_SIMD (read at the first use) or set_simd_level() choose another.  Every level
+gives the same predictions bit for bit.  ValueError if ONLINEKF_SIMD names an unknown level or
+one this CPU lacks.
 )doc");
-  m.def("simd_levels", []() {
-        py::list out;
-        for (const std::string& l : onlinekf::simd_levels()) out.append(l);
-        return out;
-      }, R"doc(
-The levels this build can run on this CPU, narrowest first (the last is the default).
-)doc");
+  m.def("simd_levels", []() { return py::list(py::cast(onlinekf::simd_levels())); },
+        "\nThe levels this build can run on this CPU, narrowest first (the last is the default).\n");
   m.def("set_simd_level", [](const std::string& level) { onlinekf::set_simd_level(level); }, py::arg("level"),
         R"doc(
-Runs every bank's kernels at `level` from now on ("auto": the widest available).
-
-Process-wide; the predictions do not depend on it (only the speed does).
-
-Raises
-------
-ValueError
-    For an unknown level or one not in simd_levels(); the level is unchanged.
+Runs every bank's kernels at `level` from now on ("auto": the widest available).  Process-wide;
+the predictions do not depend on it (only the speed does).  ValueError for an unknown level or
+one not in simd_levels(); the level is unchanged.
 )doc");
 }
 

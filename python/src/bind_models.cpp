@@ -155,20 +155,18 @@ it keeps G_p^in identifiable), x^_k the Kalman filter's state: (Y, U), or (Y, U,
         "A stable system with two outputs: A = [[0.8,0.3,0],[-0.2,0.7,0.1],[0,0.1,0.5]],\n"
         "C = [[1,0,0],[0,1,1]], Q = 0.5 I, R = 0.3 I.");
 
-  using Mat = Eigen::MatrixXd;
-  auto of_dare_matrices = [](Mat (*f)(const Mat&, const Mat&, const Mat&, const Mat&)) {  // converted by name
-    return [f](py::handle A, py::handle B, py::handle Q, py::handle R) {
+  // f(A, B, Q, R) of the matrices converted by name.
+  auto of_dare_matrices = [](auto f) {
+    return [f](py::handle A, py::handle B, py::handle Q, py::handle R) -> Eigen::MatrixXd {
       return f(to_matrix(A, "A"), to_matrix(B, "B"), to_matrix(Q, "Q"), to_matrix(R, "R"));
     };
   };
-  m.def("solve_dare", of_dare_matrices([](const Mat& A, const Mat& B, const Mat& Q, const Mat& R) -> Mat {
-    return onlinekf::solve_dare(A, B, Q, R);
-  }), py::arg("A"), py::arg("B"), py::arg("Q"), py::arg("R"),
+  m.def("solve_dare", of_dare_matrices([](const auto&... M) { return onlinekf::solve_dare(M...); }),
+        py::arg("A"), py::arg("B"), py::arg("Q"), py::arg("R"),
         "Stabilizing solution X of X = A^T X A - A^T X B (R + B^T X B)^{-1} B^T X A + Q (scipy's convention,\n"
         "structure-preserving doubling); ValueError naming the failed precondition.");
-  m.def("lqr_gain", of_dare_matrices([](const Mat& A, const Mat& B, const Mat& Q, const Mat& R) -> Mat {
-    return onlinekf::lqr_gain(A, B, Q, R);
-  }), py::arg("A"), py::arg("B"), py::arg("Q"), py::arg("R"),
+  m.def("lqr_gain", of_dare_matrices([](const auto&... M) { return onlinekf::lqr_gain(M...); }),
+        py::arg("A"), py::arg("B"), py::arg("Q"), py::arg("R"),
         "The LQR gain L = (R + B^T X B)^{-1} B^T X A (q x n), X = solve_dare(A, B, Q, R): u_k = -L x_k minimises\n"
         "sum x_k^T Q x_k + u_k^T R u_k and stabilises A - B L.  ValueError as solve_dare.");
 

@@ -71,14 +71,27 @@ inline Eigen::VectorXd to_vector(py::handle obj, const char* name, Eigen::Index 
   return Eigen::Map<const Eigen::VectorXd>(a.data(), size);
 }
 
+/// obj as an array of shape `dims` (-1: any length, N in the message) whose last dimension may be
+/// left out when it is 1; ValueError naming `name` (the accepted shapes, then `alternative`) otherwise.
+inline CArray shaped(py::handle obj, const char* name, const std::vector<py::ssize_t>& dims, const char* alternative = "") {
+  CArray a = as_real_array(obj, name);
+  std::vector<py::ssize_t> shape(a.shape(), a.shape() + a.ndim());
+  if (dims.back() == 1 && shape.size() + 1 == dims.size()) shape.push_back(1);
+  bool fits = shape.size() == dims.size();
+  std::string expected;
+  for (std::size_t i = 0; i < dims.size(); ++i) {
+    fits = fits && (dims[i] < 0 || dims[i] == shape[i]);
+    expected += (i > 0 ? ", " : "") + (dims[i] < 0 ? std::string("N") : std::to_string(dims[i]));
+  }
+  if (!fits)
+    value_error(std::string(name) + " must have shape (" + expected + ")" + alternative + ", got " +
+                std::string(py::str(a.attr("shape"))));
+  return a.reshape(shape).cast<CArray>();
+}
+
 /// An (N, m) sequence, one row per time step (1-D when m == 1), finite unless allow_nan.
 inline CArray to_sequence(py::handle obj, const char* name, Eigen::Index m, bool allow_nan = false) {
-  CArray a = as_real_array(obj, name);
-  if (a.ndim() == 1 && m == 1)
-    a = a.reshape({a.shape(0), py::ssize_t(1)}).cast<CArray>();
-  else if (a.ndim() != 2 || a.shape(1) != m)
-    value_error(std::string(name) + " must have shape (N, " + std::to_string(m) + ")" + (m == 1 ? " or (N,)" : "") +
-                ", got " + std::string(py::str(a.attr("shape"))));
+  const CArray a = shaped(obj, name, {-1, py::ssize_t(m)}, m == 1 ? " or (N,)" : "");
   if (!allow_nan) check_finite(a.data(), a.size(), name);
   return a;
 }
@@ -120,6 +133,8 @@ ONLINEKF_PY_NAMES(onlinekf::PredictorKind, "kind", {"one_step", onlinekf::Predic
                   {"aggregated", onlinekf::PredictorKind::Aggregated});
 ONLINEKF_PY_NAMES(onlinekf::InputMode, "inputs", {"none", onlinekf::InputMode::None},
                   {"open_loop", onlinekf::InputMode::OpenLoop}, {"closed_loop", onlinekf::InputMode::ClosedLoop});
+ONLINEKF_PY_NAMES(onlinekf::RefitSchedule, "refit", {"epoch_start", onlinekf::RefitSchedule::AtEpochStart},
+                  {"spread", onlinekf::RefitSchedule::Spread});
 ONLINEKF_PY_NAMES(MissingPolicy, "missing", {"error", MissingPolicy::Error}, {"skip", MissingPolicy::Skip});
 #undef ONLINEKF_PY_NAMES
 

@@ -5,6 +5,7 @@
 
 #include <onlinekf/predictor.hpp>
 
+#include <array>
 #include <cstdio>
 #include <list>
 #include <string>
@@ -49,6 +50,18 @@ inline const char* docstring(std::initializer_list<const char*> parts) {
   return store.emplace_back(std::move(text)).c_str();
 }
 
+/// The data of obj if it is a C-contiguous float64 ndarray (writeable, when asked) with `nd`
+/// dimensions of sizes `dims`, else nullptr: the allocation-free paths of update() and predict(out).
+inline double* array_data(py::handle obj, int nd, std::array<py::ssize_t, 2> dims, bool writeable = false) {
+  if (!py::isinstance<CArray>(obj)) return nullptr;
+  const auto* a = py::detail::array_proxy(obj.ptr());
+  if (a->nd != nd || (writeable && !(a->flags & py::detail::npy_api::NPY_ARRAY_WRITEABLE_))) return nullptr;
+  for (int i = 0; i < nd; ++i) {
+    if (a->dimensions[i] != dims[std::size_t(i)]) return nullptr;
+  }
+  return reinterpret_cast<double*>(a->data);
+}
+
 /// A vector argument of `size` finite entries (update()'s y and u).  The streaming fast path
 /// copies and allocates nothing: a Python float (size 1) or a C-contiguous float64 ndarray of
 /// shape (size,) is read in place; anything else goes through to_vector(), whose ValueErrors
@@ -59,8 +72,8 @@ class VectorArg {
     if (size == 1 && PyFloat_Check(obj.ptr())) {
       scalar_ = PyFloat_AS_DOUBLE(obj.ptr());
       data_ = &scalar_;
-    } else if (py::isinstance<CArray>(obj) && is_flat(obj, size)) {
-      data_ = reinterpret_cast<const double*>(py::detail::array_proxy(obj.ptr())->data);
+    } else if (const double* in_place = array_data(obj, 1, {size, 0})) {
+      data_ = in_place;
     } else {
       copy_ = to_vector(obj, name, size);  // the general path: any array_like, checked
       data_ = copy_.data();
@@ -74,22 +87,10 @@ class VectorArg {
   Eigen::Map<const Eigen::VectorXd> map() const { return {data_, size_}; }
 
  private:
-  static bool is_flat(py::handle obj, Eigen::Index size) {
-    const auto* a = py::detail::array_proxy(obj.ptr());
-    return a->nd == 1 && a->dimensions[0] == size;  // C-contiguous: checked by isinstance<CArray>
-  }
   Eigen::Index size_;
   double scalar_ = 0.0;
   Eigen::VectorXd copy_;  // empty (no allocation) on the fast path
   const double* data_ = nullptr;
-};
-
-/// The Python names of RefitSchedule (the refit= argument).
-template <>
-struct Names<onlinekf::RefitSchedule> {
-  static constexpr const char* arg = "refit";
-  static constexpr std::pair<const char*, onlinekf::RefitSchedule> values[] = {
-      {"epoch_start", onlinekf::RefitSchedule::AtEpochStart}, {"spread", onlinekf::RefitSchedule::Spread}};
 };
 
 /// The options of the three predictors, converted from Python (the C++ constructors check them).
@@ -127,6 +128,15 @@ inline constexpr const char* kMissingDoc = R"doc(missing : {"error", "skip"}, de
 )doc";
 inline constexpr const char* kRaisesDoc = "ValueError for wrong shapes or lengths, an infinite or too large entry, "
                                           "or a NaN (\"error\"),\nnaming the array and the row; nothing is consumed then.";
+
+/// The docstring of a predictor's predict_sequence: with U when it has `inputs`; `returns` its result.
+inline const char* sequence_doc(bool inputs, const char* returns) {
+  return docstring({"Predict each row of Y from the rows before it, consuming them (predict(), then update() per row).\n\n"
+                    "Y : array_like, (N, m); (N,) when m = 1\n    Observations y_k, one row per time step, any real dtype.\n",
+                    inputs ? "U : array_like, (N, q); (N,) when q = 1\n    Inputs u_k, row k applied at time k; a row is "
+                             "missing when Y or U has a NaN in it.\n" : "",
+                    kMissingDoc, returns, kRaisesDoc});
+}
 
 /// The loop of every predict_sequence, with the GIL released: for each row k
 /// `predict(block)` writes the m x w output block k from the rows before it,
@@ -205,11 +215,7 @@ py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* doc, const 
     warn_precision_once(p, Traits::kName);
     return out;
   };
-  const char* sequence_doc = docstring({
-      "Predict each row of Y from the rows before it, consuming them (predict(), then update() per row).\n\n"
-      "Y : array_like, (N, m); (N,) when m = 1\n    Observations y_k, one row per time step, any real dtype.\n",
-      kInputs ? "U : array_like, (N, q); (N,) when q = 1\n    Inputs u_k, row k applied at time k; a row is missing "
-                "when Y or U has a NaN in it.\n" : "", kMissingDoc, returns, kRaisesDoc});
+  const char* doc_of_sequence = sequence_doc(kInputs, returns);
   py::class_<Bound> cls(mod, Traits::kName, doc);
   cls.def(py::init([make](Lead... lead, py::handle beta, py::handle lam, py::handle t_init, py::handle past_horizon,
                           py::handle method, py::handle max_past_horizon, py::handle refit) {
@@ -218,21 +224,17 @@ py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* doc, const 
           py::arg("past_horizon") = py::none(), py::arg("method") = "auto", py::arg("max_past_horizon") = py::none(),
           py::arg("refit") = "epoch_start")
       .def("predict", [=](const Bound& p, py::handle out) -> py::object {
-        if (out.is_none()) {
-          CArray fresh = kStacked ? CArray({width(p), p.m()}) : CArray(py::ssize_t(p.m()));
-          if (!predict_into(p, Eigen::Map<Eigen::MatrixXd>(fresh.mutable_data(), p.m(), width(p)))) return py::none();
-          return std::move(fresh);
-        }
-        // The reusable output: written in place, no allocation (the streaming fast path).
-        const py::ssize_t rows = kStacked ? py::ssize_t(width(p)) : py::ssize_t(p.m()), cols = kStacked ? p.m() : 0;
-        const auto* a = py::detail::array_proxy(out.ptr());
-        const bool fits = py::isinstance<CArray>(out) && (a->flags & py::detail::npy_api::NPY_ARRAY_WRITEABLE_) &&
-                          a->nd == (kStacked ? 2 : 1) && a->dimensions[0] == rows && (!kStacked || a->dimensions[1] == cols);
-        if (!fits)
+        // A given `out` is the reusable output: written in place, no allocation (the streaming fast path).
+        const py::ssize_t rows = kStacked ? py::ssize_t(width(p)) : py::ssize_t(p.m()), cols = p.m();
+        const py::object result = !out.is_none() ? py::reinterpret_borrow<py::object>(out)
+                                  : kStacked     ? py::object(CArray({rows, cols}))
+                                                 : py::object(CArray(rows));
+        double* data = array_data(result, kStacked ? 2 : 1, {rows, cols}, true);
+        if (!data)
           value_error("out must be a writeable C-contiguous float64 array of shape (" + std::to_string(rows) +
                       (kStacked ? ", " + std::to_string(cols) + ")" : ",)") + ", got " + std::string(py::repr(out)));
-        Eigen::Map<Eigen::MatrixXd> block(reinterpret_cast<double*>(a->data), p.m(), width(p));
-        if (predict_into(p, block)) return py::reinterpret_borrow<py::object>(out);
+        Eigen::Map<Eigen::MatrixXd> block(data, p.m(), width(p));
+        if (predict_into(p, block)) return result;
         block.setConstant(std::numeric_limits<double>::quiet_NaN());
         return py::none();
       }, py::arg("out") = py::none(),
@@ -286,7 +288,7 @@ py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* doc, const 
       warn_precision_once(p, Traits::kName);
     }, py::arg("y"), py::arg("u"), "Consume y_k and the input u_k; ValueError (changing nothing) for a bad one.\n"
        "RuntimeWarning (once per object) when precision_exhausted first holds.")
-        .def("predict_sequence", sequence, py::arg("Y"), py::arg("U"), py::arg("missing") = "error", sequence_doc);
+        .def("predict_sequence", sequence, py::arg("Y"), py::arg("U"), py::arg("missing") = "error", doc_of_sequence);
   } else {
     cls.def("update", [](Bound& p, py::handle y) {
       p.update(VectorArg(y, "y", p.m()).map());
@@ -295,7 +297,7 @@ py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* doc, const 
        "RuntimeWarning (once per object) when precision_exhausted first holds.")
         .def("predict_sequence", [sequence](Bound& p, py::handle Y, py::handle missing) {
           return sequence(p, Y, py::none(), missing);
-        }, py::arg("Y"), py::arg("missing") = "error", sequence_doc);
+        }, py::arg("Y"), py::arg("missing") = "error", doc_of_sequence);
   }
   def_gaps_and_persistence(cls, Traits::kName);
   return cls;
