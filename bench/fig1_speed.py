@@ -3,7 +3,8 @@ and p = 4, onlinekf.paper_system()) three ways in one run: through
 OnlinePredictorBank (numpy simulation and Kalman oracle, the predictors as
 banks of all runs), through onlinekf.monte_carlo as it is, and through the
 vectorised numpy reference (bench/numpy_reference.py).  Prints the medians,
-the ratios, the CPU model and the SIMD level the compiler targets.
+the ratios, the CPU model, the SIMD level of the bank kernels and the load
+average before and after (the timings are only comparable at a low load).
 
     python bench/fig1_speed.py [--runs 1000] [--n-steps 1000] [--repeats 5]
 """
@@ -90,6 +91,7 @@ def main() -> None:
     args = ap.parse_args()
     sys_ = onlinekf.paper_system()
     print(f"CPU: {cpu_model()} ({os.cpu_count()} logical cores); SIMD: {simd_level()}")
+    print("load average (1, 5, 15 min) at start: " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
     print(f"Fig. 1: {args.runs} runs x {args.n_steps} steps, predictors {', '.join(FIG1)}; medians of {args.repeats}")
     tn = median_time(lambda: numpy_reference.fig1_experiment(args.runs, args.n_steps, FIG1), max(1, args.repeats // 2))
     print(f"  numpy reference            {tn:8.3f} s")
@@ -98,6 +100,7 @@ def main() -> None:
         tm = median_time(lambda: onlinekf.monte_carlo(sys_, args.n_steps, args.runs, FIG1, threads=threads), args.repeats)
         print(f"  threads={threads}: bank           {tb:8.3f} s  ({tn / tb:5.1f}x numpy)")
         print(f"  threads={threads}: monte_carlo    {tm:8.3f} s  ({tn / tm:5.1f}x numpy)")
+    print("load average (1, 5, 15 min) at end: " + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
 
 
 if __name__ == "__main__":

@@ -47,6 +47,16 @@ double squared_distance(const Eigen::VectorXd& a, const Eigen::VectorXd& b) {
   return s;
 }
 
+/// monte_carlo() options: `n_steps` steps and `runs` runs from `seed`, on `threads` threads.
+onlinekf::MonteCarloOptions mc_options(std::size_t n_steps, std::size_t runs, std::uint64_t seed, unsigned threads) {
+  onlinekf::MonteCarloOptions o;
+  o.n_steps = n_steps;
+  o.runs = runs;
+  o.seed = seed;
+  o.threads = threads;
+  return o;
+}
+
 }  // namespace
 
 /// monte_carlo(sys, predictors, o) with 1 and 3 threads, and split at run
@@ -77,11 +87,7 @@ void check_threads_and_split(const System& sys, const Predictors& predictors, on
 
 TEST_CASE("monte_carlo: bit-identical for 1, 2 and 3 threads and for chunked runs", "[monte_carlo]") {
   const auto sys = onlinekf::paper_system<double>();
-  onlinekf::MonteCarloOptions o;
-  o.n_steps = 300;
-  o.runs = 7;
-  o.seed = 11;
-  o.threads = 1;
+  auto o = mc_options(300, 7, 11, 1);
   const auto one = onlinekf::monte_carlo(sys, two_predictors(), o);
   o.threads = 2;
   const auto two = onlinekf::monte_carlo(sys, two_predictors(), o);
@@ -112,11 +118,7 @@ TEST_CASE("monte_carlo: bit-identical for 1, 2 and 3 threads and for chunked run
 
 TEST_CASE("monte_carlo: a run equals the same run reproduced by hand", "[monte_carlo]") {
   const auto sys = onlinekf::paper_system<double>();
-  onlinekf::MonteCarloOptions o;
-  o.n_steps = 200;
-  o.runs = 3;
-  o.seed = 5;
-  o.threads = 2;
+  auto o = mc_options(200, 3, 5, 2);
   const auto preds = two_predictors();
   const auto res = onlinekf::monte_carlo(sys, preds, o);
   const std::size_t r = 2;
@@ -159,11 +161,7 @@ TEST_CASE("monte_carlo: invalid arguments", "[monte_carlo]") {
 
 TEST_CASE("monte_carlo: f-step predictions are scored per step and in sum", "[monte_carlo][section6]") {
   const auto sys = onlinekf_test::correlated_two_output_system();
-  onlinekf::MonteCarloOptions mo;
-  mo.n_steps = 400;
-  mo.runs = 2;
-  mo.threads = 1;
-  mo.seed = 4;
+  auto mo = mc_options(400, 2, 4, 1);
   const std::size_t f = 2;
   std::vector<onlinekf::PredictorSpec> specs{{onlinekf::PredictorKind::MultiStep, {}, f},
                                              {onlinekf::PredictorKind::OneStep, {}, 0}};
@@ -263,11 +261,7 @@ TEST_CASE("monte_carlo: one-step predictors run as banks equal scalar predictors
     else
       preds[j].past_horizon = 4;
   }
-  onlinekf::MonteCarloOptions o;
-  o.n_steps = 300;
-  o.runs = 64;
-  o.seed = 3;
-  o.threads = 2;
+  auto o = mc_options(300, 64, 3, 2);
   const auto res = onlinekf::monte_carlo(sys, preds, o);
   REQUIRE(res.size() == 4);
   const onlinekf::SteadyStateKalmanFilter<double> kf0(sys);
@@ -317,11 +311,7 @@ TEST_CASE("monte_carlo: an aggregated predictor equals an AggregatedPredictor dr
   onlinekf::PredictorSpec one{onlinekf::PredictorKind::OneStep, {}, 0};
   one.options.t_init = 20;
   const std::vector<onlinekf::PredictorSpec> specs{agg, one};
-  onlinekf::MonteCarloOptions o;
-  o.n_steps = 400;
-  o.runs = 6;
-  o.seed = 21;
-  o.threads = 2;
+  auto o = mc_options(400, 6, 21, 2);
   const auto res = onlinekf::monte_carlo(sys, specs, o);
   REQUIRE(res.size() == 2);
   const onlinekf::AggregationOptions ao{agg.betas, agg.options};
