@@ -470,6 +470,14 @@ class EpochRegression {
       }
       return n;
     }
+    // The number of entries Init zeroes (the sum of ranges()).
+    std::size_t storage_entries() {
+      Scalar* ptr[4];
+      std::size_t len[4], total = 0;
+      const std::size_t n = ranges(ptr, len);
+      for (std::size_t i = 0; i < n; ++i) total += len[i];
+      return total;
+    }
     void finish_init() {
       factor.set_ridge(sqrt_lambda);
       if (convert) sm.clear_vectors();
@@ -482,9 +490,8 @@ class EpochRegression {
       Scalar* ptr[4];
       std::size_t len[4];
       const std::size_t n = ranges(ptr, len);
-      std::size_t todo = 4096 / sizeof(Scalar), offset = init, total = 0;
-      for (std::size_t i = 0; i < n; ++i) {
-        total += len[i];
+      std::size_t todo = 4096 / sizeof(Scalar), offset = init;
+      for (std::size_t i = 0; i < n && todo > 0; ++i) {
         if (offset >= len[i]) {
           offset -= len[i];
           continue;
@@ -495,7 +502,7 @@ class EpochRegression {
         todo -= k;
         offset = 0;
       }
-      if (init >= total) finish_init();
+      if (init >= storage_entries()) finish_init();
     }
     // Zeroes all the storage at once (the final update of a short epoch, a
     // restore); `finish`: end stage Init.
@@ -505,9 +512,7 @@ class EpochRegression {
       const std::size_t n = ranges(ptr, len);
       for (std::size_t i = 0; i < n; ++i) std::fill(ptr[i], ptr[i] + len[i], Scalar(0));
       if (finish) {
-        std::size_t total = 0;
-        for (std::size_t i = 0; i < n; ++i) total += len[i];
-        init = total;
+        init = storage_entries();
         finish_init();
       }
     }
@@ -872,11 +877,7 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
       const std::uint64_t init = r.get_u64("spread_init");
       if (cursor != spread.p || have_half) fail("inconsistent spread re-fit (stage Init)");
       spread.zero_storage(false);
-      Scalar* ptr[4];
-      std::size_t len[4], total = 0;
-      const std::size_t n = spread.ranges(ptr, len);
-      for (std::size_t i = 0; i < n; ++i) total += len[i];
-      if (init >= total) fail("record 'spread_init' = " + std::to_string(init) + " is out of range");
+      if (init >= spread.storage_entries()) fail("record 'spread_init' = " + std::to_string(init) + " is out of range");
       spread.init = static_cast<std::size_t>(init);
     } else {
       spread.zero_storage(true);

@@ -157,9 +157,7 @@ class ShermanMorrisonState {
     h_.resize(d);
     gn_.resize(d);
     pred_.resize(m);
-    d_ = d;
-    m_ = m;
-    step_ = select_kernel<StepFn, Step>(d_);
+    set_shape(d, m);
   }
   /// The d x d entries of P (column-major), for that initialisation.
   Scalar* P_storage() { return P_.data(); }
@@ -324,6 +322,13 @@ class ShermanMorrisonState {
     }
   };
 
+  // The dimension, the number of targets and the step kernel for them.
+  void set_shape(Eigen::Index d, Eigen::Index m) {
+    d_ = d;
+    m_ = m;
+    step_ = select_kernel<StepFn, Step>(d_);
+  }
+
   Matrix<Scalar> P_, Gt_;
   Vector<Scalar> g_, h_, gn_, pred_;
   Eigen::Index d_ = 0, m_ = 0;
@@ -333,8 +338,7 @@ class ShermanMorrisonState {
 template <typename Scalar>
 void ShermanMorrisonState<Scalar>::assign_factor(const RowMatrix<Scalar>& RS, Eigen::Index m, const Scalar* z_next,
                                                  const Scalar* z_pred) {
-  d_ = RS.rows();
-  m_ = m;
+  set_shape(RS.rows(), m);
   const auto R = RS.leftCols(d_).template triangularView<Eigen::Upper>();
   Matrix<Scalar> Rinv = Matrix<Scalar>::Identity(d_, d_);
   R.solveInPlace(Rinv);
@@ -345,7 +349,6 @@ void ShermanMorrisonState<Scalar>::assign_factor(const RowMatrix<Scalar>& RS, Ei
   pred_.noalias() = Gt_.transpose() * Eigen::Map<const Vector<Scalar>>(z_pred, d_);
   h_.resize(d_);
   gn_.resize(d_);
-  step_ = select_kernel<StepFn, Step>(d_);
 }
 
 template <typename Scalar>
@@ -363,13 +366,7 @@ void ShermanMorrisonState<Scalar>::assign_columns(const RowMatrix<Scalar>& RS, E
       const Scalar vl = v[l];
       for (Eigen::Index i = l + 1; i < d; ++i) v[i] -= Rl[i] * vl;
     }
-    // x = R^{-1} v (in place): back substitution, a dot product per row.
-    for (Eigen::Index i = d - 1; i >= 0; --i) {
-      const Scalar* ONLINEKF_RESTRICT Ri = R + i * ld;
-      Scalar acc = v[i];
-      for (Eigen::Index l = i + 1; l < d; ++l) acc -= Ri[l] * v[l];
-      v[i] = acc / Ri[i];
-    }
+    back_substitute(R, ld, d, v, 1);  // x = R^{-1} v, in place
     for (Eigen::Index i = 0; i <= j; ++i) P_(i, j) = P_(j, i) = v[i];
   }
 }
@@ -404,9 +401,7 @@ void ShermanMorrisonState<Scalar>::read(const StateReader& r, Eigen::Index d, Ei
   pred_.swap(pred);
   h_.swap(h);
   gn_.swap(gn);
-  d_ = d;
-  m_ = m;
-  step_ = select_kernel<StepFn, Step>(d_);
+  set_shape(d, m);
 }
 
 template <typename Scalar>
