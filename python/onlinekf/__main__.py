@@ -1,8 +1,6 @@
 """Run the ``onlinekf`` command line with ``python -m onlinekf``."""
 
-import sys
-
 from .cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -22,7 +22,6 @@ ProgressArg = Union[bool, Callable[[int, int], Any], None]
 
 #: The keys of a predictor's settings dict: the arguments of :class:`onlinekf.PredictorSpec`.
 SETTINGS = ("kind", "beta", "lam", "t_init", "past_horizon", "method", "horizon", "betas")
-_QUANTITIES = ("regret", "square_loss")
 _PROGRESS_CHUNKS = 20
 
 
@@ -80,24 +79,24 @@ class MonteCarloResult:
         self.excitation: float | None = None if excitation is None else float(excitation)
         for n in self.names:
             rows = (self.runs, max(0, self.n_steps - self.t_init[n]))
-            shapes = {"regret": (self.regret[n].shape, rows), "square_loss": (self.square_loss[n].shape, rows)}
+            expected = {"regret": rows, "square_loss": rows}
             if self.kind[n] == "multi_step" or n in self.regret_by_step:
-                steps = self.regret_by_step.get(n, np.zeros(0))
-                shapes["regret_by_step"] = (steps.shape, (self.horizon[n] + 1, *rows))
-            for label, (shape, expected) in shapes.items():
-                if shape != expected:
-                    raise ValueError(f"{label}[{n!r}] has shape {shape}, expected {expected}")
+                expected["regret_by_step"] = (self.horizon[n] + 1, *rows)
+            for label, shape in expected.items():
+                got = getattr(self, label).get(n, np.zeros(0)).shape
+                if got != shape:
+                    raise ValueError(f"{label}[{n!r}] has shape {got}, expected {shape}")
 
     def _data(self, name: str, quantity: str = "regret", step: Any = None) -> np.ndarray:
         """The (runs, columns) array of one predictor's quantity, or of its step ``step``."""
         if name not in self.t_init:
             raise ValueError(f"unknown predictor name {name!r}; known names: " + ", ".join(map(repr, self.names)))
         step = _check_quantity(quantity, step)
-        if step is None:
-            return self.regret[name] if quantity == "regret" else self.square_loss[name]
-        if step > self.horizon[name]:
+        if step is not None and step > self.horizon[name]:
             raise ValueError(f"step must be in [0, {self.horizon[name]}] for {name!r}, got {step}")
-        return self.regret_by_step[name][step] if name in self.regret_by_step else self.regret[name]
+        if step is not None and name in self.regret_by_step:
+            return self.regret_by_step[name][step]
+        return self.square_loss[name] if quantity == "square_loss" else self.regret[name]
 
     def times(self, name: str) -> np.ndarray:
         """The time index ``k`` of each column of ``name``'s arrays, ``np.arange(t_init, n_steps)``."""
@@ -107,13 +106,12 @@ class MonteCarloResult:
     def mean(self, name: str, quantity: str = "regret", step: int | None = None) -> np.ndarray:
         """The mean over runs per column of ``quantity`` (``"regret"`` or ``"square_loss"``);
         ``step=j``: the regret of step ``j`` of an f-step predictor (0: the regret, other kinds)."""
-        data = self._data(name, quantity, step)
-        return data.mean(axis=0) if data.shape[1] else np.zeros(0)
+        return self._data(name, quantity, step).mean(axis=0)
 
     def std(self, name: str, quantity: str = "regret", step: int | None = None) -> np.ndarray:
         """The sample standard deviation over runs (``ddof=1``; zeros for one run), as :meth:`mean`."""
         data = self._data(name, quantity, step)
-        return data.std(axis=0, ddof=1) if self.runs > 1 and data.shape[1] else np.zeros(data.shape[1])
+        return data.std(axis=0, ddof=1) if self.runs > 1 else np.zeros(data.shape[1])
 
     def table(
         self, checkpoints: Iterable[int] | None = None, quantity: str = "regret", step: int | None = None
@@ -157,8 +155,8 @@ class MonteCarloResult:
 
 def _check_quantity(quantity: str, step: Any) -> int | None:
     """Check ``quantity`` ("regret" or "square_loss") and ``step`` (None or an integer >= 0 of the regret)."""
-    if quantity not in _QUANTITIES:
-        raise ValueError(f"quantity must be one of {', '.join(_QUANTITIES)}, got {quantity!r}")
+    if quantity not in ("regret", "square_loss"):
+        raise ValueError(f"quantity must be one of regret, square_loss, got {quantity!r}")
     if step is not None and quantity != "regret":
         raise ValueError("step selects a per-step regret: quantity must be 'regret'")
     return None if step is None else _integer(step, "step", 0)
@@ -170,53 +168,34 @@ class StderrProgress:
 
     def __init__(self) -> None:
         self.tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
-        self.tenths = -1  # the last tenth written (not on a terminal)
+        self.tenths, self.unfinished = -1, False  # the last tenth written (not on a terminal); a line left open
 
     def __call__(self, done: int, total: int) -> None:
-        text = f"[onlinekf] runs {done}/{total}"
+        text, self.unfinished = f"[onlinekf] runs {done}/{total}", self.tty and done < total
         if self.tty:
-            sys.stderr.write("\r" + text + ("\n" if done >= total else ""))
+            sys.stderr.write("\r" + text + ("" if self.unfinished else "\n"))
         elif 10 * done // max(total, 1) > self.tenths:
             self.tenths = 10 * done // max(total, 1)
             sys.stderr.write(text + "\n")
         sys.stderr.flush()
 
-    def abort(self) -> None:
-        """End an unfinished progress line (after an error)."""
-        if self.tty:
+    def close(self) -> None:
+        """End the line left open on a terminal (after an error)."""
+        if self.unfinished:
             sys.stderr.write("\n")
 
-    def close(self) -> None:
-        """Nothing to release."""
 
-
-class _TqdmProgress:
-    """``progress=True`` when tqdm is installed: a tqdm bar over the runs, on stderr."""
-
-    def __init__(self, tqdm: Any) -> None:
-        self.tqdm, self.bar = tqdm, None
-
-    def __call__(self, done: int, total: int) -> None:
-        if self.bar is None:
-            self.bar = self.tqdm(total=total, unit="run", desc="onlinekf", file=sys.stderr)
-        self.bar.update(done - self.bar.n)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-    abort = close  # leave the bar where it stopped
-
-
-def _reporter(progress: ProgressArg) -> Any:
-    """The object that reports progress: None, the callable, tqdm's bar or stderr lines."""
-    if not progress or callable(progress):
-        return progress or None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        return StderrProgress()
-    return _TqdmProgress(tqdm)
+def _reporter(progress: ProgressArg, runs: int) -> tuple[Callable[[int, int], Any], Callable[[], Any]]:
+    """``(report(done, total), close())`` of ``progress``: the callable, a tqdm bar, stderr lines or nothing."""
+    if progress and not callable(progress):
+        try:
+            from tqdm.auto import tqdm
+        except ImportError:
+            progress = StderrProgress()
+        else:
+            bar = tqdm(total=runs, unit="run", desc="onlinekf", file=sys.stderr)
+            return (lambda done, total: bar.update(done - bar.n)), bar.close
+    return (progress or (lambda done, total: None)), getattr(progress, "close", lambda: None)
 
 
 def _run_chunk(system: tuple[Any, ...], settings: Sequence[Mapping[str, Any]], n_steps: int, runs: int, seed: int,
@@ -228,30 +207,28 @@ def _run_chunk(system: tuple[Any, ...], settings: Sequence[Mapping[str, Any]], n
     return [(s.t_init, s.regret, s.square_loss, list(s.regret_by_step)) for s in series]
 
 
-def _spec_settings(spec: Any) -> dict[str, Any]:
-    """A PredictorSpec as the keyword arguments that rebuild it."""
-    return {key: getattr(getattr(spec, key), "name", getattr(spec, key)) for key in SETTINGS}
-
-
-def _spec(name: str, given: Any) -> tuple[dict[str, Any], Any]:
-    """One predictor of monte_carlo: (its settings as given, its PredictorSpec).  Keys set to
-    None take the default; ``horizon`` implies ``kind="multi_step"`` and belongs to it only."""
-    if isinstance(given, _core.PredictorSpec):
-        return _spec_settings(given), given
-    if not isinstance(given, Mapping):
-        raise ValueError(f"predictors[{name!r}] must be a settings dict or a PredictorSpec, got {type(given).__name__}")
-    setting = {key: value for key, value in given.items() if value is not None}
-    unknown = [key for key in setting if key not in SETTINGS]
-    if unknown:
-        raise ValueError(f"predictors[{name!r}]: unknown setting {unknown[0]!r} (expected {', '.join(SETTINGS)})")
-    kind = setting.get("kind", "multi_step" if "horizon" in setting else "one_step")
-    if (getattr(kind, "name", kind) == "multi_step") != ("horizon" in setting):
-        raise ValueError(f"predictors[{name!r}]: " + ("horizon is a setting of multi_step predictors only"
-                                                        if "horizon" in setting else "a multi_step predictor needs a horizon"))
-    try:
-        return setting, _core.PredictorSpec(**{**setting, "kind": kind})
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"predictors[{name!r}]: {error}") from None
+def _spec(name: str, given: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """One predictor of monte_carlo: (its settings as given, all the arguments of its PredictorSpec).
+    Keys set to None take the default; ``horizon`` implies ``kind="multi_step"`` and belongs to it only."""
+    setting = None
+    if not isinstance(given, _core.PredictorSpec):
+        if not isinstance(given, Mapping):
+            raise ValueError(f"predictors[{name!r}] must be a settings dict or a PredictorSpec, "
+                             f"got {type(given).__name__}")
+        setting = {key: value for key, value in given.items() if value is not None}
+        unknown = [key for key in setting if key not in SETTINGS]
+        if unknown:
+            raise ValueError(f"predictors[{name!r}]: unknown setting {unknown[0]!r} (expected {', '.join(SETTINGS)})")
+        kind = setting.get("kind", "multi_step" if "horizon" in setting else "one_step")
+        if (getattr(kind, "name", kind) == "multi_step") != ("horizon" in setting):
+            raise ValueError(f"predictors[{name!r}]: " + ("horizon is a setting of multi_step predictors only"
+                             if "horizon" in setting else "a multi_step predictor needs a horizon"))
+        try:
+            given = _core.PredictorSpec(**{**setting, "kind": kind})
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"predictors[{name!r}]: {error}") from None
+    plain = {key: getattr(getattr(given, key), "name", getattr(given, key)) for key in SETTINGS}
+    return plain if setting is None else setting, plain
 
 
 def monte_carlo(
@@ -271,11 +248,8 @@ def monte_carlo(
     ``chunk_runs`` runs (default about 20 chunks with progress or an executor).  The results
     are bit-identical whatever ``threads`` (None: every core), chunks and executor.
     """
-    if not isinstance(predictors, Mapping):
-        raise ValueError(f"predictors must be a mapping of name -> settings, got {type(predictors).__name__}")
-    for name in predictors:
-        if not isinstance(name, str):
-            raise ValueError(f"predictors: names must be str, got {name!r}")
+    if not isinstance(predictors, Mapping) or not all(isinstance(name, str) for name in predictors):
+        raise ValueError(f"predictors must be a mapping of str names -> settings, got {predictors!r:.80}")
     names = list(predictors)
     settings, specs = zip(*(_spec(n, predictors[n]) for n in names)) if names else ((), ())
     signal = _core.MonteCarloInputs("none" if inputs is None else inputs, excitation, feedback)
@@ -286,24 +260,21 @@ def monte_carlo(
         raise ValueError(f"executor must be a concurrent.futures.Executor (with submit), got {type(executor).__name__}")
     if not isinstance(system, _core.LinearSystem):  # as the compiled runner says it, before submitting
         raise ValueError(f"system must be an onlinekf.LinearSystem, got {type(system).__name__}")
-    report = _reporter(progress)
-    if chunk_runs is None and report is None and executor is None:
-        chunk_runs = whole.runs
-    elif chunk_runs is None:  # about 20 chunks, but never fewer runs per chunk than worker threads
+    if chunk_runs is None and (executor is not None or progress):  # ~20 chunks, each of >= one run per thread
         chunk_runs = max(1, -(-whole.runs // _PROGRESS_CHUNKS), min(whole.threads or os.cpu_count() or 1, whole.runs))
-    chunks = [(first, min(chunk_runs, whole.runs - first)) for first in range(0, max(whole.runs, 1), max(chunk_runs, 1))]
+    chunk_runs = max(chunk_runs or whole.runs, 1)  # runs = 0: one empty chunk, which the compiled runner refuses
+    chunks = [(first, min(chunk_runs, whole.runs - first)) for first in range(0, max(whole.runs, 1), chunk_runs)]
     # Every run's seed is derived from (seed, run index) in C++, so a chunk's results do not
     # depend on how the runs are split or where a chunk runs: the concatenation is
     # bit-identical to one local call.  Chunks are plain data, the same locally and remotely.
-    plain = ((system.A, system.C, system.Q, system.R, system.B if system.q else None),
-             [_spec_settings(spec) for spec in specs], whole.n_steps)
+    plain = ((system.A, system.C, system.Q, system.R, system.B if system.q else None), list(specs), whole.n_steps)
     mode = (signal.mode.name, signal.excitation, signal.feedback if signal.feedback.size else None)
     work = [(*plain, count, whole.seed, first, threads, mode) for first, count in chunks]
     parts: list[Any] = [None] * len(chunks)
     futures: dict[Any, int] = {}
+    report, close = _reporter(progress, whole.runs)
     try:
-        if report:
-            report(0, whole.runs)
+        report(0, whole.runs)
         if executor is None:
             finished: Iterable[tuple[int, Any]] = ((i, _run_chunk(*args)) for i, args in enumerate(work))
         else:
@@ -312,19 +283,13 @@ def monte_carlo(
         done = 0
         for i, part in finished:
             parts[i], done = part, done + chunks[i][1]
-            if report:
-                report(done, whole.runs)
-    except BaseException:
-        for future in futures:  # a failed chunk: do not leave the others running
-            future.cancel()
-        if hasattr(report, "abort"):
-            report.abort()
-        raise
+            report(done, whole.runs)
     finally:
-        if hasattr(report, "close"):
-            report.close()
+        for future in futures:  # after a failed chunk, do not leave the others running
+            future.cancel()
+        close()
     series = dict(zip(names, zip(*parts)))  # name -> its (t_init, regret, square_loss, by step) of each chunk
-    kinds = {n: s.kind.name for n, s in zip(names, specs)}
+    kinds = {n: s["kind"] for n, s in zip(names, specs)}
     return MonteCarloResult(
         names=names, n_steps=whole.n_steps, runs=whole.runs, seed=whole.seed, settings=dict(zip(names, settings)),
         regret={n: np.concatenate([np.asarray(c[1]) for c in series[n]]) for n in names},
@@ -332,7 +297,7 @@ def monte_carlo(
         t_init={n: series[n][0][0] for n in names},
         regret_by_step={n: np.concatenate([np.stack(c[3]) for c in series[n]], axis=1)
                         for n in names if kinds[n] == "multi_step"},
-        kind=kinds, horizon={n: s.horizon if kinds[n] == "multi_step" else 0 for n, s in zip(names, specs)},
+        kind=kinds, horizon={n: s["horizon"] if kinds[n] == "multi_step" else 0 for n, s in zip(names, specs)},
         inputs=signal.mode.name, excitation=None if signal.mode.name == "none" else signal.excitation,
     )
 

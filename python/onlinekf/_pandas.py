@@ -1,10 +1,7 @@
-"""pandas in and out of every ``predict_sequence``: ``accept_pandas(cls)`` wraps the compiled
-method so that pandas Series/DataFrame observations (and inputs) pass their values to it and
-get its result back as Y's type with Y's index: ``(N, m)`` as a Series or DataFrame, ``(N, f + 1,
-m)`` as a DataFrame with MultiIndex columns ``(step, output)``.  The checks, the loop and the
-errors stay the compiled method's; pandas is never imported here (objects are recognised by
-their type's module), so numpy calls cost one type check more.
-"""
+"""pandas in and out of every ``predict_sequence``: ``accept_pandas(cls)`` wraps the compiled method
+so that pandas observations (and inputs) pass their values to it and its result comes back as Y's
+type with Y's index.  The checks, the loop and the errors stay the compiled method's; pandas is
+never imported here (objects are recognised by their type's module)."""
 
 from __future__ import annotations
 
@@ -16,17 +13,16 @@ import numpy as np
 __all__ = ["accept_pandas"]
 
 _DOC = """
-pandas: Y may be a pandas Series (m = 1) or DataFrame (m columns), and the inputs a Series or
-DataFrame with the same index; the result is then of Y's type with Y's index (a DatetimeIndex
-and its freq survive) and Y's name or columns.  An (N, f + 1, m) result is a DataFrame with
-MultiIndex columns (step, output): column (j, c) predicts column c of y_{k+j}.
+pandas: Y may be a Series (m = 1) or DataFrame (m columns), the inputs a Series or DataFrame with
+Y's index; the result is then of Y's type with Y's index, name or columns.  An (N, f + 1, m) result
+is a DataFrame with MultiIndex columns (step, output): column (j, c) predicts column c of y_{k+j}.
 """
 
 
 def _is_pandas(obj: Any) -> bool:
     """Whether obj is a pandas Series or DataFrame (without importing pandas)."""
     module = type(obj).__module__  # "pandas" (pandas >= 3) or "pandas.core.series" ...
-    return (module == "pandas" or module.startswith("pandas.")) and hasattr(obj, "to_numpy") and hasattr(obj, "index")
+    return module.split(".")[0] == "pandas" and hasattr(obj, "to_numpy") and hasattr(obj, "index")
 
 
 def _values(obj: Any, name: str) -> np.ndarray:

@@ -1,11 +1,6 @@
-"""Command line interface ``onlinekf`` (also ``python -m onlinekf``): argument parsing and dispatch.
-
-figure1, figure2, figure-fstep and figure-inputs run, print and draw the experiments of the
-paper's figures (``_experiments.figure_experiments``); predict runs the predictor over a CSV
-file.  Exit codes: 0, 1 (no matplotlib, figure not written), 2 (invalid arguments or input,
-one line on stderr), 130 (interrupted).  Imports only the standard library and numpy at module
-level (tests/fuzz/fuzz_csv.py fuzzes the CSV reader).
-"""
+"""Command line interface ``onlinekf`` (also ``python -m onlinekf``): argument parsing and dispatch
+to the figures' experiments (``_experiments.figure_experiments``) and to the CSV predictor.  Imports
+only the standard library and numpy at module level (tests/fuzz/fuzz_csv.py fuzzes the CSV reader)."""
 
 from __future__ import annotations
 
@@ -14,7 +9,6 @@ import contextlib
 import csv
 import math
 import os
-import re
 import sys
 import warnings
 from collections.abc import Sequence
@@ -34,7 +28,7 @@ class InputError(Exception):
 
 
 class _FigureError(Exception):
-    """matplotlib is missing or the figure cannot be written (exit code 1)."""
+    """The figure cannot be written (exit code 1, as without matplotlib)."""
 
 
 def _delimiter(text: str) -> str:
@@ -56,48 +50,31 @@ def _betas(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"must be comma-separated numbers, e.g. 0.5,1,2,4, got {text!r}") from None
 
 
-def _version() -> str:
-    """The installed version of the package, else ``onlinekf.__version__``."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("onlinekf")
-    except PackageNotFoundError:
-        return str(getattr(sys.modules.get(__package__ or "onlinekf"), "__version__", "unknown"))
-
-
-_STABLE = "A = [[0.8, 0.3, 0], [-0.2, 0.7, 0.1], [0, 0.1, 0.5]], C = [[1, 0, 0], [0, 1, 1]], Q = 0.5 I, R = 0.3 I"
 _COMMANDS = {  # name: (summary, default figure file, description)
-    "figure1": ("Fig. 1: regret of past horizons beta ln t (beta = 1, 2, 3) and p = 4 on the Section V system, "
-                "mean +- std over runs", "fig1.png", ""),
+    "figure1": ("Fig. 1: regret (mean +- std over runs) of past horizons beta ln t, beta = 1, 2, 3, and p = 4 on "
+                "the Section V system", "fig1.png", ""),
     "figure2": ("Fig. 2: regret of beta = 2 normalized by log^k t, k = 1 .. 4", "fig2.png", ""),
-    "figure-fstep": ("Section VI: regret of the f-step-ahead predictor per step j and summed, past horizons beta ln t "
-                     "vs a short constant one", "fig_fstep.png", f"""
-Section VI of Tsiamis & Pappas, "f-steps ahead predictor": at each time k, y_k ... y_(k+f)
-regressed on the past p outputs; regret eq. (4) with Y_k = [y_k; ...; y_(k+f)] against the
-Kalman forecast C A^j x^_k, per step j and summed, for p = ceil(beta ln T) (Algorithm 1) and
-a short constant p.  Systems: paper = the Section V system (A = [[1, 1, 0], [0, 1, 1],
-[0, 0, 0.9]], C = [1, 0, 0], Q = I, R = 1); stable = {_STABLE}.
-T_init = 20, lambda = 1.  Prints the summed (mean +- std over runs) and per-step mean regret."""),
-    "figure-inputs": ("Section VI: regret of the predictor with inputs vs the output-only predictor, with open-loop "
-                      "and closed-loop inputs", "fig_inputs.png", """
-Section VI of Tsiamis & Pappas, "Prediction with inputs": the Section V system driven through
-B = [0; 0; 1].  The predictor with inputs (past p outputs and inputs) and the output-only one
-(Algorithm 1) against the Kalman filter driven by the inputs, in open loop (u_k white, of
-standard deviation excitation) and closed loop (u_k = -L x^_k + excitation * xi_k, L the LQR
-gain of Q_c = I, R_c = 1, which stabilises the plant).  T_init = 20, lambda = 1.  Prints one
-regret table per loop (mean +- std over runs); the figure has one log-log panel each."""),
+    "figure-fstep": ("Section VI: per-step and summed regret of the f-step predictor, beta ln t vs a constant p",
+                     "fig_fstep.png", """
+Section VI, "f-steps ahead predictor": y_k ... y_(k+f) regressed on the past p outputs, regret
+eq. (4) with Y_k = [y_k; ...; y_(k+f)] against the Kalman forecast C A^j x^_k, per step j and
+summed, for p = ceil(beta ln T) and a short constant p.  Systems: paper = the Section V system
+(A = [[1, 1, 0], [0, 1, 1], [0, 0, 0.9]], C = [1, 0, 0], Q = I, R = 1); stable = A = [[0.8, 0.3,
+0], [-0.2, 0.7, 0.1], [0, 0.1, 0.5]], C = [[1, 0, 0], [0, 1, 1]], Q = 0.5 I, R = 0.3 I."""),
+    "figure-inputs": ("Section VI: regret with inputs vs output-only, open-loop and closed-loop", "fig_inputs.png", """
+Section VI, "Prediction with inputs": the Section V system driven through B = [0; 0; 1], the
+predictor with inputs and the output-only one against the Kalman filter, in open loop (u_k
+white, of standard deviation excitation) and closed loop (u_k = -L x^_k + excitation * xi_k,
+L the LQR gain of Q_c = I, R_c = 1).  One regret table and one log-log panel per loop."""),
     "predict": ("one-step-ahead predictions for a CSV of observations", None, """\
-Write the one-step-ahead predictions of the online predictor (Algorithm 1; with --betas
-onlinekf.AggregatedPredictor, one predictor per beta mixed online) for a CSV file to stdout.
+Write the one-step-ahead predictions of the online predictor (with --betas an
+onlinekf.AggregatedPredictor mixing one predictor per beta) for a CSV file to stdout.
 
-Input ('-': stdin): one row per time step, one numeric column per output, with --time-column
-one more column of time stamps (any text).  A header line (no field a number) is echoed.
+Input ('-': stdin): one row per time step, one numeric column per output (and with
+--time-column one of time stamps, any text); a header line (no field a number) is echoed.
 Ragged rows, empty or non-numeric cells, NaN or Inf: a one-line error naming the row, exit 2.
-
-Output: row k predicts y_k from rows 0 .. k-1 (shortest round-trip repr), in the input's
-delimiter; the t_init warm-up rows have empty fields (",," for three outputs); with
---time-column each row starts with its time stamp.
+Output: row k predicts y_k from rows 0 .. k-1 (shortest round-trip repr) in the input's
+delimiter, the t_init warm-up rows empty (",," for three outputs), the time stamp first.
 """),
 }
 _FIGURE = [  # the options of every figure command: (flags, type, default, help)
@@ -114,25 +91,20 @@ _OPTIONS: dict[str, list[tuple[str, Any, Any, str]]] = {
         ("--horizon", int, 2, "future horizon f: predictions of y_k ... y_{k+f} (default: 2)"),
         ("--beta", float, 2.0, "past horizon p = ceil(beta ln T) of the learning predictor (default: 2)"),
         ("--past-horizon", int, 4, "the constant past horizon of the baseline (default: 4, the paper's p = 4)"),
-        ("--system", ("paper", "stable"), "paper", "paper: the Section V system; stable: a stable two-output "
-                                                    "system (see the description) (default: paper)")],
+        ("--system", ("paper", "stable"), "paper", "the Section V system or a stable two-output one (default: paper)")],
     "figure-inputs": [
         ("--beta", float, 2.0, "past horizon p = ceil(beta ln T) of both predictors (default: 2)"),
-        ("--excitation", float, 1.0, "standard deviation of the open-loop input and of the closed-loop "
-                                     "excitation (default: 1)")],
+        ("--excitation", float, 1.0, "standard deviation of the open-loop input and closed-loop noise (default: 1)")],
     "predict": [
         ("observations", str, None, "CSV file of observations, '-' for stdin"),
         ("--beta", float, None, "past horizon p = ceil(beta ln T) per epoch (default: 2)"),
         ("--betas", _betas, None, "no beta to choose: mix one predictor per beta of this comma-separated list, e.g. "
                                   "0.5,1,2,4 (onlinekf.AggregatedPredictor); not with --beta or --past-horizon"),
         ("--lam", float, 1.0, "ridge regularization lambda (default: 1)"),
-        ("--t-init", int, None, "warm-up length T_init (default: ceil(2 beta ln 2 beta), raised until the "
-                                "first past horizon fits)"),
+        ("--t-init", int, None, "warm-up length T_init (default: ceil(2 beta ln 2 beta), raised until p fits)"),
         ("--past-horizon", int, None, "constant past horizon p instead of beta ln T"),
-        ("--method", ("auto", "square_root", "sherman_morrison"), "auto",
-         "rank-one update inside an epoch (default: auto)"),
-        ("--delimiter", _delimiter, ",", "field separator of input and output, one character; \\t for a tab "
-                                         "(default: ,)"),
+        ("--method", ("auto", "square_root", "sherman_morrison"), "auto", "the rank-one update (default: auto)"),
+        ("--delimiter", _delimiter, ",", "field separator of input and output, one character; \\t: a tab (default: ,)"),
         ("--time-column", str, None, "a column of time stamps (any text), by header name or 1-based number: "
                                      "not an observation, copied to the first output column (default: none)")],
 }
@@ -142,56 +114,33 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``onlinekf`` argument parser: subcommands figure1, figure2, figure-fstep,
     figure-inputs and predict, each setting ``func`` to its handler.  Values are checked
     where they are used (the C++ library), so an invalid one exits with status 2."""
+    from . import __version__
+
     parser = argparse.ArgumentParser(prog=_PROG, description=(
         "Online learning of the Kalman filter with logarithmic regret (Tsiamis & Pappas): "
         "reproduce the paper's figures or predict a CSV of observations."))
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="command", title="commands", required=True)
     for name, (summary, out, description) in _COMMANDS.items():
         sub = commands.add_parser(name, help=summary, description=description.strip() or summary,
                                   formatter_class=argparse.RawDescriptionHelpFormatter)
         sub.set_defaults(func=_cmd_figure if out else _cmd_predict)
         for flag, kind, default, text in (_FIGURE if out else []) + _OPTIONS.get(name, []):
-            typed = {"choices": kind} if isinstance(kind, tuple) else {"type": kind}
-            if kind is argparse.BooleanOptionalAction:
-                typed = {"action": kind}
+            typed = ({"choices": kind} if isinstance(kind, tuple) else {"action": kind}
+                     if kind is argparse.BooleanOptionalAction else {"type": kind})
             sub.add_argument(flag, default=out if default == "{out}" else default,
                              help=text.replace("{out}", str(out)), **typed)
     return parser
 
 
-# --------------------------------------------------------------------------
-# the figures
-
-
-def _check_figure_output(path: str) -> None:
-    """Fail before a long experiment if the figure could not be saved."""
-    from . import plotting
-
-    try:
-        plotting._pyplot()
-    except ImportError as error:
-        raise _FigureError(str(error)) from None
-    from matplotlib.backend_bases import FigureCanvasBase
-
-    extension = os.path.splitext(path)[1][1:].lower()
-    supported = FigureCanvasBase.get_supported_filetypes()
-    if extension and extension not in supported:
-        raise ValueError(f"--out {path!r}: unsupported figure format {extension!r} "
-                         f"(supported: {', '.join(sorted(supported))})")
-    directory = os.path.dirname(path) or "."
-    if not os.path.isdir(directory):
-        raise _FigureError(f"cannot write {path!r}: no directory {directory!r}")
-
-
 def _report(args: argparse.Namespace, experiments: list, results: list) -> tuple[list[str], list, str]:
-    """The text of a figure command, its panels ((draw(ax), title, log y) each) and the figure's title."""
+    """The text of a figure command, its panels ((draw(ax), title, y scale) each) and the figure's title."""
     from . import _core, plotting
     from ._experiments import align, lqr_feedback
 
     size = f"{args.runs} runs x {args.n_steps} steps, T_init = 20, lambda = 1, seed {args.seed}"
     result, runs, mean_std = results[0], f"{args.runs} runs", f"mean {_PM} std over runs"
-    regret = (lambda ax: plotting.plot_regret(result, ax=ax), f"Section V system, {runs}", False)
+    regret = (lambda ax: plotting.plot_regret(result, ax=ax), f"Section V system, {runs}", "linear")
     if args.command == "figure1":
         return ([f"Fig. 1 (Tsiamis & Pappas, Section V): regret R_t of Algorithm 1 vs the Kalman filter, {size}; "
                  f"{mean_std}", result.format_table()], [regret], "")
@@ -202,7 +151,7 @@ def _report(args: argparse.Namespace, experiments: list, results: list) -> tuple
                                                   for k in powers)] for t, c in result.table() if name in c]
         return ([f"Fig. 2 (Tsiamis & Pappas, Section V): mean regret R_t of {name} normalized by log^k t "
                  f"(natural log), {size}", align(lines)],
-                [(lambda ax: plotting.plot_normalized_regret(result, name, powers, ax), regret[1], False)], "")
+                [(lambda ax: plotting.plot_normalized_regret(result, name, powers, ax), regret[1], "linear")], "")
     if args.command == "figure-fstep":
         f, label = args.horizon, experiments[0].title
         columns = [(n, j) for n in result.names for j in range(result.horizon[n] + 1)]
@@ -213,8 +162,8 @@ def _report(args: argparse.Namespace, experiments: list, results: list) -> tuple
         return ([f"f-step-ahead prediction (Tsiamis & Pappas, Section VI): regret of Y_k = [y_k ... y_k+{f}] vs the "
                  f"Kalman forecast C A^j x^_k, {label}, {size}", f"Summed over j = 0 .. {f} ({mean_std}):",
                  result.format_table(), "Per step j (mean over runs):", align(lines)],
-                [(regret[0], f"summed over j = 0 .. {f}", False),
-                 (lambda ax: plotting.plot_step_regret(result, ax=ax), "per step j", True)],
+                [(regret[0], f"summed over j = 0 .. {f}", "linear"),
+                 (lambda ax: plotting.plot_step_regret(result, ax=ax), "per step j", "log")],
                 f"f-step-ahead prediction, {label}, {runs}")
     system = _core.paper_system_with_input()
     L = lqr_feedback(system)
@@ -224,8 +173,8 @@ def _report(args: argparse.Namespace, experiments: list, results: list) -> tuple
              f"[{', '.join(f'{v:.4f}' for v in L[0])}] (LQR, Q_c = I, R_c = 1), rho(A - B L) = {rho:.4f}"]
     for e, r in zip(experiments, results):
         lines += [f"{e.title.capitalize()}, regret R_t ({mean_std}):", r.format_table()]
-    return (lines, [(lambda ax, r=r: plotting.plot_regret(r, ax=ax), e.title, True) for e, r in zip(experiments, results)],
-            f"Prediction with inputs, Section V system with B = [0; 0; 1], {runs}")
+    panels = [(lambda ax, r=r: plotting.plot_regret(r, ax=ax), e.title, "log") for e, r in zip(experiments, results)]
+    return (lines, panels, f"Prediction with inputs, Section V system with B = [0; 0; 1], {runs}")
 
 
 def _cmd_figure(args: argparse.Namespace) -> int:
@@ -233,24 +182,29 @@ def _cmd_figure(args: argparse.Namespace) -> int:
     from ._experiments import StderrProgress, figure_experiments, run_experiment
     from .plotting import _pyplot
 
-    _check_figure_output(args.out)
+    plt = _pyplot()  # fail before a long experiment if the figure could not be saved (ImportError: exit 1)
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    extension, supported = os.path.splitext(args.out)[1][1:].lower(), FigureCanvasBase.get_supported_filetypes()
+    if extension and extension not in supported:
+        raise ValueError(f"--out {args.out!r}: unsupported figure format {extension!r} "
+                         f"(supported: {', '.join(sorted(supported))})")
+    if not os.path.isdir(os.path.dirname(args.out) or "."):
+        raise _FigureError(f"cannot write {args.out!r}: no directory {os.path.dirname(args.out)!r}")
     options = {k: getattr(args, k) for k in ("beta", "horizon", "past_horizon", "system") if hasattr(args, k)}
     experiments = figure_experiments(args.command, **options)
-    show = args.progress if args.progress is not None else args.runs * args.n_steps >= _AUTO_PROGRESS_WORK
+    show = args.runs * args.n_steps >= _AUTO_PROGRESS_WORK if args.progress is None else args.progress
     # Lines on stderr, also when tqdm is installed: a command's output stays plain text.
     results = [run_experiment(e, args.n_steps, args.runs, seed=args.seed, threads=args.threads,
                               progress=StderrProgress() if show else None,
                               excitation=getattr(args, "excitation", 1.0)) for e in experiments]
     lines, panels, title = _report(args, experiments, results)
     print("\n".join(lines), flush=True)
-    plt = _pyplot()
-    figure, axes = plt.subplots(1, len(panels), figsize=(6.4, 4.4) if len(panels) == 1 else (11.0, 4.4),
+    figure, axes = plt.subplots(1, len(panels), figsize=(6.4 if len(panels) == 1 else 11.0, 4.4),
                                 layout="constrained", squeeze=False)
-    for ax, (draw, panel_title, log_y) in zip(axes[0], panels):
+    for ax, (draw, panel_title, yscale) in zip(axes[0], panels):
         draw(ax)
-        ax.set_title(panel_title)
-        if log_y:
-            ax.set_yscale("log")  # the curves differ by orders of magnitude
+        ax.set(title=panel_title, yscale=yscale)  # log where the curves differ by orders of magnitude
     if title:
         figure.suptitle(title)
     try:
@@ -263,10 +217,6 @@ def _cmd_figure(args: argparse.Namespace) -> int:
     return 0
 
 
-# --------------------------------------------------------------------------
-# predict
-
-
 def _is_number(text: str) -> bool:
     """Whether ``float`` accepts ``text`` (NaN and Inf included)."""
     try:
@@ -274,13 +224,6 @@ def _is_number(text: str) -> bool:
     except ValueError:
         return False
     return True
-
-
-def _load(lines: list[str], delimiter: str, **kwargs: Any) -> np.ndarray:
-    """np.loadtxt of CSV lines (quotes, no comments), warnings silenced."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return np.loadtxt(lines, delimiter=delimiter, quotechar='"', comments=None, encoding=None, **kwargs)
 
 
 def read_observations(stream: IO[str], label: str, delimiter: str = ",") -> tuple[list[str] | None, np.ndarray]:
@@ -303,63 +246,61 @@ def read_table(stream: IO[str], label: str, delimiter: str = ",",
     blank = next((k for k, line in enumerate(lines) if not line.strip()), None)
     if blank is not None:
         raise InputError(f"{label}: row {blank + 1}: blank line inside the data")
-    first = 1  # the file row of the first data line
-    times = None
-    try:
-        cells = [cell.strip() for cell in _load(lines[:1], delimiter, dtype=str, ndmin=1)] if lines else []
-        time = _time_index(time_column, cells, label) if time_column is not None else None
-        columns = [i for i in range(len(cells)) if i != time]  # the observations' columns
-        header = cells if columns and not any(_is_number(cells[i]) for i in columns) else None
-        first += header is not None
-        if len(lines) < first:
-            what = "only a header" if header is not None else "no data (empty file)"
-            raise InputError(f"{label}: {what}: expected at least one row of numbers")
-        if time is None:
-            values = _load(lines[first - 1:], delimiter, dtype=np.float64, ndmin=2)
-        else:  # as text first, so that ragged rows are found, then the other columns as numbers
-            text = _load(lines[first - 1:], delimiter, dtype=str, ndmin=2)
-            if text.shape[1] != len(cells):
-                raise ValueError(f"the number of columns changed from {len(cells)} to {text.shape[1]} at row 1")
-            times = [cell.strip() for cell in text[:, time]]
-            values = _load(lines[first - 1:], delimiter, dtype=np.float64, ndmin=2, usecols=columns)
-            header = None if header is None else [header[time], *(header[i] for i in columns)]
-    except (ValueError, TypeError) as error:  # numpy counts rows from 0 (conversions) or 1 (columns)
-        message = str(error)
-        cell = re.search(r"could not convert string (.*) to float64 at row (\d+), column (\d+)", message)
-        ragged = re.search(r"number of columns changed from (\d+) to (\d+) at row (\d+)", message)
-        if cell:
-            message = f"row {first + int(cell[2])}, column {cell[3]}: " + (
-                "empty cell" if cell[1] == "''" else f"{cell[1]} is not a number")
-        elif ragged:
-            message = f"row {first + int(ragged[3]) - 1}: {ragged[2]} fields, expected {ragged[1]} (ragged rows)"
-        raise InputError(f"{label}: {' '.join(message.split())}") from None
-    if header is not None and times is None and len(header) != values.shape[1]:
-        raise InputError(f"{label}: row 2: {values.shape[1]} fields, expected {len(header)} (ragged rows)")
+
+    def split(part: list[str]) -> list[list[str]]:  # the stripped cells; a quote left open ends with its line
+        try:
+            return [[cell.strip() for cell in next(csv.reader([line], delimiter=delimiter))] for line in part]
+        except csv.Error as error:
+            raise InputError(f"{label}: {error}") from None
+
+    cells, time = (split(lines[:1]) or [[]])[0], None
+    if time_column is not None:  # the index of --time-column among the first line's cells
+        if time_column.isdigit() and 1 <= int(time_column) <= len(cells):  # (a header field is never a number)
+            time = int(time_column) - 1
+        elif not time_column.isdigit() and time_column in cells:
+            time = cells.index(time_column)
+        else:
+            raise InputError(f"{label}: --time-column {time_column!r}: no such column (the first line has "
+                             f"{len(cells)} fields{': ' + ', '.join(map(repr, cells)) if cells else ''})")
+        if len(cells) < 2:
+            raise InputError(f"{label}: --time-column {time_column!r}: no column of observations is left")
+    columns = [i for i in range(len(cells)) if i != time]  # the observations' columns
+    header = cells if columns and not any(_is_number(cells[i]) for i in columns) else None
+    first = 1 + (header is not None)  # the file row of the first data line
+    if len(lines) < first:
+        what = "only a header" if header is not None else "no data (empty file)"
+        raise InputError(f"{label}: {what}: expected at least one row of numbers")
+    if time is None:  # the usual file, read by numpy's parser; the checks below name what it refuses
+        with contextlib.suppress(ValueError, TypeError), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            values = np.loadtxt(lines[first - 1:], delimiter=delimiter, quotechar='"', comments=None, ndmin=2)
+            if values.shape[1] == len(cells) and np.isfinite(values).all():
+                return header, None, values
+    data = split(lines[first - 1:])
+    ragged = next((k for k, row in enumerate(data) if len(row) != len(cells)), None)
+    if ragged is not None:
+        raise InputError(f"{label}: row {first + ragged}: {len(data[ragged])} fields, expected {len(cells)} "
+                         "(ragged rows)")
+    try:  # numpy converts as float() does; on failure the first cell it refuses is named
+        values = np.array([[row[i] for i in columns] for row in data], dtype=np.float64)
+    except ValueError:
+        k, i = next((k, i) for k, row in enumerate(data) for i in columns if not _is_number(row[i]))
+        what = f"{data[k][i]!r} is not a number" if data[k][i] else "empty cell"
+        raise InputError(f"{label}: row {first + k}, column {i + 1}: {what}") from None
     bad = np.argwhere(~np.isfinite(values))
     if len(bad):
-        row, column = bad[0]
-        raise InputError(f"{label}: row {first + row}, column {columns[column] + 1 if times is not None else column + 1}: "
-                         f"{values[row, column]} is not finite (NaN and Inf are not allowed)")
-    return header, times, values
-
-
-def _time_index(time_column: str, cells: list[str], label: str) -> int:
-    """The 0-based index of --time-column among the first line's cells; InputError naming it
-    when there is no such column or no other column is left."""
-    if time_column.isdigit() and 1 <= int(time_column) <= len(cells):  # (a header field is never a number)
-        index = int(time_column) - 1
-    elif not time_column.isdigit() and time_column in cells:
-        index = cells.index(time_column)
-    else:
-        raise InputError(f"{label}: --time-column {time_column!r}: no such column (the first line has "
-                         f"{len(cells)} fields{': ' + ', '.join(map(repr, cells)) if cells else ''})")
-    if len(cells) < 2:
-        raise InputError(f"{label}: --time-column {time_column!r}: no column of observations is left")
-    return index
+        k, j = bad[0]
+        raise InputError(f"{label}: row {first + k}, column {columns[j] + 1}: {values[k, j]} is not finite "
+                         "(NaN and Inf are not allowed)")
+    if time is not None and header is not None:
+        header = [header[time], *(header[i] for i in columns)]
+    return header, None if time is None else [row[time] for row in data], values
 
 
 def _cmd_predict(args: argparse.Namespace) -> int:
     """Run ``onlinekf predict``."""
+    from . import _core
+
     label = "<stdin>" if args.observations == "-" else args.observations
     try:
         with contextlib.nullcontext(sys.stdin) if args.observations == "-" else open(
@@ -369,61 +310,49 @@ def _cmd_predict(args: argparse.Namespace) -> int:
         raise InputError(f"{label}: cannot open: {error.strerror or error}") from None
     except UnicodeDecodeError as error:
         raise InputError(f"{label}: not UTF-8 text ({error.reason})") from None
-    from . import _core
-
+    if args.betas is not None and (args.beta is not None or args.past_horizon is not None):
+        raise ValueError("--betas replaces --beta and --past-horizon; give one of them")
     m, shared = observations.shape[1], dict(lam=args.lam, t_init=args.t_init, method=args.method)
-    if args.betas is None:
+    if args.betas is not None:
+        predictor = _core.AggregatedPredictor(m, betas=args.betas, **shared)
+    else:
         predictor = _core.OnlinePredictor(m, beta=2.0 if args.beta is None else args.beta,
                                           past_horizon=args.past_horizon, **shared)
-    elif args.beta is not None or args.past_horizon is not None:
-        raise ValueError("--betas replaces --beta and --past-horizon; give one of them")
-    else:
-        predictor = _core.AggregatedPredictor(m, betas=args.betas, **shared)
     predictions = predictor.predict_sequence(observations)
-    d = args.delimiter
-    writer = csv.writer(sys.stdout, delimiter=d, lineterminator="\n")
+    warm_up = min(predictor.t_init, len(predictions))
+    rows = [[""] * m] * warm_up + [list(map(repr, row)) for row in predictions[warm_up:].tolist()]
+    writer = csv.writer(sys.stdout, delimiter=args.delimiter, lineterminator="\n")
     if header is not None:
         writer.writerow(header)
-    warm_up = min(predictor.t_init, len(predictions))
     if times is None:
-        sys.stdout.writelines([d * (m - 1) + "\n"] * warm_up)
-        sys.stdout.writelines(d.join(map(repr, row)) + "\n" for row in predictions[warm_up:].tolist())
+        sys.stdout.writelines(args.delimiter.join(row) + "\n" for row in rows)
     else:  # the time stamp first, quoted as the csv module does
-        writer.writerows([t, *[""] * m] for t in times[:warm_up])
-        writer.writerows([t, *map(repr, row)] for t, row in zip(times[warm_up:], predictions[warm_up:].tolist()))
+        writer.writerows([t, *row] for t, row in zip(times, rows))
     sys.stdout.flush()
     return 0
 
 
-# --------------------------------------------------------------------------
-# entry point
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``onlinekf`` command line on ``argv`` (default ``sys.argv[1:]``) and return the
-    exit status (0, 1: no matplotlib or the figure not written, 2: invalid arguments or input
-    with the message on stderr, 130: interrupted)."""
+    exit status: 0, 1 (no matplotlib, or the figure not written), 2 (invalid arguments or input,
+    the message on stderr) or 130 (interrupted)."""
     for stream in (sys.stdout, sys.stderr):  # let β and ± degrade where the encoding lacks them
-        if getattr(stream, "errors", "strict") != "strict" or not hasattr(stream, "reconfigure"):
-            continue
         try:
             "\u03b2\u00b1".encode(getattr(stream, "encoding", None) or "ascii")
         except (UnicodeEncodeError, LookupError):
-            with contextlib.suppress(ValueError, OSError):
-                stream.reconfigure(errors="replace")
+            if getattr(stream, "errors", "strict") == "strict" and hasattr(stream, "reconfigure"):
+                with contextlib.suppress(ValueError, OSError):
+                    stream.reconfigure(errors="replace")
     try:
-        args = build_parser().parse_args(None if argv is None else list(argv))
-    except SystemExit as exit_:
-        if exit_.code is None or isinstance(exit_.code, int):
-            return exit_.code or 0
-        print(exit_.code, file=sys.stderr)
-        return 1
+        args = build_parser().parse_args(argv)
+    except SystemExit as exit_:  # --help, --version (0) or a usage error (2)
+        return int(exit_.code or 0)
     where = f"{_PROG} {args.command}"
     try:
         return int(args.func(args))
-    except (InputError, ValueError, _FigureError) as error:
+    except (InputError, ValueError, _FigureError, ImportError) as error:  # ImportError: no matplotlib
         print(f"{where}: error: {error}", file=sys.stderr)
-        return 1 if isinstance(error, _FigureError) else 2
+        return 1 if isinstance(error, (_FigureError, ImportError)) else 2
     except BrokenPipeError:  # the reader went away (e.g. `| head`): stop quietly
         with contextlib.suppress(OSError, ValueError, AttributeError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
@@ -431,7 +360,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"\n{where}: interrupted", file=sys.stderr)
         return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

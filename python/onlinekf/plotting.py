@@ -1,6 +1,5 @@
-"""Plots of Monte Carlo regret experiments in the style of the paper's figures, on a log time
-axis ``t = k + 1`` (column ``c`` of a predictor's arrays is ``R_t`` after ``y_0 ... y_k``, ``k =
-t_init + c``): :func:`plot_regret` (Fig. 1), :func:`plot_normalized_regret` (Fig. 2) and
+"""Plots of Monte Carlo regret experiments in the style of the paper's figures, on a log time axis
+``t = k + 1``: :func:`plot_regret` (Fig. 1), :func:`plot_normalized_regret` (Fig. 2) and
 :func:`plot_step_regret` (Section VI's f-step predictors).  matplotlib is imported only when a
 plot is made; headless Linux (no DISPLAY, WAYLAND_DISPLAY or MPLBACKEND) gets the Agg backend.
 """
@@ -45,9 +44,9 @@ def _names(result: MonteCarloResult, names: Any, default: Sequence[str], empty: 
     selected = list(default) if names is None else [names] if isinstance(names, str) else list(names)
     if not selected:
         raise ValueError(empty)
-    for name in selected:
-        if not isinstance(name, str) or name not in result.names:
-            raise ValueError(f"unknown predictor name {name!r}; known names: " + ", ".join(map(repr, result.names)))
+    unknown = [name for name in selected if not isinstance(name, str) or name not in result.names]
+    if unknown:
+        raise ValueError(f"unknown predictor name {unknown[0]!r}; known names: " + ", ".join(map(repr, result.names)))
     return selected
 
 
@@ -61,25 +60,19 @@ def _draw(ax: Axes | None, ylabel: str, lines: Iterable[tuple[np.ndarray, np.nda
         (line,) = ax.plot(t, y, linewidth=1.5, **style)
         if band is not None:
             ax.fill_between(t, y - band, y + band, color=line.get_color(), alpha=0.25, linewidth=0)
-    ax.set_xscale("log")
-    ax.set_xlabel("time t")
-    ax.set_ylabel(ylabel)
+    ax.set(xscale="log", xlabel="time t", ylabel=ylabel)
     ax.grid(True, which="major", alpha=0.5)
     ax.grid(True, which="minor", alpha=0.15)
     ax.legend(**legend)
     return ax
 
 
-def _time(result: MonteCarloResult, name: str) -> np.ndarray:
-    """The 1-based time ``t = k + 1`` of each column, as floats."""
-    return result.times(name).astype(np.float64) + 1.0
-
-
 def plot_regret(result: MonteCarloResult, ax: Axes | None = None, names: str | Sequence[str] | None = None) -> Axes:
     """Plot the mean regret of ``names`` (default: all) with one sample standard deviation
     shaded (Fig. 1) on ``ax`` (default: a new figure); returns the axes."""
     selected = _names(result, names, result.names, "names must not be empty")
-    return _draw(ax, "regret R_t", ((_time(result, n), result.mean(n), {"label": n}, result.std(n)) for n in selected))
+    lines = ((result.times(n) + 1.0, result.mean(n), {"label": n}, result.std(n)) for n in selected)
+    return _draw(ax, "regret R_t", lines)
 
 
 def plot_normalized_regret(result: MonteCarloResult, name: str | None = None, powers: Iterable[float] = (1, 2, 3, 4),
@@ -89,15 +82,11 @@ def plot_normalized_regret(result: MonteCarloResult, name: str | None = None, po
     if name is None:
         name = "\u03b2=2" if "\u03b2=2" in result.names else result.names[0]
     (name,) = _names(result, [name], (), "")
-    if isinstance(powers, (str, bytes)) or not isinstance(powers, Iterable):
-        raise ValueError(f"powers must be a sequence of numbers, got {powers!r}")  # noqa: TRY004
-    exponents = list(powers)
-    if not exponents:
-        raise ValueError("powers must not be empty")
-    for k in exponents:
-        if isinstance(k, bool) or not isinstance(k, numbers.Real) or not math.isfinite(float(k)):
-            raise ValueError(f"powers must be finite numbers, got {k!r}")
-    t = _time(result, name)
+    exponents = [] if isinstance(powers, (str, bytes)) or not isinstance(powers, Iterable) else list(powers)
+    if not exponents or not all(isinstance(k, numbers.Real) and not isinstance(k, bool) and math.isfinite(k)
+                                for k in exponents):
+        raise ValueError(f"powers must be a non-empty sequence of finite numbers, got {powers!r}")
+    t = result.times(name) + 1.0
     log_t = np.log(t)
     mean, safe = np.where(log_t > 0, result.mean(name), np.nan), np.where(log_t > 0, log_t, 1.0)
     lines = ((t, mean / safe ** float(k), {"label": f"R_t / log^{float(k):g} t"}, None) for k in exponents)
@@ -117,7 +106,7 @@ def plot_step_regret(result: MonteCarloResult, ax: Axes | None = None,
         if name not in result.regret_by_step:
             raise ValueError(f"{name!r} is not an f-step predictor (kind {result.kind[name]!r})")
     colors = _pyplot().rcParams["axes.prop_cycle"].by_key().get("color", [None])
-    lines = ((_time(result, name), result.mean(name, step=j),
+    lines = ((result.times(name) + 1.0, result.mean(name, step=j),
               {"linestyle": _LINESTYLES[i % len(_LINESTYLES)], "color": colors[j % len(colors)], "label": f"{name}, j={j}"},
               None) for i, name in enumerate(selected) for j in range(result.horizon[name] + 1))
     return _draw(ax, "regret of step j", lines, fontsize="small", ncol=max(1, len(selected)))

@@ -34,19 +34,13 @@ def _inputs(keys: list, x: dict, name: str) -> list:
 class OnlineKalmanForecaster(Forecaster):
     """Online learning of the Kalman filter (Tsiamis & Pappas) as a river forecaster.
 
-    Without features, ``forecast(h)`` is a ``MultiStepPredictor``'s direct forecast; a longer
-    horizon than before rebuilds it with f = h - 1 and replays the observations (in C++).
-    With features ``x`` (a dict; its numeric entries, keys fixed and sorted at the first
-    ``learn_one``) they are the input u_t of an ``InputPredictor``, acting on y_{t+1} onward;
-    ``forecast(h, xs)`` then feeds a copy of the predictor its own forecasts and the inputs
+    Without features, ``forecast(h)`` is a ``MultiStepPredictor``'s direct forecast (a longer
+    horizon than before rebuilds it with f = h - 1 and replays the observations).  The numeric
+    entries of ``x`` (keys fixed at the first ``learn_one``) are the input u_t of an
+    ``InputPredictor``; ``forecast(h, xs)`` then feeds a copy of it its own forecasts and
     ``xs[0] ... xs[h - 2]``.  In the warm-up a forecast repeats the last observation (0.0
-    before any).  Parameters as in ``onlinekf.OnlinePredictor``: ``beta``, ``lam``,
-    ``t_init``, ``past_horizon``, ``method``.
-
-    >>> from river import datasets, metrics
-    >>> from river.evaluate import evaluate
-    >>> from onlinekf.river import OnlineKalmanForecaster
-    >>> result = evaluate(datasets.AirlinePassengers(), OnlineKalmanForecaster(), metrics.MAE(), horizon=12)
+    before any).  Parameters as in ``onlinekf.OnlinePredictor``.  Example: ``evaluate(
+    river.datasets.AirlinePassengers(), OnlineKalmanForecaster(), river.metrics.MAE(), horizon=12)``.
     """
 
     def __init__(self, beta: float = 2.0, lam: float = 1.0, t_init: int | None = None,
@@ -84,21 +78,17 @@ class OnlineKalmanForecaster(Forecaster):
         if self._predictor is None:
             return [self._last] * horizon
         if self._keys:
-            return self._forecast_with_inputs(int(horizon), xs)
+            if horizon > 1 and (xs is None or len(xs) < horizon - 1):
+                raise ValueError(f"xs must hold the features of the next {horizon - 1} steps (at least horizon - 1 "
+                                 f"dicts), got {0 if xs is None else len(xs)}")
+            inputs = [_inputs(self._keys, xs[j], f"xs[{j}]") for j in range(horizon - 1)]  # all checked first
+            return [float(y[0]) for y in recursive_forecast(self._predictor, inputs, np.array([self._last]))]
         if self._predictor.horizon < horizon - 1:  # grow the horizon and replay the observations
             grown = _core.MultiStepPredictor(1, horizon - 1, **self._options())
             grown.predict_sequence(np.frombuffer(self._history, dtype=np.float64))
             self._predictor = grown
         prediction = self._predictor.predict()
         return [self._last] * horizon if prediction is None else prediction[:horizon, 0].tolist()
-
-    def _forecast_with_inputs(self, horizon: int, xs: list[dict] | None) -> list[float]:
-        if horizon > 1 and (xs is None or len(xs) < horizon - 1):
-            raise ValueError(f"xs must hold the features of the next {horizon - 1} steps (at least horizon - 1 "
-                             f"dicts), got {0 if xs is None else len(xs)}")
-        inputs = [_inputs(self._keys, xs[j], f"xs[{j}]") for j in range(horizon - 1)]  # all checked first
-        out = recursive_forecast(self._predictor, inputs, np.array([self._last]))
-        return [float(y[0]) for y in out]
 
     @classmethod
     def _unit_test_params(cls):

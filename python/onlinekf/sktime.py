@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from . import _core
+from ._pandas import _values
 from ._recursive import recursive_forecast
 
 __all__ = ["OnlineKalmanForecaster"]
@@ -21,21 +22,16 @@ class OnlineKalmanForecaster(BaseForecaster):
     """Online learning of the Kalman filter (Tsiamis & Pappas) as an sktime forecaster.
 
     Without X, a ``MultiStepPredictor`` of f + 1 = the largest step of the ``fh`` given to
-    ``fit`` (1 without); a longer horizon at ``predict`` replays the observations into a
-    temporary predictor.  With X (numeric columns, the input u_t acting on y_{t+1} onward), an
-    ``InputPredictor``: ``predict(fh, X)`` feeds a copy of it its own predictions and the rows
-    of X after the cutoff (every step up to the last but one of fh).  ``update`` continues the
-    online predictor with the new rows (whatever ``update_params``): nothing is re-fitted.  y
-    may have m columns, no missing values; in the warm-up a prediction repeats the last
-    observation.  Parameters as in ``onlinekf.OnlinePredictor``: ``beta``, ``lam``,
-    ``t_init``, ``past_horizon``, ``method``.
+    ``fit`` (a longer one at ``predict`` replays the observations into a temporary predictor).
+    With X (the input u_t acting on y_{t+1} onward), an ``InputPredictor``: ``predict(fh, X)``
+    feeds a copy of it its own predictions and the rows of X after the cutoff.  ``update``
+    continues the online predictor with the new rows: nothing is re-fitted.  In the warm-up a
+    prediction repeats the last observation.  Parameters as in ``onlinekf.OnlinePredictor``.
 
     >>> from sktime.datasets import load_airline
     >>> from onlinekf.sktime import OnlineKalmanForecaster
     >>> y = load_airline()
-    >>> forecaster = OnlineKalmanForecaster().fit(y[:-12], fh=range(1, 13))
-    >>> y_pred = forecaster.predict()
-    >>> forecaster = forecaster.update(y[-12:])  # continues online, no re-fit
+    >>> y_pred = OnlineKalmanForecaster().fit(y[:-12], fh=range(1, 13)).predict()
     """
 
     _tags = {
@@ -66,23 +62,18 @@ class OnlineKalmanForecaster(BaseForecaster):
         return {key: getattr(self, key) for key in ("beta", "lam", "t_init", "past_horizon", "method")}
 
     def _fit(self, y, X, fh):
-        Y = y.to_numpy(dtype=np.float64)
-        m = Y.shape[1]
-        with_inputs = X is not None and X.shape[1] > 0
-        if with_inputs:
-            predictor = _core.InputPredictor(m, X.shape[1], **self._options())
-            predictor.predict_sequence(Y, _values(X, "X"))
+        self._with_inputs, m = X is not None and X.shape[1] > 0, y.shape[1]
+        if self._with_inputs:
+            self.predictor_ = _core.InputPredictor(m, X.shape[1], **self._options())
         else:
             steps = fh.to_relative(self.cutoff).to_numpy() if fh is not None else np.array([1])
-            predictor = _core.MultiStepPredictor(m, int(max(steps.max(), 1)) - 1, **self._options())
-            predictor.predict_sequence(Y)
-        self.predictor_, self._with_inputs, self._columns = predictor, with_inputs, y.columns
-        self._history = [] if with_inputs else [Y]  # replayed for a longer horizon (no X)
-        self._last, self._last_index = Y[-1].copy(), y.index[-1]
-        return self
+            self.predictor_ = _core.MultiStepPredictor(m, int(max(steps.max(), 1)) - 1, **self._options())
+        self._columns, self._history, self._last_index = y.columns, [], None  # history: replayed for a longer fh
+        return self._update(y, X)
 
     def _update(self, y, X=None, update_params=True):
-        new = y.index > self._last_index  # rows already consumed are not consumed again
+        # rows already consumed are not consumed again
+        new = np.ones(len(y), dtype=bool) if self._last_index is None else y.index > self._last_index
         if not new.any():
             return self
         Y = y.to_numpy(dtype=np.float64)[new]
@@ -99,8 +90,13 @@ class OnlineKalmanForecaster(BaseForecaster):
     def _predict(self, fh, X):
         steps = fh.to_relative(self.cutoff).to_numpy().astype(int)
         h = int(steps.max())
-        if self._with_inputs:
-            forecasts = self._forecast_with_inputs(h, X)
+        if self._with_inputs:  # steps 2 ... h from a copy fed its own predictions and the rows of X after the cutoff
+            future = X.loc[X.index > self._last_index] if X is not None else None
+            if h > 1 and (future is None or len(future) < h - 1):
+                raise ValueError(f"X must hold the exogenous rows of the {h - 1} steps after the cutoff before the "
+                                 f"last step of fh (contiguous), got {0 if future is None else len(future)}")
+            U = _values(future.iloc[: h - 1], "X") if h > 1 else []
+            forecasts = np.array(recursive_forecast(self.predictor_, U, self._last))
         else:
             predictor = self.predictor_
             if predictor.horizon < h - 1:  # a temporary predictor of the longer horizon
@@ -110,25 +106,7 @@ class OnlineKalmanForecaster(BaseForecaster):
             forecasts = np.tile(self._last, (h, 1)) if prediction is None else prediction[:h]
         return pd.DataFrame(forecasts[steps - 1], index=fh.to_absolute_index(self.cutoff), columns=self._columns)
 
-    def _forecast_with_inputs(self, h: int, X) -> np.ndarray:
-        """Steps 1 ... h: the first from the data seen, the others from a copy fed its own
-        predictions and the rows of X after the cutoff."""
-        future = X.loc[X.index > self._last_index] if X is not None else None
-        if h > 1 and (future is None or len(future) < h - 1):
-            raise ValueError(f"X must hold the exogenous rows of the {h - 1} steps after the cutoff before the last "
-                             f"step of fh (contiguous), got {0 if future is None else len(future)}")
-        U = _values(future.iloc[: h - 1], "X") if h > 1 else []
-        return np.array(recursive_forecast(self.predictor_, U, self._last))
-
     @classmethod
     def get_test_params(cls, parameter_set="default"):
         """Parameter sets for sktime's estimator checks."""
         return [{}, {"beta": 1.0, "past_horizon": 2, "method": "square_root"}]
-
-
-def _values(X, name: str) -> np.ndarray:
-    """The float64 values of a DataFrame; ValueError naming it for non-numeric columns."""
-    try:
-        return X.to_numpy(dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"{name} must have numeric columns: {error}") from None
