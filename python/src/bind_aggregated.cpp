@@ -1,12 +1,11 @@
-// onlinekf Python bindings: AggregatedPredictor, one OnlinePredictor per beta
-// combined by AdaHedge-weighted averaging.  Not a Predictor<P> (it has no
-// single epoch, horizon or G), so it is bound here with the shared pieces of
-// predictor_bindings.hpp: the sequence loop and the persistence.
+// onlinekf Python bindings: AggregatedPredictor, one OnlinePredictor per beta combined by
+// AdaHedge-weighted averaging.  Not a Predictor<P> (it has no single epoch, horizon or G), so it
+// is bound here with the shared pieces of convert.hpp: predict_sequence and the persistence.
 #include <pybind11/stl.h>
 
 #include <onlinekf/aggregated_predictor.hpp>
 
-#include "predictor_bindings.hpp"
+#include "convert.hpp"
 
 namespace onlinekf_py {
 
@@ -47,10 +46,7 @@ lam, t_init, method, max_past_horizon, refit
            "Consume y_k: score the members, update the weights and every member; ValueError (changing\n"
            "nothing) for a wrong shape or a NaN/Inf.")
       .def("predict_sequence", [](Bound& p, py::handle Y, py::handle missing) {
-        const Rows rows(Y, p.m(), py::none(), "U", 0, missing, Agg::Member::max_observation());
-        return predict_rows(p, rows, 1, false, [&](Eigen::Map<Eigen::MatrixXd> block) {
-          if (!p.predict(block.col(0))) block.setConstant(std::numeric_limits<double>::quiet_NaN());
-        }, [&](py::ssize_t k) { p.update(rows.y(k)); });
+        return predictor_sequence(p, Y, {}, missing, Agg::Member::max_observation());
       }, py::arg("Y"), py::arg("missing") = "error",
          sequence_doc(false, "Returns (N, m) float64: row k predicts y_k; NaN before t_init.\n"))
       .def_property_readonly("weights", [](const Bound& p) { return Eigen::VectorXd(p.weights()); },

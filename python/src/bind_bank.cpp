@@ -8,7 +8,7 @@
 
 #include <string>
 
-#include "predictor_bindings.hpp"
+#include "convert.hpp"
 
 namespace onlinekf_py {
 

@@ -10,7 +10,7 @@
 
 #include <optional>
 
-#include "predictor_bindings.hpp"
+#include "convert.hpp"
 
 namespace onlinekf_py {
 
@@ -31,13 +31,15 @@ py::object simulate(const System& sys, py::handle n_steps, py::handle seed, py::
                     py::handle feedback, py::handle excitation) {
   const py::ssize_t N = static_cast<py::ssize_t>(to_count(n_steps, "n_steps"));
   const std::uint64_t s = to_count(seed, "seed", ~std::uint64_t(0));
-  const bool closed = !feedback.is_none();
+  const bool closed = !feedback.is_none(), inputs = closed || !u.is_none();
   if (closed && !u.is_none()) value_error("u and feedback cannot both be given: the inputs are open or closed loop");
   if (!closed && !excitation.is_none()) value_error("excitation is only used with feedback (closed loop)");
-  if ((closed || !u.is_none()) && sys.q() == 0)
+  if (inputs && sys.q() == 0)
     value_error(std::string(closed ? "feedback" : "u") + " was given but the system has no input matrix B");
   const Eigen::Index n = sys.n(), m = sys.m(), q = sys.q();
-  std::optional<CArray> U;
+  CArray U = closed ? CArray({N, py::ssize_t(q)}) : inputs ? to_sequence(u, "u", q) : CArray(0);
+  if (!closed && inputs && U.shape(0) != N)
+    value_error("u must have n_steps = " + std::to_string(N) + " rows, got " + std::to_string(U.shape(0)));
   std::optional<onlinekf::Simulator<double>> open;
   std::optional<onlinekf::ClosedLoopSimulator<double>> loop;
   if (closed) {
@@ -48,17 +50,14 @@ py::object simulate(const System& sys, py::handle n_steps, py::handle seed, py::
     const double sigma = excitation.is_none() ? onlinekf::ClosedLoopOptions{}.excitation : to_real(excitation, "excitation");
     renaming_errors({{"ClosedLoopSimulator: L ", "feedback "}, {"ClosedLoopSimulator: ", ""}},
                     [&] { loop.emplace(sys, L, s, onlinekf::ClosedLoopOptions{sigma}); });
-    U = CArray({N, py::ssize_t(q)});
   } else {
-    if (!u.is_none()) {
-      U = to_sequence(u, "u", q);
-      if (U->shape(0) != N) value_error("u must have n_steps = " + std::to_string(N) + " rows, got " + std::to_string(U->shape(0)));
-    }
     open.emplace(sys, s);
   }
   CArray Y({N, py::ssize_t(m)}), X({return_states ? N : 0, py::ssize_t(n)});
   {
-    double *y = Y.mutable_data(), *x = return_states ? X.mutable_data() : nullptr, *up = U ? U->mutable_data() : nullptr;
+    double *y = Y.mutable_data(), *x = return_states ? X.mutable_data() : nullptr;
+    // The closed loop writes U; the open loop only reads it (the caller's array, maybe read-only).
+    double* up = closed ? U.mutable_data() : inputs ? const_cast<double*>(U.data()) : nullptr;
     py::gil_scoped_release release;
     for (py::ssize_t k = 0; k < N; ++k) {
       if (x) Eigen::Map<Eigen::VectorXd>(x + k * n, n) = loop ? loop->plant().state() : open->state();
@@ -66,7 +65,7 @@ py::object simulate(const System& sys, py::handle n_steps, py::handle seed, py::
       if (loop) loop->step_into(yk, uk); else if (up) open->step_into(yk, uk); else open->step_into(yk);
     }
   }
-  if (closed) return return_states ? py::object(py::make_tuple(Y, *U, X)) : py::object(py::make_tuple(Y, *U));
+  if (closed) return return_states ? py::object(py::make_tuple(Y, U, X)) : py::object(py::make_tuple(Y, U));
   return return_states ? py::object(py::make_tuple(Y, X)) : py::object(Y);
 }
 
@@ -86,16 +85,19 @@ CArray kalman_sequence(BoundFilter& kf, py::handle Y, py::handle u, py::handle h
   });
 }
 
-// f(filter, p) for a SteadyStateKalmanFilter or the filter of a LinearSystem.
+// The function (system_or_filter, p) -> f(filter, p) of a SteadyStateKalmanFilter or of the
+// filter of a LinearSystem.
 template <class F>
-Eigen::MatrixXd markov(py::handle obj, py::handle p, F&& f) {
-  const std::size_t lags = to_count(p, "p");
-  return renaming_errors({{"input_markov_parameters: the system", "system_or_filter"}, {"input_markov_parameters: ", ""},
-                          {"markov_parameters: ", ""}}, [&]() -> Eigen::MatrixXd {
-    if (py::isinstance<BoundFilter>(obj)) return f(obj.cast<const BoundFilter&>(), lags);
-    if (py::isinstance<System>(obj)) return f(Filter(obj.cast<const System&>()), lags);
-    value_error("system_or_filter must be a LinearSystem or a SteadyStateKalmanFilter");
-  });
+auto markov(F f) {
+  return [f](py::handle obj, py::handle p) {
+    const std::size_t lags = to_count(p, "p");
+    return renaming_errors({{"input_markov_parameters: the system", "system_or_filter"}, {"input_markov_parameters: ", ""},
+                            {"markov_parameters: ", ""}}, [&]() -> Eigen::MatrixXd {
+      if (py::isinstance<BoundFilter>(obj)) return f(obj.cast<const BoundFilter&>(), lags);
+      if (py::isinstance<System>(obj)) return f(Filter(obj.cast<const System&>()), lags);
+      value_error("system_or_filter must be a LinearSystem or a SteadyStateKalmanFilter");
+    });
+  };
 }
 
 CArray regret(py::handle Y, py::handle online, py::handle kalman, py::handle start) {
@@ -198,12 +200,12 @@ driven by them; with horizon f (not with u): (N, f + 1, m), [k, j] = C A^j x^_k,
       .def("reset", &Filter::reset, "Restart from x^_0 = 0.");
   def_gaps_and_persistence(filter, "SteadyStateKalmanFilter");
 
-  m.def("markov_parameters", [](py::handle obj, py::handle p) {
-    return markov(obj, p, [](const Filter& f, std::size_t l) { return Eigen::MatrixXd(onlinekf::markov_parameters(f, l)); });
-  }, py::arg("system_or_filter"), py::arg("p"), "G_p = [C (A-KC)^{p-1} K, ..., C K] (eq. 8), oldest lag first, (m, m p).");
-  m.def("input_markov_parameters", [](py::handle obj, py::handle p) {
-    return markov(obj, p, [](const Filter& f, std::size_t l) { return Eigen::MatrixXd(onlinekf::input_markov_parameters(f, l)); });
-  }, py::arg("system_or_filter"), py::arg("p"),
+  m.def("markov_parameters", markov([](const Filter& f, std::size_t p) { return onlinekf::markov_parameters(f, p); }),
+        py::arg("system_or_filter"), py::arg("p"),
+        "G_p = [C (A-KC)^{p-1} K, ..., C K] (eq. 8), oldest lag first, (m, m p).");
+  m.def("input_markov_parameters",
+        markov([](const Filter& f, std::size_t p) { return onlinekf::input_markov_parameters(f, p); }),
+        py::arg("system_or_filter"), py::arg("p"),
         "G_p^in = [C (A-KC)^{p-1} B, ..., C B] (Section VI), oldest lag first, (m, q p): what InputPredictor.G_in estimates.");
   m.def("regret", &regret, py::arg("Y"), py::arg("Y_online"), py::arg("Y_kalman"), py::arg("start") = 0,
         "Cumulative regret R_k = sum_{t=start}^{k} ||y_t - y~_t||^2 - ||y_t - y^_t||^2 (eq. 4), k = start ... N-1,\n"

@@ -4,7 +4,7 @@
 
 #include <onlinekf/monte_carlo.hpp>
 
-#include "predictor_bindings.hpp"
+#include "convert.hpp"
 
 namespace onlinekf_py {
 
@@ -15,7 +15,6 @@ void bind_monte_carlo(py::module_& m) {
                                                "AggregatedPredictor.");
   bind_enum<onlinekf::InputMode>(m, "InputMode", "The inputs of the runs: none, white N(0, excitation^2 I) (open "
                                                  "loop) or -L x^_k + excitation xi_k (closed loop).");
-  auto optional = [](const std::optional<std::size_t>& v) { return v ? py::cast(*v) : py::none(); };
   auto betas = [](const PredictorSpec& s) { return s.kind == PredictorKind::Aggregated ? py::cast(s.betas) : py::none(); };
   py::class_<PredictorSpec>(m, "PredictorSpec", "One predictor of a Monte Carlo experiment: its kind, its options (as "
                                                 "in OnlinePredictor; checked when\nmonte_carlo runs), the horizon f of "
@@ -37,8 +36,8 @@ void bind_monte_carlo(py::module_& m) {
       .def_readonly("kind", &PredictorSpec::kind, "The predictor class.")
       .def_property_readonly("beta", [](const PredictorSpec& s) { return s.options.beta; }, "beta.")
       .def_property_readonly("lam", [](const PredictorSpec& s) { return s.options.lambda; }, "lambda.")
-      .def_property_readonly("t_init", [=](const PredictorSpec& s) { return optional(s.options.t_init); }, "T_init or None.")
-      .def_property_readonly("past_horizon", [=](const PredictorSpec& s) { return optional(s.options.past_horizon); },
+      .def_property_readonly("t_init", [](const PredictorSpec& s) { return s.options.t_init; }, "T_init or None.")
+      .def_property_readonly("past_horizon", [](const PredictorSpec& s) { return s.options.past_horizon; },
                              "The constant past horizon, or None for beta ln T.")
       .def_property_readonly("method", [](const PredictorSpec& s) { return onlinekf::to_string(s.options.method); },
                              "The update method.")
@@ -47,7 +46,7 @@ void bind_monte_carlo(py::module_& m) {
       .def("__repr__", [=](const PredictorSpec& s) {
         return py::str("PredictorSpec(kind='{}', beta={!r}, lam={!r}, t_init={!r}, past_horizon={!r}, method='{}', "
                        "horizon={}, betas={!r})").format(py::cast(s.kind).attr("name"), s.options.beta,
-                       s.options.lambda, optional(s.options.t_init), optional(s.options.past_horizon),
+                       s.options.lambda, s.options.t_init, s.options.past_horizon,
                        onlinekf::to_string(s.options.method), s.horizon, betas(s));
       });
 
