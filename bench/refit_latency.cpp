@@ -8,7 +8,9 @@
 // predictor sees one 4-output system).  Reports, per schedule: median,
 // p99.9 and max step time, max/median, p99.9/median, total time, and
 // total(Spread) / total(AtEpochStart); also the largest relative difference
-// between the two schedules' predictions.  On stderr: the five slowest steps
+// between the two schedules' predictions.  Spread runs twice: as built,
+// and after reserve(N) (the history allocated and faulted in before the
+// loop, as a real-time loop would), which must give the same predictions.  On stderr: the five slowest steps
 // of each schedule (k and ns) and the update form of each epoch (S:
 // Sherman-Morrison, R: square root), to see where the worst steps fall.
 //
@@ -40,8 +42,9 @@ struct Stats {
 
 // One run: per-step wall times (ns) and the run's CPU time (s).
 // `methods`: the update form of each epoch, S (Sherman-Morrison) or R (square root).
-std::vector<double> run(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedule, Eigen::MatrixXd& predictions,
-                        double& cpu_seconds, std::string& methods) {
+// `reserve`: pred.reserve(N) before the loop, as a real-time loop would.
+std::vector<double> run(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedule, bool reserve,
+                        Eigen::MatrixXd& predictions, double& cpu_seconds, std::string& methods) {
   onlinekf::OnlinePredictorOptions o;
   o.beta = 2.0;
   o.lambda = 1.0;
@@ -49,6 +52,7 @@ std::vector<double> run(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedu
   o.refit = schedule;
   onlinekf::OnlinePredictor<double> pred(Y.rows(), o);
   const Eigen::Index N = Y.cols();
+  if (reserve) pred.reserve(static_cast<std::size_t>(N));
   std::vector<double> ns(static_cast<std::size_t>(N));
   Eigen::VectorXd out(Y.rows());
   using Clock = std::chrono::steady_clock;
@@ -74,13 +78,14 @@ std::vector<double> run(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedu
 // Per-step time = the minimum over `repeats` identical runs (removes the
 // scheduler's preemptions on a shared machine: the work of a step is the
 // same in every run); total = the smallest CPU time of a run.
-Stats measure(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedule, Eigen::MatrixXd& predictions, int repeats) {
+Stats measure(const Eigen::MatrixXd& Y, onlinekf::RefitSchedule schedule, bool reserve, Eigen::MatrixXd& predictions,
+              int repeats) {
   std::vector<double> best;
   std::string s_methods;
   double cpu = 1e300;
   for (int r = 0; r < repeats; ++r) {
     double c = 0;
-    const std::vector<double> ns = run(Y, schedule, predictions, c, s_methods);
+    const std::vector<double> ns = run(Y, schedule, reserve, predictions, c, s_methods);
     cpu = std::min(cpu, c);
     if (best.empty())
       best = ns;
@@ -127,13 +132,15 @@ int main(int argc, char** argv) {
         Y(i, k) = y(0);
       }
     }
-    Eigen::MatrixXd Pa = Eigen::MatrixXd::Zero(m, N), Pb = Eigen::MatrixXd::Zero(m, N);
-    const Stats a = measure(Y, onlinekf::RefitSchedule::AtEpochStart, Pa, repeats);
-    const Stats b = measure(Y, onlinekf::RefitSchedule::Spread, Pb, repeats);
-    for (const auto& [name, s] : {std::pair<const char*, Stats>{"epoch_start", a}, {"spread", b}})
+    Eigen::MatrixXd Pa = Eigen::MatrixXd::Zero(m, N), Pb = Eigen::MatrixXd::Zero(m, N), Pc = Pb;
+    const Stats a = measure(Y, onlinekf::RefitSchedule::AtEpochStart, false, Pa, repeats);
+    const Stats b = measure(Y, onlinekf::RefitSchedule::Spread, false, Pb, repeats);
+    const Stats c = measure(Y, onlinekf::RefitSchedule::Spread, true, Pc, repeats);
+    const std::pair<const char*, Stats> rows[] = {{"epoch_start", a}, {"spread", b}, {"spread + reserve(N)", c}};
+    for (const auto& [name, s] : rows)
       std::printf("| %ld | %s | %.0f | %.0f | %.0f | %.1f | %.1f | %.2f | %.2f |\n", static_cast<long>(m), name,
                   s.median, s.p999, s.max, s.max / s.median, s.p999 / s.median, s.total, s.total / a.total);
-    for (const auto& [name, s] : {std::pair<const char*, Stats>{"epoch_start", a}, {"spread", b}}) {
+    for (const auto& [name, s] : rows) {
       std::fprintf(stderr, "m = %ld, %s: slowest steps (k: ns):", static_cast<long>(m), name);
       for (const auto& [t, k] : s.worst) std::fprintf(stderr, " %ld: %.0f", k, t);
       std::fprintf(stderr, "; forms by epoch: %s", s.methods.c_str());
@@ -143,6 +150,11 @@ int main(int argc, char** argv) {
     for (Eigen::Index k = 0; k < N; ++k)
       worst = std::max(worst, (Pa.col(k) - Pb.col(k)).norm() / std::max(1e-300, Pa.col(k).norm()));
     std::printf("|   | max relative difference of the predictions: %.2e | | | | | | | |\n", worst);
+    // reserve() changes no result: the same bits with and without it.
+    if (Pb != Pc) {
+      std::fprintf(stderr, "reserve(N) changed a prediction\n");
+      return 1;
+    }
   }
   return 0;
 }

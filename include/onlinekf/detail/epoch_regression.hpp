@@ -78,8 +78,11 @@
 //     predictions equal AtEpochStart's up to rounding (Givens instead of
 //     Householder, P by columns); the choice is made on the factor of all
 //     but the last few hundred samples (see SpreadFit).  The first epoch's
-//     fit (at T_init, during the warm-up) and the repair of a
-//     Sherman-Morrison breakdown stay batch re-fits.
+//     fit is built the same way during the warm-up (its snapshot waits for
+//     three quarters of the samples); the repair of a Sherman-Morrison
+//     breakdown stays a batch re-fit.  The update that starts an epoch
+//     allocates the next fit (nothing after reserve()), and frees nothing:
+//     the previous fit and state are freed a group per update (Spent).
 #pragma once
 
 #include <Eigen/Core>
@@ -89,6 +92,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <limits>
+#include <new>
 #include <optional>
 #include <string>
 #include <type_traits>
@@ -183,6 +187,18 @@ class EpochRegression {
   /// Whether p is final and the history is released: no epoch start
   /// re-fits any more (see the header comment).
   bool history_released() const { return steady_; }
+
+  /// For real-time loops: allocates now the history storage that the
+  /// updates before time `steps` need (rounded up to the end of the epoch
+  /// that contains step steps - 1) and writes each of its pages once, so
+  /// that none of those updates allocates, frees or faults in history
+  /// storage; with RefitSchedule::Spread no update before `steps` then
+  /// allocates more than one spread-fit group.  Like std::vector::reserve it
+  /// changes no result and is not part of the saved state (call it again
+  /// after load()).  No effect once the history is released.  Throws
+  /// std::invalid_argument if `steps` is beyond the largest history, or
+  /// std::bad_alloc, changing nothing.
+  void reserve(std::size_t steps);
 
  protected:
   /// Validates the options for `layout` (messages start with `who`) and
@@ -430,13 +446,14 @@ class EpochRegression {
       return full + conv + replay + 8;
     }
     // Prepares the fit of the epoch starting at next_T: all its storage is
-    // allocated here, so that the stages allocate nothing, but not touched:
-    // its pages are written one per update in stage Init (init_page()).
+    // allocated here (nothing if it already has its size: a fit prepared by
+    // reserve()), so that the stages allocate nothing, but not touched: its
+    // pages are written one per update in stage Init (init_page()).
     void start(const EpochRegression& e, std::size_t next_T) {
       T = next_T;
       p = e.horizon_for(T);
-      const Eigen::Index d = dim(e), m = e.layout_.targets();
-      factor.resize(d, m);
+      dn = dim(e);
+      mn = e.layout_.targets();
       cursor = p;
       const std::size_t end = T - e.layout_.lead;
       const bool last = e.last_refit(T);
@@ -450,13 +467,20 @@ class EpochRegression {
       sm_ok = true;
       method = UpdateMethod::Auto;
       cond_half = cond = Scalar(0);
-      frozen.resize(d, d + m);
-      if (convert) sm.resize(d, m);
-      est.reset(d);
+      allocate();
       sqrt_lambda = std::sqrt(static_cast<Scalar>(e.options_.lambda));
       active = true;
     }
     Scalar sqrt_lambda{};
+    Eigen::Index dn = 0, mn = 0;  // d' and the targets
+    // Sizes the storage for d' (Eigen's resize to the current size does not
+    // reallocate: nothing for storage that already has its size).
+    void allocate() {
+      factor.resize(dn, mn);
+      frozen.resize(dn, dn + mn);
+      if (convert) sm.resize(dn, mn);
+      if (est.iterate().size() != dn) est.reset(dn);
+    }
     // The storage Init zeroes, in order: the live factor, frozen, and P and
     // G~^T when a conversion is possible.
     std::size_t ranges(Scalar** ptr, std::size_t* len) {
@@ -575,14 +599,20 @@ class EpochRegression {
   // 21 MB 2-10 ms in the kernel (measured on this 2-core machine), O(T) work
   // in one update; a buffer whose pages are gone is freed in microseconds.
   // Not copied with the predictor, not part of its state.
-  struct Retired {
+  struct RetiredBuffer {
     std::vector<Scalar> buffer;
     std::size_t released = 0;  // bytes from buffer.data() already given back
-    Retired() = default;
-    Retired(const Retired&) {}
-    Retired(Retired&&) noexcept = default;
-    Retired& operator=(const Retired&) { return *this; }
-    Retired& operator=(Retired&&) noexcept = default;
+  };
+  // Storage that belongs to one object's memory management, not to its
+  // state: a copy of the predictor starts with T's empty value (and a copy
+  // assignment keeps the target's), moves move it.
+  template <typename T>
+  struct Transient : T {
+    Transient() = default;
+    Transient(const Transient&) : T() {}
+    Transient(Transient&&) noexcept = default;
+    Transient& operator=(const Transient&) { return *this; }
+    Transient& operator=(Transient&&) noexcept = default;
   };
   // Takes over an unneeded buffer (no allocation): released over the next
   // updates, or freed now if one is still being released.
@@ -610,6 +640,51 @@ class EpochRegression {
     }
 #endif
     std::vector<Scalar>().swap(b);
+  }
+  // Storage the Spread schedule no longer reads, freed one group per update
+  // by release_spent() (a free of a large block is a system call, and the
+  // update that starts an epoch would otherwise free the previous epoch's
+  // whole state).  Not copied with the predictor (Transient), not part of its state.
+  struct Spent {
+    SpreadFit fit;                      // the previous spread fit (holding the previous live state)
+    ShermanMorrisonState<Scalar> sm, sm_live;
+    SquareRootState<Scalar> sr_live;
+    int next = 0;                       // the next group to free
+  };
+  // Moves x into the slot (x is left empty, nothing allocated); whatever
+  // the slot still held is freed now.
+  template <typename T>
+  void bury(T& slot, T& x) {
+    slot = T();
+    std::swap(slot, x);
+    spent_.next = 0;
+  }
+  // Frees the next group of spent_ (at most one per update).
+  void release_spent() {
+    switch (spent_.next) {
+      case 0: spent_.fit.factor = SquareRootState<Scalar>(); break;
+      case 1: spent_.fit.sm = ShermanMorrisonState<Scalar>(); break;
+      case 2: spent_.fit.frozen = RowMatrix<Scalar>(); break;
+      case 3: spent_.fit.est = GramConditionEstimator<Scalar>(); break;
+      case 4: spent_.sm = ShermanMorrisonState<Scalar>(); break;
+      case 5: spent_.sm_live = ShermanMorrisonState<Scalar>(); break;
+      case 6: spent_.sr_live = SquareRootState<Scalar>(); break;
+      default: return;
+    }
+    ++spent_.next;
+  }
+  // Spread fits that reserve() allocated (and touched) in advance, one for
+  // each epoch start before its `steps`.  Not copied with the predictor (Transient).
+  struct Prepared {
+    std::vector<SpreadFit> fits;
+  };
+  // Moves the prepared fit of the epoch starting at T, if any, into s.
+  void take_prepared(SpreadFit& s, std::size_t T) {
+    for (SpreadFit& f : prepared_.fits)
+      if (f.active && f.T == T) {
+        std::swap(s, f);
+        return;
+      }
   }
   // Copies up to `records` more records of the history into shadow_ (the
   // Spread schedule's next history buffer, see install()); no allocation.
@@ -662,8 +737,11 @@ class EpochRegression {
   detail::SquareRootState<Scalar> sr_;
   SpreadFit spread_;
   std::vector<Scalar> shadow_;  // Spread: the next epoch's history buffer, being filled
-  Retired retired_;             // Spread: a buffer being released (see release_retired())
+  Transient<RetiredBuffer> retired_;  // Spread: a buffer being released (see release_retired())
   Touched touched_history_, touched_shadow_;  // Spread: see pretouch()
+  Transient<Spent> spent_;                    // Spread: see release_spent()
+  Transient<Prepared> prepared_;              // Spread: see reserve()
+  std::size_t reserved_until_ = 0;            // reserve(): the history holds records 0 ... this - 1 without growing
 };
 
 template <typename Scalar_>
@@ -676,6 +754,55 @@ EpochRegression<Scalar_>::EpochRegression(const char* who, const RegressionLayou
   // geometrically beyond, and each re-fit reserves its whole epoch).
   history_.reserve(std::min<std::size_t>(t_init_ * r, std::size_t(1) << 16));
   next_refit_ = t_init_;
+  // Spread: the first epoch's fit is built during the warm-up too.
+  if (options_.refit == RefitSchedule::Spread) spread_.start(*this, t_init_);
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::reserve(std::size_t steps) {
+  const std::size_t r = static_cast<std::size_t>(layout_.record());
+  if (steps > kMaxHistoryEntries / (2 * r))
+    detail::throw_invalid_argument(std::string(who_) + "::reserve: steps = " + std::to_string(steps) +
+                                   " is too large (at most " + std::to_string(kMaxHistoryEntries / (2 * r)) +
+                                   " for records of " + std::to_string(r) + " entries)");
+  if (steady_ || steps <= k_) return;  // a released history has its fixed window
+  // The capacity every epoch start before `steps` reserves for its epoch:
+  // 2 T records for the last epoch T_i < steps (T_init records before).
+  std::size_t T = t_init_, records = steps;
+  while (T < steps) {
+    records = std::max(records, 2 * T);
+    T *= 2;
+  }
+  const std::size_t want = records * r;
+  std::vector<Scalar> grown;  // may throw std::bad_alloc here or below: nothing has changed then
+  if (history_.capacity() < want) {
+    grown.reserve(want);
+    grown.assign(history_.begin(), history_.end());
+  }
+  // Spread: the fit that each epoch start before `steps` begins, allocated
+  // and written once now (start() then allocates nothing, and stage Init
+  // rewrites zeros on pages already faulted in).
+  std::vector<SpreadFit> fits;
+  if (options_.refit == RefitSchedule::Spread) {
+    for (std::size_t E = next_refit_; E <= steps && !last_refit(E); E *= 2) {
+      fits.emplace_back();
+      take_prepared(fits.back(), 2 * E);
+      if (!fits.back().active) {
+        fits.back().start(*this, 2 * E);
+        fits.back().zero_storage(false);
+      }
+    }
+  }
+  // Commit (nothing below throws).
+  if (grown.capacity() != 0) history_.swap(grown);
+  prepared_.fits.swap(fits);
+  // Writes every page of the spare capacity once, so that no later append
+  // faults a page in (resize within the capacity: no reallocation).
+  const std::size_t size = history_.size();
+  history_.resize(history_.capacity());
+  history_.resize(size);
+  touched_history_ = Touched{history_.data(), history_.capacity()};
+  reserved_until_ = std::max(reserved_until_, steps);
 }
 
 template <typename Scalar_>
@@ -847,12 +974,15 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
   // factors, checked like a square-root state.
   SpreadFit spread;
   if (r.payload_version() >= 2 && r.get_bool("spread_active")) {
-    if (epoch == 0 || steady || options_.refit != RefitSchedule::Spread)
+    if (steady || options_.refit != RefitSchedule::Spread)
       fail("a spread re-fit in progress where none can be");
-    spread.start(*this, 2 * static_cast<std::size_t>(T));
+    // In the warm-up the fit of the first epoch (T_init), later that of the next one.
+    spread.start(*this, epoch == 0 ? t_init_ : 2 * static_cast<std::size_t>(T));
     const std::uint64_t cursor = r.get_u64("spread_cursor");
     const bool have_half = r.get_bool("spread_have_half");
-    if (cursor < spread.p || cursor + layout_.lead > k || (have_half && (!spread.choose || cursor < spread.half)) ||
+    // (cursor = p': no sample rotated in yet, which early in the warm-up
+    // can precede the first complete sample.)
+    if (cursor < spread.p || (cursor > spread.p && cursor + layout_.lead > k) || (have_half && (!spread.choose || cursor < spread.half)) ||
         (!have_half && spread.choose && cursor > spread.half))
       fail("inconsistent spread re-fit (cursor = " + std::to_string(cursor) + ")");
     // A version-2 file of the two-rows-a-step fit has no stage: Rows.
@@ -976,8 +1106,11 @@ void EpochRegression<Scalar_>::advance() {
     ok = active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
   }
   if (!boundary && options_.refit == RefitSchedule::Spread) {
+    // One group of the previous epoch's storage freed (see commit(); not
+    // part of the state).
+    release_spent();
     const std::size_t shadow_before = shadow_.size();
-    if (ok && spread_.active) {
+    if (ok && spread_.active && k >= layout_.lead) {
       spread_step(k - layout_.lead, false);
       fill_shadow(3);  // 3 records a step: complete before the epoch ends (T_i old + T_i new records)
     }
@@ -1046,7 +1179,10 @@ void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final) {
     s.zero_storage(true);
   }
   spread_rows(newest, final ? std::numeric_limits<std::size_t>::max() : SpreadFit::kRowsPerStep);
-  if (s.cursor <= newest) return;  // still absorbing the backlog
+  // The stages start once every complete sample is in: not while the
+  // backlog lasts, and in the warm-up not before the first sample
+  // (cursor = p' > newest + 1) nor before Auto's first half.
+  if (s.cursor != newest + 1 || (s.choose && !s.have_half)) return;
   const Eigen::Index d = s.dim(*this);
   const std::size_t rec = static_cast<std::size_t>(layout_.record());
   auto decide = [&] {
@@ -1088,7 +1224,11 @@ void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final) {
         break;
       case SpreadFit::kWait:
         // newest + f + 1 is the k + 1 of this update; the epoch starts at T'.
-        if (!final && newest + layout_.lead + 1 + s.lead_steps(*this) < s.T) {
+        // In the warm-up (where every epoch is short, L > T_init) the
+        // snapshot also waits for three quarters of the samples, so that
+        // Auto's estimate and its extrapolation see most of them.
+        if (!final && (newest + layout_.lead + 1 + s.lead_steps(*this) < s.T ||
+                       (epoch_ == 0 && 4 * (s.cursor - s.p) < 3 * (s.T - layout_.lead - s.p)))) {
           units = 0;
           break;
         }
@@ -1179,16 +1319,15 @@ void EpochRegression<Scalar_>::install_spread(std::size_t T) {
     detail::throw_domain_error(std::string(who_) + "::update: the ridge fit overflowed; rescale the observations");
   UpdateMethod method = s.method;
   if (method == UpdateMethod::ShermanMorrison && !s.sm_ok) method = UpdateMethod::SquareRoot;  // see SpreadFit
-  // Storage nothing reads any more is freed before commit() allocates the
-  // next fit, so that the allocator can reuse its (already touched) pages
-  // instead of touching fresh ones (a page fault each, see advance()).
-  s.frozen.resize(0, 0);
-  s.est.reset(0);
-  if (method == UpdateMethod::SquareRoot) s.sm = detail::ShermanMorrisonState<Scalar>();
+  // Nothing is freed here (a free can be a system call): a Sherman-Morrison
+  // state built for nothing and the inactive live state (empty but for a
+  // repaired epoch) go to spent_, freed over the next updates like the rest
+  // of the previous fit (see commit()).
+  if (method == UpdateMethod::SquareRoot) bury(spent_.sm, s.sm);
   if (active_ == UpdateMethod::SquareRoot)
-    sm_ = detail::ShermanMorrisonState<Scalar>();
+    bury(spent_.sm_live, sm_);
   else
-    sr_ = detail::SquareRootState<Scalar>();
+    bury(spent_.sr_live, sr_);
   if (method == UpdateMethod::SquareRoot) s.factor.predict_from(regressor(T, s.p));
   commit(s.sm, s.factor, method, s.cond, T, s.p, true);
 }
@@ -1253,7 +1392,10 @@ void EpochRegression<Scalar_>::commit(detail::ShermanMorrisonState<Scalar>& sm, 
   const bool spread_schedule = options_.refit == RefitSchedule::Spread;
   // Spread: the next epoch's fit starts now, from [sqrt(lambda) I | 0].
   SpreadFit spread;
-  if (new_epoch && spread_schedule && !last) spread.start(*this, 2 * T);
+  if (new_epoch && spread_schedule && !last) {
+    take_prepared(spread, 2 * T);  // reserve(): its storage exists and is touched
+    spread.start(*this, 2 * T);
+  }
   const std::size_t epoch_start = new_epoch ? T : T_;
   const std::size_t need = 2 * epoch_start * r;
   std::vector<Scalar> window;  // the released history: records T - f - p ... T - 1
@@ -1271,13 +1413,20 @@ void EpochRegression<Scalar_>::commit(detail::ShermanMorrisonState<Scalar>& sm, 
   const bool shadow_ready = use_shadow && shadow_.size() == history_.size() && shadow_.capacity() >= need;
   std::vector<Scalar> next_shadow;  // empty; after the commit it holds the buffer left over
   if (!last && !shadow_ready && history_.capacity() < need) history_.reserve(need);
-  if (use_shadow) next_shadow.reserve(2 * need);  // the epoch starting at 2 T stores up to 4 T records
+  // The epoch starting at 2 T stores up to 4 T records: the next buffer,
+  // unless the history will hold them or reserve() covered this epoch (then
+  // nothing before its end allocates).
+  const std::size_t capacity_after = shadow_ready ? shadow_.capacity() : std::max(history_.capacity(), need);
+  if (use_shadow && capacity_after < 2 * need && reserved_until_ <= T) next_shadow.reserve(2 * need);
   // Commit (nothing below throws).
   if (shadow_ready) history_.swap(shadow_);
   if (use_shadow || last) shadow_.swap(next_shadow);
   std::swap(sm_, sm);
   std::swap(sr_, sr);
   if (new_epoch) std::swap(spread_, spread);  // a repair keeps the spread fit in progress
+  // Spread: the previous fit's storage (its factors and, in `spread` now,
+  // the previous epoch's live state) is freed a group per update.
+  if (new_epoch && spread_schedule) bury(spent_.fit, spread);
   active_ = method;
   cond_ = cond;
   if (last) {

@@ -15,8 +15,10 @@
 
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <set>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -367,8 +369,10 @@ std::set<int> check_restore_every_step(Predictor& pred, const char* kind, std::s
     INFO("saved after the update of k = " << begin + i);
     REQUIRE(restored.serialize() == images[i]);
     for (std::size_t k = begin + i + 1; k < N; ++k) {
-      const Eigen::MatrixXd p(*restored.predict());
-      if (!onlinekf_test::same_bits(p, predictions[k])) FAIL("prediction of k = " << k << " differs");
+      // (In the warm-up neither predicts: predictions[k] is empty.)
+      if (restored.ready() != (predictions[k].size() != 0)) FAIL("readiness at k = " << k << " differs");
+      if (restored.ready() && !onlinekf_test::same_bits(Eigen::MatrixXd(*restored.predict()), predictions[k]))
+        FAIL("prediction of k = " << k << " differs");
       feed(restored, k);
     }
     if (restored.serialize() != final_image) FAIL("final state differs");
@@ -428,6 +432,59 @@ TEST_CASE("spread re-fit: a state saved after any update across an epoch start c
       CHECK(stages.count(stage) == 1);
     }
     CHECK(stages.count(2) == 0);  // no first-half estimate without Auto
+  }
+}
+
+TEST_CASE("spread re-fit: the first epoch's fit is built during the warm-up, and a state saved there continues bit "
+          "for bit",
+          "[epoch_regression][spread]") {
+  // T_init = 40, beta = 2: p_1 = ceil(2 ln 40) = 8, samples t = 8 ... 39.
+  // Saving after every update of k = 0 ... 59 covers the warm-up's stages
+  // (storage, rows from the first complete sample on, Auto's two estimates,
+  // the conversion) and the first epoch start.
+  const std::size_t N = 120;
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 25, N);
+  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 40, 2.0);
+  o.refit = RefitSchedule::Spread;
+  Online pred(2, o);
+  const std::set<int> stages = check_restore_every_step(
+      pred, "OnlinePredictor", N, 0, 60, [&](Online& p, std::size_t k) { p.update(Y.col(Eigen::Index(k))); });
+  // A fit in progress from the first update (stage 0 = init ... 7 = ready),
+  // and every stage of the Sherman-Morrison path in the warm-up.
+  CHECK(stages.count(-1) == 0);
+  for (int stage = 0; stage <= 7; ++stage) {
+    INFO("stage " << stage);
+    CHECK(stages.count(stage) == 1);
+  }
+  REQUIRE(pred.active_method() == UpdateMethod::ShermanMorrison);
+}
+
+TEST_CASE("reserve(): the same results, and a clear error for an impossible size", "[epoch_regression][spread]") {
+  const std::size_t N = 1400;  // epochs start at 20, 40, ..., 1280
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 26, N);
+  for (RefitSchedule schedule : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
+    for (std::size_t at : {std::size_t(0), std::size_t(333)}) {
+      OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
+      o.refit = schedule;
+      o.auto_condition_threshold = 1e8;  // the form changes within the run
+      Online a(1, o), b(1, o);
+      for (std::size_t k = 0; k < N; ++k) {
+        if (k == at) b.reserve(1000);  // covers the epochs up to 640 ... 1279
+        if (a.ready()) REQUIRE(onlinekf_test::same_bits(*a.predict(), *b.predict()));
+        a.update(Y.col(Eigen::Index(k)));
+        b.update(Y.col(Eigen::Index(k)));
+        if (k % 97 == 0) REQUIRE(a.serialize() == b.serialize());
+      }
+      REQUIRE(a.serialize() == b.serialize());
+      REQUIRE(a.epoch() == 7);
+      // Beyond the largest history: rejected, nothing changed.
+      const std::string before = b.serialize();
+      REQUIRE_THROWS_WITH(b.reserve(std::numeric_limits<std::size_t>::max() / 2),
+                          Catch::Matchers::StartsWith("OnlinePredictor::reserve: steps = ") &&
+                              Catch::Matchers::Contains("is too large"));
+      REQUIRE_THROWS_AS(b.reserve(std::numeric_limits<std::size_t>::max()), std::invalid_argument);
+      REQUIRE(b.serialize() == before);
+    }
   }
 }
 

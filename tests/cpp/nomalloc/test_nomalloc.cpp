@@ -208,6 +208,49 @@ TEMPLATE_TEST_CASE("nomalloc: predict(out) + update allocate nothing inside an e
   }
 }
 
+TEMPLATE_TEST_CASE("nomalloc: after reserve(N), Spread allocates nothing in N updates, epoch starts included",
+                   "[nomalloc]", OnlineCase<double>, MultiStepCase<double>, InputCase<double>) {
+  // T_init = 20, beta = 2: epochs start at 20, 40, ..., 2560 < N = 3000, so
+  // the run crosses the warm-up's fit and eight spread epoch starts (the
+  // forms change on the paper's system with threshold 1e6).  Without
+  // reserve() the epoch starts allocate: the next fit's storage and the
+  // history's next buffer (the control below).
+  using Case = TestType;
+  const std::size_t N = 3000;
+  for (const double threshold : {0.0, 1e6}) {
+    const System sys = threshold > 0.0 ? onlinekf::paper_system<double>() : onlinekf_test::stable_mimo_system();
+    const Eigen::Index m = sys.m();
+    const onlinekf_test::Stream s = onlinekf_test::make_stream<Case>(sys, 112, N);
+    onlinekf::OnlinePredictorOptions o;
+    o.t_init = 20;
+    o.beta = 2.0;
+    o.auto_condition_threshold = threshold;
+    o.refit = onlinekf::RefitSchedule::Spread;
+    for (const bool reserved : {true, false}) {
+      INFO(Case::name << ", threshold " << threshold << (reserved ? ", reserved" : ", not reserved"));
+      auto pred = Case::make(m, o);
+      if (reserved) pred.reserve(N);
+      auto out = Case::output_for(pred);
+      Eigen::VectorXd y(m), u(Case::inputs);
+      const Allocations a = count_allocations([&] {
+        for (std::size_t k = 0; k < N; ++k) {
+          pred.predict(out);
+          y = s.Y.col(Eigen::Index(k));
+          u = s.U.col(Eigen::Index(k));
+          Case::update(pred, y, u);
+        }
+      });
+      REQUIRE(pred.epoch() == 8);
+      if (reserved) {
+        CHECK(a.eigen == 0);
+        CHECK(a.operator_new == 0);
+      } else {
+        CHECK(a.eigen + a.operator_new > 0);
+      }
+    }
+  }
+}
+
 TEST_CASE("nomalloc: Simulator::step_into and SteadyStateKalmanFilter predict(out) / update(y)", "[nomalloc]") {
   for (const System& sys : {onlinekf_test::stable_siso_system(), onlinekf_test::stable_mimo_system(),
                             onlinekf::paper_system<double>()}) {
