@@ -161,6 +161,12 @@ py::class_<WithGaps<P>> bind_predictor(py::module_& mod, const char* intro, cons
                              "Whether rounding_error_bound exceeds 0.01: the working precision no longer supports the\n"
                              "fit.  A status, not an error: update() keeps working, and the first update after which it\n"
                              "holds emits one RuntimeWarning per object.  Refreshed at each re-fit (epoch start).")
+      .def("reserve", [](Bound& p, py::handle steps) { p.reserve(static_cast<std::size_t>(to_count(steps, "steps"))); },
+           py::arg("steps"),
+           "For real-time loops: allocate now (and write once) the history and, with refit='spread', every\n"
+           "fit that the updates before time `steps` need, so that none of them allocates.  Changes no\n"
+           "result and is not saved (call it again after load()).  ValueError if steps is not a\n"
+           "non-negative integer or is beyond the largest history.")
       .def("__repr__", [](const Bound& p) {
         std::string extra;
         if constexpr (kStacked) extra = ", horizon=" + std::to_string(p.horizon());

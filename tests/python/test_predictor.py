@@ -247,6 +247,27 @@ def test_predict_sequence_equals_streaming_bitwise(method):
     assert p.n_observed == 600
 
 
+@pytest.mark.parametrize("cls, args", [(onlinekf.OnlinePredictor, (1,)), (onlinekf.MultiStepPredictor, (1, 2)),
+                                       (onlinekf.InputPredictor, (1, 1))])
+def test_reserve_changes_no_result_and_rejects_bad_steps(cls, args):
+    # Against the same predictor without reserve(): the same bits and the same state image.
+    Y = onlinekf.paper_system().simulate(700, seed=8)
+    U = np.random.default_rng(9).standard_normal((700, 1))
+    data = (Y, U) if cls is onlinekf.InputPredictor else (Y,)
+    for refit in ("epoch_start", "spread"):
+        a, b = cls(*args, t_init=20, refit=refit), cls(*args, t_init=20, refit=refit)
+        b.reserve(500)
+        assert np.array_equal(a.predict_sequence(*data), b.predict_sequence(*data), equal_nan=True)
+        assert a.to_bytes() == b.to_bytes()
+        before = b.to_bytes()
+        for bad in (-1, 1.5, "10", True, 2**64):
+            with pytest.raises(ValueError, match="steps"):
+                b.reserve(bad)
+        with pytest.raises(ValueError, match="reserve: steps = .* is too large"):
+            b.reserve(2**62)
+        assert b.to_bytes() == before
+
+
 def test_paper_system_streaming_equals_batch_long_run():
     # The paper's marginally stable system, where Auto switches to the
     # square-root update as cond(V_bar) grows.
