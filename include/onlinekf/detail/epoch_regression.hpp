@@ -469,8 +469,15 @@ class EpochRegression {
       cond_half = cond = Scalar(0);
       allocate();
       sqrt_lambda = std::sqrt(static_cast<Scalar>(e.options_.lambda));
+      // Init zeroes a page's worth of entries per update, or more in short
+      // epochs so that it takes at most an eighth of the epoch (T' / 2
+      // updates; T_init in the warm-up), leaving the rest to the rows and
+      // the stages.
+      const std::size_t eighth = std::max<std::size_t>(1, (T == e.t_init_ ? T : T / 2) / 8);
+      init_rate = std::max<std::size_t>(4096 / sizeof(Scalar), (storage_entries() + eighth - 1) / eighth);
       active = true;
     }
+    std::size_t init_rate = 0;  // entries Init zeroes per update (start())
     Scalar sqrt_lambda{};
     Eigen::Index dn = 0, mn = 0;  // d' and the targets
     // Sizes the storage for d' (Eigen's resize to the current size does not
@@ -507,14 +514,14 @@ class EpochRegression {
       if (convert) sm.clear_vectors();
       stage = kRows;
     }
-    // Zeroes the next 4096 bytes' worth of entries (at most two pages
-    // touched); a fixed amount per update, so that the stages' timing, and
+    // Zeroes the next init_rate entries (a page's worth, or more in short
+    // epochs); a fixed amount per update, so that the stages' timing, and
     // with it the state file, does not depend on where the storage lies.
     void init_page() {
       Scalar* ptr[4];
       std::size_t len[4];
       const std::size_t n = ranges(ptr, len);
-      std::size_t todo = 4096 / sizeof(Scalar), offset = init;
+      std::size_t todo = init_rate, offset = init;
       for (std::size_t i = 0; i < n && todo > 0; ++i) {
         if (offset >= len[i]) {
           offset -= len[i];
@@ -988,8 +995,10 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
     // A version-2 file of the two-rows-a-step fit has no stage: Rows.
     const std::uint64_t stage =
         r.has("spread_stage") ? r.get_u64("spread_stage") : static_cast<std::uint64_t>(SpreadFit::kRows);
-    // After the rows the cursor is at the newest sample, k - 1 - f (k >= T + 1 > f here).
-    if (stage > SpreadFit::kReady || (stage > SpreadFit::kRows && cursor + layout_.lead != k) ||
+    // From the snapshot on (and without Auto from stage Half on) the cursor is
+    // at the newest sample, k - 1 - f; Auto's Half and Wait may still have a backlog.
+    if (stage > SpreadFit::kReady ||
+        (stage > SpreadFit::kRows && cursor + layout_.lead != k && !(have_half && stage <= SpreadFit::kWait)) ||
         (stage == SpreadFit::kHalf && !have_half))
       fail("inconsistent spread re-fit (stage = " + std::to_string(stage) + ")");
     const Eigen::Index dn = static_cast<Eigen::Index>(spread.p) * layout_.record();
@@ -1179,10 +1188,13 @@ void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final) {
     s.zero_storage(true);
   }
   spread_rows(newest, final ? std::numeric_limits<std::size_t>::max() : SpreadFit::kRowsPerStep);
-  // The stages start once every complete sample is in: not while the
-  // backlog lasts, and in the warm-up not before the first sample
-  // (cursor = p' > newest + 1) nor before Auto's first half.
-  if (s.cursor != newest + 1 || (s.choose && !s.have_half)) return;
+  // The stages start once Auto's first half is in (its estimate runs while
+  // the backlog lasts, which leaves short epochs more updates for the rest),
+  // or without Auto once every complete sample is in.  The snapshot waits
+  // for every complete sample: not while the backlog lasts, and in the
+  // warm-up not before the first sample (cursor = p' > newest + 1).
+  const bool caught_up = s.cursor == newest + 1;
+  if (s.choose ? !s.have_half : !caught_up) return;
   const Eigen::Index d = s.dim(*this);
   const std::size_t rec = static_cast<std::size_t>(layout_.record());
   auto decide = [&] {
@@ -1206,7 +1218,12 @@ void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final) {
   if (s.stage <= SpreadFit::kFull) need += est_units + 1;
   if (s.stage <= SpreadFit::kConvert && s.convert)
     need += static_cast<std::size_t>(d) + 1 - (s.stage == SpreadFit::kConvert ? s.col : 0);
-  const std::size_t rate = std::max<std::size_t>(SpreadFit::kUnitsPerStep, (need + left - 1) / left);
+  // With a possible conversion to Sherman-Morrison, the stages get half the
+  // updates left: the rest is for the replay of the samples after the
+  // snapshot (a rank-one update each, about two units), which otherwise
+  // lands on the last updates of a short epoch.
+  const std::size_t span = s.convert ? std::max<std::size_t>(1, left / 2) : left;
+  const std::size_t rate = std::max<std::size_t>(SpreadFit::kUnitsPerStep, (need + span - 1) / span);
   int units = final ? std::numeric_limits<int>::max() : static_cast<int>(std::min<std::size_t>(rate, 1 << 20));
   while (units > 0 && s.stage < SpreadFit::kReplay) {
     switch (s.stage) {
@@ -1227,7 +1244,7 @@ void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final) {
         // In the warm-up (where every epoch is short, L > T_init) the
         // snapshot also waits for three quarters of the samples, so that
         // Auto's estimate and its extrapolation see most of them.
-        if (!final && (newest + layout_.lead + 1 + s.lead_steps(*this) < s.T ||
+        if (!final && (!caught_up || newest + layout_.lead + 1 + s.lead_steps(*this) < s.T ||
                        (epoch_ == 0 && 4 * (s.cursor - s.p) < 3 * (s.T - layout_.lead - s.p)))) {
           units = 0;
           break;

@@ -385,12 +385,13 @@ std::set<int> check_restore_every_step(Predictor& pred, const char* kind, std::s
 TEST_CASE("spread re-fit: a state saved after any update across an epoch start continues bit for bit",
           "[epoch_regression][spread]") {
   // T = 320 ... 639 builds the fit of T' = 640 (p' = ceil(2 ln 640) = 13):
-  // its backlog is absorbed near k = 480, then the condition estimates, the
-  // choice, the conversion to P and its replay run until the epoch start;
-  // saving after every update of k = 440 ... 659 covers every stage and the
-  // start of the next epoch's fit (its storage initialised a page per
-  // update, then its rows).
-  const std::size_t N = 700, begin = 440, end = 660;
+  // its rows pass Auto's first half near k = 420, whose estimate then runs
+  // while the backlog is absorbed (near k = 480), then the snapshot's
+  // estimate, the choice, the conversion to P and its replay run until the
+  // epoch start; saving after every update of k = 400 ... 659 covers every
+  // stage and the start of the next epoch's fit (its storage initialised a
+  // page per update, then its rows).
+  const std::size_t N = 700, begin = 400, end = 660;
   SECTION("stable two-output system, Auto (Sherman-Morrison chosen)") {
     const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 21, N);
     OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
@@ -438,17 +439,17 @@ TEST_CASE("spread re-fit: a state saved after any update across an epoch start c
 TEST_CASE("spread re-fit: the first epoch's fit is built during the warm-up, and a state saved there continues bit "
           "for bit",
           "[epoch_regression][spread]") {
-  // T_init = 40, beta = 2: p_1 = ceil(2 ln 40) = 8, samples t = 8 ... 39.
-  // Saving after every update of k = 0 ... 59 covers the warm-up's stages
+  // T_init = 80, beta = 2: p_1 = ceil(2 ln 80) = 9, samples t = 9 ... 79.
+  // Saving after every update of k = 0 ... 99 covers the warm-up's stages
   // (storage, rows from the first complete sample on, Auto's two estimates,
-  // the conversion) and the first epoch start.
-  const std::size_t N = 120;
+  // the conversion, the replay) and the first epoch start.
+  const std::size_t N = 160;
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 25, N);
-  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 40, 2.0);
+  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 80, 2.0);
   o.refit = RefitSchedule::Spread;
   Online pred(2, o);
   const std::set<int> stages = check_restore_every_step(
-      pred, "OnlinePredictor", N, 0, 60, [&](Online& p, std::size_t k) { p.update(Y.col(Eigen::Index(k))); });
+      pred, "OnlinePredictor", N, 0, 100, [&](Online& p, std::size_t k) { p.update(Y.col(Eigen::Index(k))); });
   // A fit in progress from the first update (stage 0 = init ... 7 = ready),
   // and every stage of the Sherman-Morrison path in the warm-up.
   CHECK(stages.count(-1) == 0);
