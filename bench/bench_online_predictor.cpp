@@ -92,6 +92,81 @@ void predict_update_args(benchmark::internal::Benchmark* b) {
 }
 BENCHMARK(BM_PredictUpdate)->Apply(predict_update_args)->Complexity(benchmark::oNSquared);
 
+// The reference for BM_PredictUpdate's overhead: a plain, self-contained
+// fixed-size Eigen Sherman-Morrison step (the recursion after eq. (11),
+// m = 1, no input checks, no history, no epochs), on the same data and the
+// same time steps as BM_PredictUpdate/method:0/m:1/d:D (the state is re-made,
+// timing paused, at the same steps).  Per step: the prediction y~ = G z, then
+// g = P z, the gain k = g / (1 + z^T g), P -= k g^T, G += (y - y~) k^T, and z
+// becomes the regressor of the next step.  z = [y_{k-D}; ...; y_{k-1}] is a
+// window of a doubled ring of 2 D entries (each y is written twice, at slot
+// and slot + D), so no step copies the regressor.  Ratio of the two =
+// the cost of the public API around the kernel.
+template <int D>
+class PlainShermanMorrison {
+ public:
+  PlainShermanMorrison() { reset(); }
+  void reset() {
+    P_.setIdentity();  // (lambda I)^{-1}, lambda = 1
+    G_.setZero();
+    ring_.setZero();
+    pos_ = 0;
+  }
+  // G z: the prediction of the next observation.
+  double predict() const { return G_.dot(z()); }
+  void update(double y) {
+    const auto zk = z();
+    const double pred = G_.dot(zk);
+    const Eigen::Matrix<double, D, 1> g = P_ * zk;
+    const Eigen::Matrix<double, D, 1> k = g / (1.0 + zk.dot(g));
+    P_.noalias() -= k * g.transpose();
+    G_ += (y - pred) * k.transpose();
+    ring_(pos_) = y;
+    ring_(pos_ + D) = y;
+    pos_ = pos_ + 1 == D ? 0 : pos_ + 1;
+  }
+
+ private:
+  Eigen::Map<const Eigen::Matrix<double, D, 1>> z() const {
+    return Eigen::Map<const Eigen::Matrix<double, D, 1>>(ring_.data() + pos_);
+  }
+  Eigen::Matrix<double, D, D> P_;
+  Eigen::Matrix<double, 1, D> G_;
+  Eigen::Matrix<double, 2 * D, 1> ring_;
+  int pos_ = 0;
+};
+
+template <int D>
+void BM_PlainShermanMorrison(benchmark::State& state) {
+  // BM_PredictUpdate's T_init, epoch end and data for method 0, m = 1, d = D.
+  const std::size_t t_init = std::max<std::size_t>(4 * D, 256);
+  const std::size_t epoch_end = 2 * t_init;
+  const auto ys = stable_data(1, epoch_end, 1);
+  PlainShermanMorrison<D> sm;
+  auto fresh = [&]() {
+    sm.reset();
+    for (std::size_t k = 0; k < t_init; ++k) sm.update(ys[k](0));
+  };
+  fresh();
+  Eigen::VectorXd out(1);
+  std::size_t k = t_init;
+  for (auto _ : state) {
+    if (k + 1 == epoch_end) {
+      state.PauseTiming();
+      fresh();
+      k = t_init;
+      state.ResumeTiming();
+    }
+    out(0) = sm.predict();
+    benchmark::DoNotOptimize(out.data());
+    sm.update(ys[k](0));
+    ++k;
+  }
+  state.counters["d"] = double(D);
+}
+BENCHMARK_TEMPLATE(BM_PlainShermanMorrison, 6)->Name("BM_PlainShermanMorrison/d:6");
+BENCHMARK_TEMPLATE(BM_PlainShermanMorrison, 13)->Name("BM_PlainShermanMorrison/d:13");
+
 // The epoch re-fit (chunked Householder QR + condition estimate + state
 // set-up) at T observations, d = 16, m = 1: timed as the one update() that
 // crosses the epoch boundary.

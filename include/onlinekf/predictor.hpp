@@ -73,16 +73,7 @@ class Predictor : public detail::EpochRegression<typename PredictorTraits<Derive
   /// Returns false, leaving `out` untouched, during the warm-up.  Throws
   /// std::invalid_argument if `out` has the wrong shape.
   bool predict(Eigen::Ref<Prediction> out) const {
-    const Eigen::Index cols = prediction_cols();
-    if (out.rows() != this->m() || out.cols() != cols) {
-      if constexpr (Traits::kMatrixPrediction)
-        detail::throw_invalid_argument(std::string(Traits::kName) + "::predict: out must be " +
-                                       detail::shape_string(this->m(), cols) + ", got " +
-                                       detail::shape_string(out.rows(), out.cols()));
-      else
-        detail::throw_invalid_argument(std::string(Traits::kName) + "::predict: out must have " +
-                                       std::to_string(this->m()) + " entries, got " + std::to_string(out.size()));
-    }
+    if (out.rows() != this->m() || out.cols() != prediction_cols()) fail_out_shape(out.rows(), out.cols());
     if (!this->ready()) return false;
     out = prediction_map();
     return true;
@@ -208,6 +199,17 @@ class Predictor : public detail::EpochRegression<typename PredictorTraits<Derive
       : Engine(Traits::kName, layout, options) {}
 
  private:
+  // predict(out)'s error for an `out` of rows x cols (out of line, so that
+  // predict(out) itself stays small enough to inline).
+  [[noreturn]] void fail_out_shape(Eigen::Index rows, Eigen::Index cols) const {
+    if constexpr (Traits::kMatrixPrediction)
+      detail::throw_invalid_argument(std::string(Traits::kName) + "::predict: out must be " +
+                                     detail::shape_string(this->m(), prediction_cols()) + ", got " +
+                                     detail::shape_string(rows, cols));
+    else
+      detail::throw_invalid_argument(std::string(Traits::kName) + "::predict: out must have " +
+                                     std::to_string(this->m()) + " entries, got " + std::to_string(rows * cols));
+  }
   Eigen::Index prediction_cols() const { return static_cast<Eigen::Index>(this->layout().lead + 1); }
   Eigen::Map<const Matrix> prediction_map() const {
     return Eigen::Map<const Matrix>(this->prediction().data(), this->m(), prediction_cols());

@@ -282,16 +282,12 @@ class EpochRegression {
     if (v.size() != size)
       fail_update(name, std::string(" must have ") + std::to_string(size) + " entries, got " + std::to_string(v.size()));
     const Scalar bound = max_observation();
-    bool finite = true, bounded = true;
-    for (Eigen::Index i = 0; i < size; ++i) {
-      const auto x = v(i);  // checked in the caller's type, before any rounding to Scalar
-      finite = finite && std::isfinite(x);
-      bounded = bounded && std::abs(x) <= bound;
-    }
-    if (!finite) fail_update(name, " has a NaN or infinite entry");
-    if (!bounded)
-      fail_update(name, " has an entry larger than " + std::to_string(double(bound)) +
-                            " in magnitude; rescale the observations");
+    // |x| <= bound is false for NaN and +-inf too: one compare per entry
+    // (in the caller's type, before any rounding to Scalar), and only on
+    // failure a second pass for the message.
+    bool ok = true;
+    for (Eigen::Index i = 0; i < size; ++i) ok &= std::abs(v(i)) <= bound;
+    if (!ok) fail_entries(name, v, size);
   }
 
   /// Room for one more record (only the warm-up can allocate: each re-fit
@@ -317,7 +313,17 @@ class EpochRegression {
   /// t = k - f, which also prepares the prediction from Z_{k+1}; at an epoch
   /// boundary the re-fit.  If it throws (std::domain_error: the re-fit
   /// overflowed) the record is removed again and nothing has changed.
-  void advance();
+  /// The common step -- inside an epoch, no spread re-fit, no breakdown --
+  /// is inline; every other case is advance_general().
+  void advance() {
+    if (k_ + 1 != next_refit_ && ready() && options_.refit != RefitSchedule::Spread && rank_one_step(k_)) {
+      k_ = k_ + 1;
+      return;
+    }
+    // A breakdown (rank_one_step() false) changed nothing: advance_general()
+    // repeats the step, which fails the same way, and re-fits.
+    advance_general();
+  }
 
   /// eq. (7): the regressor Z_t of time t with past horizon p, the records
   /// t - p ... t - 1 of the history, oldest first (d = p (m + q) entries;
@@ -335,8 +341,31 @@ class EpochRegression {
   Matrix raw_coefficients() const;
 
  private:
+  // advance() for every case (an epoch boundary, the spread re-fit, a
+  // breakdown, the warm-up).
+  void advance_general();
+  // The rank-one update of advance() at time k with the sample t = k - f:
+  // regressor records t - p ... t - 1, target right after it; the next
+  // sample's regressor is one record later, and the next prediction's
+  // regressor is records k + 1 - p ... k.  False if it broke down.
+  bool rank_one_step(std::size_t k) {
+    const std::size_t r = static_cast<std::size_t>(layout_.record());
+    const Scalar* z = regressor(k - layout_.lead, p_);
+    const Scalar* y = z + p_ * r;
+    const Scalar* z_pred = regressor(k + 1, p_);
+    return active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
+  }
+
   [[noreturn]] void fail_update(const char* name, const std::string& what) const {
     detail::throw_invalid_argument(std::string(who_) + "::update: " + name + what);
+  }
+  // check_entries()' error: a NaN or infinite entry first, else the bound.
+  template <typename DV>
+  [[noreturn]] void fail_entries(const char* name, const Eigen::MatrixBase<DV>& v, Eigen::Index size) const {
+    for (Eigen::Index i = 0; i < size; ++i)
+      if (!std::isfinite(v(i))) fail_update(name, " has a NaN or infinite entry");
+    fail_update(name, " has an entry larger than " + std::to_string(double(max_observation())) +
+                          " in magnitude; rescale the observations");
   }
 
   static std::string scalar_name() {
@@ -1095,7 +1124,7 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
 }
 
 template <typename Scalar_>
-void EpochRegression<Scalar_>::advance() {
+void EpochRegression<Scalar_>::advance_general() {
   const std::size_t k = k_;
   const bool boundary = (k + 1 == next_refit_);
   // With a final p (steady_) an epoch start re-fits nothing: the update
@@ -1104,16 +1133,7 @@ void EpochRegression<Scalar_>::advance() {
   const bool refit_now = boundary && !steady_;
   const std::size_t r = static_cast<std::size_t>(layout_.record());
   bool ok = true;
-  if (!refit_now && ready()) {
-    // Sample t = k - f: regressor records t - p ... t - 1, target right
-    // after it; the next sample's regressor is one record later, and the
-    // next prediction's regressor is records k + 1 - p ... k.
-    const std::size_t t = k - layout_.lead;
-    const Scalar* z = regressor(t, p_);
-    const Scalar* y = z + p_ * r;
-    const Scalar* z_pred = regressor(k + 1, p_);
-    ok = active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
-  }
+  if (!refit_now && ready()) ok = rank_one_step(k);
   if (!boundary && options_.refit == RefitSchedule::Spread) {
     // One group of the previous epoch's storage freed (see commit(); not
     // part of the state).

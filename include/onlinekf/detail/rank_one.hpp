@@ -70,14 +70,19 @@ Fn select_kernel(Eigen::Index d) {
 
 /// x^T y for a compile-time length D, with four partial sums so that the
 /// multiply-adds do not form one serial dependency chain.
+/// (The four sums are the lanes of one fixed-size array, so that they run as
+/// SIMD packets: the same operations in the same order, lane by lane.)
 template <int D, typename Scalar>
 inline Scalar dot(const Scalar* x, const Scalar* y) {
   static_assert(D >= 1, "dot<D> needs a compile-time length");
   constexpr int kBody = D - D % 4;
-  Scalar acc[4] = {Scalar(0), Scalar(0), Scalar(0), Scalar(0)};
-  for (int i = 0; i < kBody; i += 4)
-    for (int l = 0; l < 4; ++l) acc[l] += x[i + l] * y[i + l];
-  for (int l = 0; l < D % 4; ++l) acc[l] += x[kBody + l] * y[kBody + l];
+  using Lanes = Eigen::Array<Scalar, 4, 1>;
+  Lanes acc = Lanes::Zero();
+  for (int i = 0; i < kBody; i += 4) acc += Eigen::Map<const Lanes>(x + i) * Eigen::Map<const Lanes>(y + i);
+  if constexpr (D % 4 != 0) {
+    using Tail = Eigen::Array<Scalar, D % 4, 1>;
+    acc.template head<D % 4>() += Eigen::Map<const Tail>(x + kBody) * Eigen::Map<const Tail>(y + kBody);
+  }
   return (acc[0] + acc[1]) + (acc[2] + acc[3]);
 }
 
@@ -259,20 +264,25 @@ class ShermanMorrisonState {
         return run_fixed(s, z, y, zn, zp);
       }
     }
-    static bool run_fixed(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* zn,
-                          const Scalar* zp) {
+    EIGEN_ALWAYS_INLINE static bool run_fixed(ShermanMorrisonState& s, const Scalar* z, const Scalar* y,
+                                              const Scalar* zn, const Scalar* zp) {
       const Eigen::Index m = s.m_;
-      Scalar* ONLINEKF_RESTRICT g = s.g_.data();
-      Scalar* ONLINEKF_RESTRICT h = s.h_.data();
-      Scalar* ONLINEKF_RESTRICT gn = s.gn_.data();
+      const Scalar* ONLINEKF_RESTRICT g = s.g_.data();
       Scalar* ONLINEKF_RESTRICT P = s.P_.data();
-      using Col = Eigen::Map<Eigen::Matrix<Scalar, D, 1>>;
+      using Fixed = Eigen::Matrix<Scalar, D, 1>;
+      using Col = Eigen::Map<Fixed>;
       const Scalar zg = dot<D>(z, g);
-      if (broken(zg, Eigen::Map<const Vector<Scalar>>(z, D), s.g_)) return false;
+      // The breakdown test's common case inline (zg >= 0 and 1 + zg finite:
+      // not broken); the rest, with its two norms, only when it can hold.
+      if (!(zg >= Scalar(0) && std::isfinite(Scalar(1) + zg)) &&
+          broken(zg, Eigen::Map<const Vector<Scalar>>(z, D), s.g_))
+        return false;
       const Scalar a = Scalar(1) / (Scalar(1) + zg);
-      Col hv(h), gnv(gn);
-      hv = a * Col(g);
-      gnv.setZero();
+      // h = a g and gn = P_k z_next are locals (registers): through the
+      // heap vectors every column would store gn and load it back (a
+      // store-to-load chain of D steps), since the maps lose the restrict.
+      const Fixed hv = a * Eigen::Map<const Fixed>(g);
+      Fixed gnv = Fixed::Zero();
       // P <- P - h g^T and gn = P_k z_next, column by column (fixed-size
       // vector operations: explicit SIMD packets, cheap to compile).
       for (int j = 0; j < D; ++j) {
@@ -288,6 +298,7 @@ class ShermanMorrisonState {
         Col(Gr) += e * hv;
         s.pred_(r) = dot<D>(Gr, zp);
       }
+      Col(s.gn_.data()) = gnv;
       s.g_.swap(s.gn_);  // g <- P_k z_next (swaps buffers, no copy)
       return true;
     }
