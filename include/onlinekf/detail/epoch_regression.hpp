@@ -1208,13 +1208,17 @@ void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final) {
     s.zero_storage(true);
   }
   spread_rows(newest, final ? std::numeric_limits<std::size_t>::max() : SpreadFit::kRowsPerStep);
-  // The stages start once Auto's first half is in (its estimate runs while
-  // the backlog lasts, which leaves short epochs more updates for the rest),
-  // or without Auto once every complete sample is in.  The snapshot waits
-  // for every complete sample: not while the backlog lasts, and in the
-  // warm-up not before the first sample (cursor = p' > newest + 1).
+  // The stages start once every complete sample is in: not while the
+  // backlog lasts, and in the warm-up not before the first sample
+  // (cursor = p' > newest + 1) nor before Auto's first half.  In a short
+  // epoch (fewer than 2 L updates: T_init in the warm-up, T' / 2 after it)
+  // Auto's first-half estimate already runs while the backlog lasts, which
+  // leaves the rest more updates; in a long one the backlog's three rows a
+  // step and the estimate would add up in the same updates.  The snapshot
+  // always waits for every complete sample.
   const bool caught_up = s.cursor == newest + 1;
-  if (s.choose ? !s.have_half : !caught_up) return;
+  const bool short_epoch = (s.T == t_init_ ? s.T : s.T / 2) < 2 * s.lead_steps(*this);
+  if (!(caught_up && (!s.choose || s.have_half)) && !(s.choose && s.have_half && short_epoch)) return;
   const Eigen::Index d = s.dim(*this);
   const std::size_t rec = static_cast<std::size_t>(layout_.record());
   auto decide = [&] {

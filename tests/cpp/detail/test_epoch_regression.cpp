@@ -385,13 +385,12 @@ std::set<int> check_restore_every_step(Predictor& pred, const char* kind, std::s
 TEST_CASE("spread re-fit: a state saved after any update across an epoch start continues bit for bit",
           "[epoch_regression][spread]") {
   // T = 320 ... 639 builds the fit of T' = 640 (p' = ceil(2 ln 640) = 13):
-  // its rows pass Auto's first half near k = 420, whose estimate then runs
-  // while the backlog is absorbed (near k = 480), then the snapshot's
-  // estimate, the choice, the conversion to P and its replay run until the
-  // epoch start; saving after every update of k = 400 ... 659 covers every
-  // stage and the start of the next epoch's fit (its storage initialised a
-  // page per update, then its rows).
-  const std::size_t N = 700, begin = 400, end = 660;
+  // its backlog is absorbed near k = 480, then the condition estimates, the
+  // choice, the conversion to P and its replay run until the epoch start;
+  // saving after every update of k = 440 ... 659 covers every stage and the
+  // start of the next epoch's fit (its storage initialised a page per
+  // update, then its rows).
+  const std::size_t N = 700, begin = 440, end = 660;
   SECTION("stable two-output system, Auto (Sherman-Morrison chosen)") {
     const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 21, N);
     OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
