@@ -192,8 +192,9 @@ class EpochRegression {
   /// updates before time `steps` need (rounded up to the end of the epoch
   /// that contains step steps - 1) and writes each of its pages once, so
   /// that none of those updates allocates, frees or faults in history
-  /// storage; with RefitSchedule::Spread no update before `steps` then
-  /// allocates more than one spread-fit group.  Like std::vector::reserve it
+  /// storage; with RefitSchedule::Spread it also allocates and touches the
+  /// fit that each epoch start before `steps` begins, so that none of those
+  /// updates allocates at all.  Like std::vector::reserve it
   /// changes no result and is not part of the saved state (call it again
   /// after load()).  No effect once the history is released.  Throws
   /// std::invalid_argument if `steps` is beyond the largest history, or
@@ -464,6 +465,11 @@ class EpochRegression {
     GramConditionEstimator<Scalar> est;
     // Dimension d' of the next epoch.
     Eigen::Index dim(const EpochRegression& e) const { return static_cast<Eigen::Index>(p) * e.layout_.record(); }
+    // Whether this is the first epoch's fit, built during the warm-up.
+    bool in_warm_up(const EpochRegression& e) const { return T == e.t_init_; }
+    // The updates this fit is built over: T_init in the warm-up, else the
+    // current epoch, T' / 2.
+    std::size_t span(const EpochRegression& e) const { return in_warm_up(e) ? T : T / 2; }
     // Updates before the epoch start that Full, Convert and Replay need at
     // most (see above): Full 1 + 2 kMaxSteps / kUnitsPerStep, Convert
     // 1 + d' / kUnitsPerStep + 1, Replay half of those rows (3 a step, one
@@ -502,7 +508,7 @@ class EpochRegression {
       // epochs so that it takes at most an eighth of the epoch (T' / 2
       // updates; T_init in the warm-up), leaving the rest to the rows and
       // the stages.
-      const std::size_t eighth = std::max<std::size_t>(1, (T == e.t_init_ ? T : T / 2) / 8);
+      const std::size_t eighth = std::max<std::size_t>(1, span(e) / 8);
       init_rate = std::max<std::size_t>(4096 / sizeof(Scalar), (storage_entries() + eighth - 1) / eighth);
       active = true;
     }
@@ -714,13 +720,15 @@ class EpochRegression {
   struct Prepared {
     std::vector<SpreadFit> fits;
   };
-  // Moves the prepared fit of the epoch starting at T, if any, into s.
-  void take_prepared(SpreadFit& s, std::size_t T) {
+  // The prepared fit of the epoch starting at T, or null.
+  SpreadFit* find_prepared(std::size_t T) {
     for (SpreadFit& f : prepared_.fits)
-      if (f.active && f.T == T) {
-        std::swap(s, f);
-        return;
-      }
+      if (f.active && f.T == T) return &f;
+    return nullptr;
+  }
+  // Moves the prepared fit of the epoch starting at T, if any, into s (no allocation).
+  void take_prepared(SpreadFit& s, std::size_t T) {
+    if (SpreadFit* f = find_prepared(T)) std::swap(s, *f);
   }
   // Copies up to `records` more records of the history into shadow_ (the
   // Spread schedule's next history buffer, see install()); no allocation.
@@ -815,22 +823,26 @@ void EpochRegression<Scalar_>::reserve(std::size_t steps) {
     grown.reserve(want);
     grown.assign(history_.begin(), history_.end());
   }
-  // Spread: the fit that each epoch start before `steps` begins, allocated
-  // and written once now (start() then allocates nothing, and stage Init
-  // rewrites zeros on pages already faulted in).
+  // Spread: the fit that each epoch start E before `steps` begins (for
+  // 2 E), allocated and written once now (start() then allocates nothing,
+  // and stage Init rewrites zeros on pages already faulted in); one that an
+  // earlier reserve() prepared is moved over in the commit.
   std::vector<SpreadFit> fits;
-  if (options_.refit == RefitSchedule::Spread) {
-    for (std::size_t E = next_refit_; E <= steps && !last_refit(E); E *= 2) {
-      fits.emplace_back();
-      take_prepared(fits.back(), 2 * E);
-      if (!fits.back().active) {
-        fits.back().start(*this, 2 * E);
-        fits.back().zero_storage(false);
-      }
+  const bool spread = options_.refit == RefitSchedule::Spread;
+  for (std::size_t E = next_refit_; spread && E <= steps && !last_refit(E); E *= 2) {
+    fits.emplace_back();
+    if (!find_prepared(2 * E)) {
+      fits.back().start(*this, 2 * E);
+      fits.back().zero_storage(false);
     }
   }
   // Commit (nothing below throws).
   if (grown.capacity() != 0) history_.swap(grown);
+  std::size_t E = next_refit_;
+  for (SpreadFit& f : fits) {
+    if (!f.active) take_prepared(f, 2 * E);
+    E *= 2;
+  }
   prepared_.fits.swap(fits);
   // Writes every page of the spare capacity once, so that no later append
   // faults a page in (resize within the capacity: no reallocation).
@@ -1217,7 +1229,7 @@ void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final) {
   // step and the estimate would add up in the same updates.  The snapshot
   // always waits for every complete sample.
   const bool caught_up = s.cursor == newest + 1;
-  const bool short_epoch = (s.T == t_init_ ? s.T : s.T / 2) < 2 * s.lead_steps(*this);
+  const bool short_epoch = s.span(*this) < 2 * s.lead_steps(*this);
   if (!(caught_up && (!s.choose || s.have_half)) && !(s.choose && s.have_half && short_epoch)) return;
   const Eigen::Index d = s.dim(*this);
   const std::size_t rec = static_cast<std::size_t>(layout_.record());
@@ -1269,7 +1281,7 @@ void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final) {
         // snapshot also waits for three quarters of the samples, so that
         // Auto's estimate and its extrapolation see most of them.
         if (!final && (!caught_up || newest + layout_.lead + 1 + s.lead_steps(*this) < s.T ||
-                       (epoch_ == 0 && 4 * (s.cursor - s.p) < 3 * (s.T - layout_.lead - s.p)))) {
+                       (s.in_warm_up(*this) && 4 * (s.cursor - s.p) < 3 * (s.T - layout_.lead - s.p)))) {
           units = 0;
           break;
         }

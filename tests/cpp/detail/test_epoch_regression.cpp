@@ -469,7 +469,10 @@ TEST_CASE("reserve(): the same results, and a clear error for an impossible size
       o.auto_condition_threshold = 1e8;  // the form changes within the run
       Online a(1, o), b(1, o);
       for (std::size_t k = 0; k < N; ++k) {
-        if (k == at) b.reserve(1000);  // covers the epochs up to 640 ... 1279
+        if (k == at) {
+          b.reserve(500);   // then extended: the fits already prepared are kept
+          b.reserve(1000);  // covers the epochs up to 640 ... 1279
+        }
         if (a.ready()) REQUIRE(onlinekf_test::same_bits(*a.predict(), *b.predict()));
         a.update(Y.col(Eigen::Index(k)));
         b.update(Y.col(Eigen::Index(k)));

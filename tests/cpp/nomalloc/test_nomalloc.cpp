@@ -229,7 +229,10 @@ TEMPLATE_TEST_CASE("nomalloc: after reserve(N), Spread allocates nothing in N up
     for (const bool reserved : {true, false}) {
       INFO(Case::name << ", threshold " << threshold << (reserved ? ", reserved" : ", not reserved"));
       auto pred = Case::make(m, o);
-      if (reserved) pred.reserve(N);
+      if (reserved) {
+        pred.reserve(N / 2);  // extended below: the fits it prepared are kept
+        pred.reserve(N);
+      }
       auto out = Case::output_for(pred);
       Eigen::VectorXd y(m), u(Case::inputs);
       const Allocations a = count_allocations([&] {
