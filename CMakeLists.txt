@@ -35,7 +35,17 @@ option(ONLINEKF_BUILD_EXAMPLES "Build example programs (bench/paper_regret_table
 option(ONLINEKF_BUILD_PYTHON "Build the Python extension in python/ (turned on by scikit-build)" OFF)
 option(ONLINEKF_INSTALL "Generate install rules and the onlinekf CMake package" ${ONLINEKF_IS_TOP_LEVEL})
 option(ONLINEKF_BUILD_PRECOMPILED
-       "Define onlinekf::precompiled, the optional library of the double instantiations (see src/)" ON)
+       "Define onlinekf::precompiled, the optional library of the double (and float) instantiations (see src/)" ON)
+# The Python extension uses double only: its build leaves float out.
+if(SKBUILD)
+  set(_onlinekf_float_default OFF)
+else()
+  set(_onlinekf_float_default ON)
+endif()
+option(ONLINEKF_PRECOMPILE_FLOAT
+       "Put the float instantiations into onlinekf::precompiled too (defines ONLINEKF_PRECOMPILED_FLOAT)"
+       ${_onlinekf_float_default})
+unset(_onlinekf_float_default)
 set(ONLINEKF_SANITIZE "" CACHE STRING
     "Comma separated sanitizers for tests/bench, e.g. address,undefined (empty = none)")
 set(ONLINEKF_TEST_FILTER "" CACHE STRING
@@ -110,10 +120,11 @@ endif()
 
 # ---------------------------------------------------------------------------
 # onlinekf::precompiled (optional; the headers stay usable alone): a static
-# library of the explicit instantiations of the double classes.  Linking it
-# defines ONLINEKF_PRECOMPILED, under which the headers declare those
-# instantiations `extern template`, so a program's translation units do not
-# compile them again.  Built with `all` when it is installed (top level);
+# library of the explicit instantiations of the double classes (and, with
+# ONLINEKF_PRECOMPILE_FLOAT, of the float ones).  Linking it defines
+# ONLINEKF_PRECOMPILED (ONLINEKF_PRECOMPILED_FLOAT), under which the headers
+# declare those instantiations `extern template`, so a program's translation
+# units do not compile them again.  Built with `all` when it is installed (top level);
 # otherwise only when something links it.
 # ---------------------------------------------------------------------------
 if(ONLINEKF_BUILD_PRECOMPILED)

@@ -1,12 +1,13 @@
-# onlinekf::precompiled: the explicit instantiations, for double, of the
-# model classes, the DARE and decomposition cores (linalg.cpp, models.cpp) and
-# the three predictors with their engine (predictors.cpp), the bank
-# (predictor_bank.cpp) and monte_carlo() for dynamic-size systems
+# onlinekf::precompiled: the explicit instantiations, for double (and, with
+# ONLINEKF_PRECOMPILE_FLOAT, for float: the *_float.cpp files), of the model
+# classes, the DARE and decomposition cores (linalg.cpp, models.cpp) and the
+# three predictors with their engine (predictors.cpp), and for double of the
+# bank (predictor_bank.cpp) and monte_carlo() for dynamic-size systems
 # (monte_carlo.cpp), and the run-time choice of the bank kernels' vector
 # instruction set (bank_simd.cpp, onlinekf/simd.hpp).  PUBLIC
-# ONLINEKF_PRECOMPILED=1: the headers then declare these instantiations
-# extern, in the consumers and in this library's own files alike (so each is
-# compiled in exactly one of them).
+# ONLINEKF_PRECOMPILED=1 (ONLINEKF_PRECOMPILED_FLOAT=1): the headers then
+# declare these instantiations extern, in the consumers and in this library's
+# own files alike (so each is compiled in exactly one of them).
 if(ONLINEKF_INSTALL)
   set(_onlinekf_exclude "")
 else()
@@ -14,6 +15,12 @@ else()
 endif()
 add_library(onlinekf_precompiled STATIC ${_onlinekf_exclude} linalg.cpp models.cpp predictors.cpp predictor_bank.cpp
             bank_simd.cpp monte_carlo.cpp)
+# The float instantiations (the same three files with ONLINEKF_SCALAR float)
+# and the matching extern declarations in the headers.
+if(ONLINEKF_PRECOMPILE_FLOAT)
+  target_sources(onlinekf_precompiled PRIVATE linalg_float.cpp models_float.cpp predictors_float.cpp)
+  target_compile_definitions(onlinekf_precompiled PUBLIC ONLINEKF_PRECOMPILED_FLOAT=1)
+endif()
 # The bank's streams must equal scalar predictors bit for bit at every
 # vector level (bank_kernels.hpp): no a * b + c contracted into an FMA in
 # the AVX2 / AVX-512 copies of the kernels, nor in the rest of the bank.

@@ -1,26 +1,33 @@
-// onlinekf::precompiled: the model classes for double (the system, the
-// Kalman filter and its Markov parameters, the simulators).
+// onlinekf::precompiled: the model classes (the system, the Kalman filter
+// and its Markov parameters, the simulators) for ONLINEKF_SCALAR (double
+// here; models_float.cpp sets float).
 #include "onlinekf/closed_loop.hpp"
 #include "onlinekf/kalman_filter.hpp"
 #include "onlinekf/linear_system.hpp"
 #include "onlinekf/markov_parameters.hpp"
 #include "onlinekf/simulator.hpp"
 
+#ifndef ONLINEKF_SCALAR
+#define ONLINEKF_SCALAR double
+#endif
+
 namespace onlinekf {
 
 namespace detail {
-template Matrix<double> observability_matrix_dynamic<double>(const Matrix<double>&, const Matrix<double>&);
-template SteadyStateGains<double> steady_state_gains_dynamic<double>(const Matrix<double>&, const Matrix<double>&,
-                                                                     const Matrix<double>&, const Matrix<double>&);
+template Matrix<ONLINEKF_SCALAR> observability_matrix_dynamic<ONLINEKF_SCALAR>(const Matrix<ONLINEKF_SCALAR>&,
+                                                                               const Matrix<ONLINEKF_SCALAR>&);
+template SteadyStateGains<ONLINEKF_SCALAR> steady_state_gains_dynamic<ONLINEKF_SCALAR>(
+    const Matrix<ONLINEKF_SCALAR>&, const Matrix<ONLINEKF_SCALAR>&, const Matrix<ONLINEKF_SCALAR>&,
+    const Matrix<ONLINEKF_SCALAR>&);
 }  // namespace detail
 
-template class LinearSystem<double>;
-template class SteadyStateKalmanFilter<double>;
-template class Simulator<double>;
-template class ClosedLoopSimulator<double>;
-template Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic> markov_parameters(
-    const SteadyStateKalmanFilter<double>&, std::size_t);
-template Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic> input_markov_parameters(
-    const SteadyStateKalmanFilter<double>&, std::size_t);
+template class LinearSystem<ONLINEKF_SCALAR>;
+template class SteadyStateKalmanFilter<ONLINEKF_SCALAR>;
+template class Simulator<ONLINEKF_SCALAR>;
+template class ClosedLoopSimulator<ONLINEKF_SCALAR>;
+template Eigen::Matrix<ONLINEKF_SCALAR, Eigen::Dynamic, Eigen::Dynamic> markov_parameters(
+    const SteadyStateKalmanFilter<ONLINEKF_SCALAR>&, std::size_t);
+template Eigen::Matrix<ONLINEKF_SCALAR, Eigen::Dynamic, Eigen::Dynamic> input_markov_parameters(
+    const SteadyStateKalmanFilter<ONLINEKF_SCALAR>&, std::size_t);
 
 }  // namespace onlinekf

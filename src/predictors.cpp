@@ -1,6 +1,7 @@
-// onlinekf::precompiled: the three predictors for double, their shared base
-// and the engine under it (epochs and re-fits, the ridge factor, both
-// rank-one forms).  An explicit instantiation of a class does not
+// onlinekf::precompiled: the three predictors and the aggregate for
+// ONLINEKF_SCALAR (double here; predictors_float.cpp sets float), their
+// shared base and the engine under it (epochs and re-fits, the ridge factor,
+// both rank-one forms).  An explicit instantiation of a class does not
 // instantiate its base classes, so each level is listed.
 #include "onlinekf/aggregated_predictor.hpp"
 #include "onlinekf/detail/epoch_regression.hpp"
@@ -11,21 +12,25 @@
 #include "onlinekf/online_predictor.hpp"
 #include "onlinekf/predictor.hpp"
 
+#ifndef ONLINEKF_SCALAR
+#define ONLINEKF_SCALAR double
+#endif
+
 namespace onlinekf {
 
 namespace detail {
-template class ShermanMorrisonState<double>;
-template class SquareRootState<double>;
-template class RidgeFactorizer<double>;
-template class EpochRegression<double>;
+template class ShermanMorrisonState<ONLINEKF_SCALAR>;
+template class SquareRootState<ONLINEKF_SCALAR>;
+template class RidgeFactorizer<ONLINEKF_SCALAR>;
+template class EpochRegression<ONLINEKF_SCALAR>;
 }  // namespace detail
 
-template class Predictor<OnlinePredictor<double>>;
-template class Predictor<MultiStepPredictor<double>>;
-template class Predictor<InputPredictor<double>>;
-template class OnlinePredictor<double>;
-template class MultiStepPredictor<double>;
-template class InputPredictor<double>;
-template class AggregatedPredictor<double>;
+template class Predictor<OnlinePredictor<ONLINEKF_SCALAR>>;
+template class Predictor<MultiStepPredictor<ONLINEKF_SCALAR>>;
+template class Predictor<InputPredictor<ONLINEKF_SCALAR>>;
+template class OnlinePredictor<ONLINEKF_SCALAR>;
+template class MultiStepPredictor<ONLINEKF_SCALAR>;
+template class InputPredictor<ONLINEKF_SCALAR>;
+template class AggregatedPredictor<ONLINEKF_SCALAR>;
 
 }  // namespace onlinekf

@@ -363,5 +363,8 @@ AggregatedPredictor<Scalar_> AggregatedPredictor<Scalar_>::deserialize(std::stri
 // Compiled once in onlinekf::precompiled (src/predictors.cpp).
 extern template class AggregatedPredictor<double>;
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template class AggregatedPredictor<float>;
+#endif
 
 }  // namespace onlinekf

@@ -120,5 +120,8 @@ void ClosedLoopSimulator<Scalar_, N, M, U>::init(const detail::Matrix<Scalar>& L
 #if defined(ONLINEKF_PRECOMPILED)
 extern template class ClosedLoopSimulator<double>;
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template class ClosedLoopSimulator<float>;
+#endif
 
 }  // namespace onlinekf

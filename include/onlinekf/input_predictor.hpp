@@ -110,5 +110,9 @@ class InputPredictor : public Predictor<InputPredictor<Scalar_>> {
 extern template class Predictor<InputPredictor<double>>;
 extern template class InputPredictor<double>;
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template class Predictor<InputPredictor<float>>;
+extern template class InputPredictor<float>;
+#endif
 
 }  // namespace onlinekf

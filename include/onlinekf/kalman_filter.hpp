@@ -80,6 +80,10 @@ extern template SteadyStateGains<double> steady_state_gains_dynamic<double>(cons
                                                                             const Matrix<double>&,
                                                                             const Matrix<double>&);
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template SteadyStateGains<float> steady_state_gains_dynamic<float>(const Matrix<float>&, const Matrix<float>&,
+                                                                          const Matrix<float>&, const Matrix<float>&);
+#endif
 
 }  // namespace detail
 
@@ -301,6 +305,9 @@ class SteadyStateKalmanFilter {
 
 #if defined(ONLINEKF_PRECOMPILED)
 extern template class SteadyStateKalmanFilter<double>;
+#endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template class SteadyStateKalmanFilter<float>;
 #endif
 
 }  // namespace onlinekf

@@ -30,6 +30,9 @@ Matrix<Scalar> observability_matrix_dynamic(const Matrix<Scalar>& A, const Matri
 #if defined(ONLINEKF_PRECOMPILED)
 extern template Matrix<double> observability_matrix_dynamic<double>(const Matrix<double>&, const Matrix<double>&);
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template Matrix<float> observability_matrix_dynamic<float>(const Matrix<float>&, const Matrix<float>&);
+#endif
 
 }  // namespace detail
 
@@ -156,6 +159,9 @@ void LinearSystem<Scalar_, N, M, U>::assign(const detail::Matrix<Scalar>& A, con
 
 #if defined(ONLINEKF_PRECOMPILED)
 extern template class LinearSystem<double>;
+#endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template class LinearSystem<float>;
 #endif
 
 }  // namespace onlinekf

@@ -62,5 +62,11 @@ extern template Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic> markov_par
 extern template Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic> input_markov_parameters(
     const SteadyStateKalmanFilter<double>&, std::size_t);
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic> markov_parameters(
+    const SteadyStateKalmanFilter<float>&, std::size_t);
+extern template Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic> input_markov_parameters(
+    const SteadyStateKalmanFilter<float>&, std::size_t);
+#endif
 
 }  // namespace onlinekf

@@ -73,5 +73,9 @@ class MultiStepPredictor : public Predictor<MultiStepPredictor<Scalar_>> {
 extern template class Predictor<MultiStepPredictor<double>>;
 extern template class MultiStepPredictor<double>;
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template class Predictor<MultiStepPredictor<float>>;
+extern template class MultiStepPredictor<float>;
+#endif
 
 }  // namespace onlinekf

@@ -69,5 +69,9 @@ class OnlinePredictor : public Predictor<OnlinePredictor<Scalar_>> {
 extern template class Predictor<OnlinePredictor<double>>;
 extern template class OnlinePredictor<double>;
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template class Predictor<OnlinePredictor<float>>;
+extern template class OnlinePredictor<float>;
+#endif
 
 }  // namespace onlinekf

@@ -304,6 +304,11 @@ extern template DareSolution<double> solve_dare_dynamic<double>(const Matrix<dou
                                                                 const Matrix<double>&, const Matrix<double>&,
                                                                 const DareOptions&);
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template DareSolution<float> solve_dare_dynamic<float>(const Matrix<float>&, const Matrix<float>&,
+                                                              const Matrix<float>&, const Matrix<float>&,
+                                                              const DareOptions&);
+#endif
 
 }  // namespace detail
 

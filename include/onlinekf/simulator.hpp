@@ -142,5 +142,8 @@ void Simulator<Scalar_, N, M, U>::init(const detail::Matrix<Scalar>& Sigma0) {
 #if defined(ONLINEKF_PRECOMPILED)
 extern template class Simulator<double>;
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template class Simulator<float>;
+#endif
 
 }  // namespace onlinekf

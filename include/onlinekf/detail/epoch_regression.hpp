@@ -1504,6 +1504,9 @@ void EpochRegression<Scalar_>::commit(detail::ShermanMorrisonState<Scalar>& sm, 
 // Compiled once in onlinekf::precompiled (src/predictors.cpp).
 extern template class EpochRegression<double>;
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template class EpochRegression<float>;
+#endif
 
 }  // namespace detail
 }  // namespace onlinekf

@@ -494,31 +494,31 @@ bool find_uncontrollable_unstable_mode_dynamic(const Matrix<Real>& A, const Matr
   return false;
 }
 
-/// The cores held by the precompiled library for double.  KEYWORD is
-/// `extern template` (declarations, below) or `template` (src/linalg.cpp).
-#define ONLINEKF_LINALG_INSTANTIATIONS(KEYWORD)                                                              \
-  KEYWORD SchurForm<double> real_schur_dynamic<double>(const Matrix<double>&, bool);                         \
-  KEYWORD Vector<double> symmetric_eigenvalues_dynamic<double>(const Matrix<double>&);                       \
-  KEYWORD Matrix<double> psd_sqrt_dynamic<double>(const Matrix<double>&);                                    \
-  KEYWORD bool cholesky_in_place<double>(Matrix<double>&);                                                   \
-  KEYWORD Matrix<double> cholesky_solve<double>(const Matrix<double>&, const Matrix<double>&);               \
-  KEYWORD Matrix<double> cholesky_lower_dynamic<double>(const Matrix<double>&);                              \
-  KEYWORD LuFactor<double> lu_factor<double>(const Matrix<double>&);                                         \
-  KEYWORD Matrix<double> lu_solve<double>(const LuFactor<double>&, const Matrix<double>&);                   \
-  KEYWORD Matrix<double> multiply<double>(const Matrix<double>&, const Matrix<double>&);                      \
-  KEYWORD Eigen::Matrix<std::complex<double>, Eigen::Dynamic, 1> eigenvalues_dynamic<double>(                \
-      const Matrix<double>&);                                                                                \
-  KEYWORD double spectral_radius_dynamic<double>(const Matrix<double>&);                                     \
-  KEYWORD Matrix<double> triangular_factor_dynamic<double>(const Matrix<double>&);                           \
-  KEYWORD Vector<double> singular_values_dynamic<double>(const Matrix<double>&);                             \
-  KEYWORD double smallest_singular_value_dynamic<double>(const Matrix<double>&);                             \
-  KEYWORD bool find_uncontrollable_unstable_mode_dynamic<double>(const Matrix<double>&, const Matrix<double>&, \
-                                                                 std::complex<double>*, double);             \
-  KEYWORD bool find_uncontrollable_unstable_mode_dynamic<float>(const Matrix<float>&, const Matrix<float>&,    \
-                                                                std::complex<float>*, float);
+/// The cores held by the precompiled library, for the scalar S (double;
+/// float too with ONLINEKF_PRECOMPILED_FLOAT).  KEYWORD is `extern template`
+/// (declarations, below) or `template` (src/linalg.cpp).
+#define ONLINEKF_LINALG_INSTANTIATIONS(KEYWORD, S)                                                    \
+  KEYWORD SchurForm<S> real_schur_dynamic<S>(const Matrix<S>&, bool);                                 \
+  KEYWORD Vector<S> symmetric_eigenvalues_dynamic<S>(const Matrix<S>&);                               \
+  KEYWORD Matrix<S> psd_sqrt_dynamic<S>(const Matrix<S>&);                                            \
+  KEYWORD bool cholesky_in_place<S>(Matrix<S>&);                                                      \
+  KEYWORD Matrix<S> cholesky_solve<S>(const Matrix<S>&, const Matrix<S>&);                            \
+  KEYWORD Matrix<S> cholesky_lower_dynamic<S>(const Matrix<S>&);                                      \
+  KEYWORD LuFactor<S> lu_factor<S>(const Matrix<S>&);                                                 \
+  KEYWORD Matrix<S> lu_solve<S>(const LuFactor<S>&, const Matrix<S>&);                                \
+  KEYWORD Matrix<S> multiply<S>(const Matrix<S>&, const Matrix<S>&);                                  \
+  KEYWORD Eigen::Matrix<std::complex<S>, Eigen::Dynamic, 1> eigenvalues_dynamic<S>(const Matrix<S>&); \
+  KEYWORD S spectral_radius_dynamic<S>(const Matrix<S>&);                                             \
+  KEYWORD Matrix<S> triangular_factor_dynamic<S>(const Matrix<S>&);                                   \
+  KEYWORD Vector<S> singular_values_dynamic<S>(const Matrix<S>&);                                     \
+  KEYWORD S smallest_singular_value_dynamic<S>(const Matrix<S>&);                                     \
+  KEYWORD bool find_uncontrollable_unstable_mode_dynamic<S>(const Matrix<S>&, const Matrix<S>&, std::complex<S>*, S);
 
 #if defined(ONLINEKF_PRECOMPILED)
-ONLINEKF_LINALG_INSTANTIATIONS(extern template)
+ONLINEKF_LINALG_INSTANTIATIONS(extern template, double)
+#endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+ONLINEKF_LINALG_INSTANTIATIONS(extern template, float)
 #endif
 
 // ---------------------------------------------------------------------------

@@ -653,6 +653,10 @@ void SquareRootState<Scalar>::read(const StateReader& r, Eigen::Index d, Eigen::
 extern template class ShermanMorrisonState<double>;
 extern template class SquareRootState<double>;
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template class ShermanMorrisonState<float>;
+extern template class SquareRootState<float>;
+#endif
 
 }  // namespace detail
 }  // namespace onlinekf

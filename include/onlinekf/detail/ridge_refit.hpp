@@ -263,6 +263,9 @@ auto RidgeFactorizer<Scalar>::condition_estimate() const -> Scalar { return gram
 // Compiled once in onlinekf::precompiled (src/predictors.cpp).
 extern template class RidgeFactorizer<double>;
 #endif
+#if defined(ONLINEKF_PRECOMPILED_FLOAT)
+extern template class RidgeFactorizer<float>;
+#endif
 
 }  // namespace detail
 }  // namespace onlinekf

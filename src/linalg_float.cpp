@@ -1,0 +1,3 @@
+// onlinekf::precompiled: linalg.cpp for float (with ONLINEKF_PRECOMPILED_FLOAT).
+#define ONLINEKF_SCALAR float
+#include "linalg.cpp"

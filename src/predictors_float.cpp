@@ -1,0 +1,3 @@
+// onlinekf::precompiled: predictors.cpp for float (with ONLINEKF_PRECOMPILED_FLOAT).
+#define ONLINEKF_SCALAR float
+#include "predictors.cpp"
