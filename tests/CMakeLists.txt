@@ -49,6 +49,11 @@ else()
   set(ONLINEKF_TEST_LIBRARY onlinekf::onlinekf)
 endif()
 
+# The tests' references that use Eigen's heaviest decompositions
+# (cpp/reference.hpp), compiled once for all the test files.
+add_library(onlinekf_test_reference STATIC EXCLUDE_FROM_ALL cpp/reference.cpp)
+target_link_libraries(onlinekf_test_reference PUBLIC onlinekf::onlinekf PRIVATE onlinekf_warnings)
+
 add_custom_target(onlinekf_tests)
 foreach(_onlinekf_src IN LISTS ONLINEKF_TEST_SOURCES)
   get_filename_component(_onlinekf_name "${_onlinekf_src}" NAME_WE)
@@ -62,7 +67,7 @@ foreach(_onlinekf_src IN LISTS ONLINEKF_TEST_SOURCES)
     target_compile_definitions(${_onlinekf_name} PRIVATE EIGEN_RUNTIME_NO_MALLOC)
   else()
     target_link_libraries(${_onlinekf_name} PRIVATE
-      Catch2::Catch2WithMain ${ONLINEKF_TEST_LIBRARY} onlinekf_warnings)
+      Catch2::Catch2WithMain ${ONLINEKF_TEST_LIBRARY} onlinekf_test_reference onlinekf_warnings)
   endif()
   add_dependencies(onlinekf_tests ${_onlinekf_name})
   # ctest names are "<executable>/<test case>" (ctest -R '^test_regret/'),

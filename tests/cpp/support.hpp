@@ -156,14 +156,6 @@ bool close_entries(const Eigen::MatrixBase<DA>& a, const Eigen::MatrixBase<DB>& 
   return true;
 }
 
-/// Spectral radius of a square matrix by Eigen's general eigensolver (not
-/// the library's routine).
-template <typename D>
-double spectral_radius_of(const Eigen::MatrixBase<D>& M) {
-  const Eigen::EigenSolver<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic>> es(M.template cast<double>(), false);
-  return es.eigenvalues().cwiseAbs().maxCoeff();
-}
-
 /// Fixed point of X = F X F^T + W by plain iteration (F stable).  Converges
 /// linearly with rate rho(F)^2; stops when the update is at rounding level.
 template <typename DF, typename DW>

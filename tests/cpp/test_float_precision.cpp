@@ -29,6 +29,8 @@
 #include <random>
 #include <vector>
 
+#include "reference.hpp"
+
 namespace {
 
 using Ld = long double;
@@ -46,8 +48,8 @@ Ld reference_condition(const std::vector<Ld>& records, std::size_t m, std::size_
     V.selfadjointView<Eigen::Lower>().rankUpdate(z);
   }
   // The solver reads the lower triangle, the one rankUpdate wrote.
-  const Eigen::SelfAdjointEigenSolver<LdMatrix> es(V, Eigen::EigenvaluesOnly);
-  return es.eigenvalues().maxCoeff() / es.eigenvalues().minCoeff();
+  const onlinekf_test::LdVector ev = onlinekf_test::self_adjoint_eigenvalues(V);
+  return ev.maxCoeff() / ev.minCoeff();
 }
 
 // The bound of predictor.hpp from a given cond(V_bar).

@@ -25,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "reference.hpp"
 #include "support.hpp"
 
 // Every member compiles for float, double and fixed sizes (n = 3, m = 1,

@@ -24,6 +24,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "reference.hpp"
 #include "support.hpp"
 
 namespace {
@@ -223,14 +224,14 @@ TEST_CASE("markov_parameters: eq. (9) bias shrinks like rho(A-KC)^p", "[markov_p
   const FilterRun r = run_filter(sys, 33u, N + burn);
   const Mat A = sys.A(), C = sys.C(), K = two_lit.K;
   const Mat F = A - K * C;
-  Eigen::EigenSolver<Mat> es(F);
-  const double rho = es.eigenvalues().cwiseAbs().maxCoeff();
+  const onlinekf_test::EigenPairs es = onlinekf_test::eigen_solver_pairs(F);
+  const double rho = es.values.cwiseAbs().maxCoeff();
   CHECK(rho == Approx(two_lit.rho).epsilon(1e-9));
-  const Eigen::MatrixXcd V = es.eigenvectors();
+  const Eigen::MatrixXcd V = es.vectors;
   const Eigen::MatrixXcd Vinv = V.inverse();
   const Eigen::MatrixXcd CV = C.cast<std::complex<double>>() * V;
-  const double kappa = Eigen::JacobiSVD<Eigen::MatrixXcd>(CV).singularValues()(0) *
-                       Eigen::JacobiSVD<Eigen::MatrixXcd>(Vinv).singularValues()(0);
+  const double kappa =
+      onlinekf_test::jacobi_singular_values(CV)(0) * onlinekf_test::jacobi_singular_values(Vinv)(0);
   const Mat Gamma = onlinekf_test::lyapunov_iterate(A, K * two_lit.Rbar * K.transpose());
   const double dN = static_cast<double>(N);
   double prev_rms = 0.0;

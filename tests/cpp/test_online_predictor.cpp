@@ -32,6 +32,7 @@
 #include <string>
 #include <vector>
 
+#include "reference.hpp"
 #include "support.hpp"
 
 namespace {
@@ -817,8 +818,7 @@ double predicted_condition(const std::vector<double>& y, std::size_t T, double l
       M(static_cast<Eigen::Index>(t), 0) = y[t - 2];
       M(static_cast<Eigen::Index>(t), 1) = y[t - 1];
     }
-    const Eigen::JacobiSVD<Eigen::MatrixXd> svd(M);
-    const Eigen::VectorXd s = svd.singularValues();
+    const Eigen::VectorXd s = onlinekf_test::jacobi_singular_values(M);
     return (s(0) / s(1)) * (s(0) / s(1));
   };
   const double all = cond(T), half = cond(T / 2);

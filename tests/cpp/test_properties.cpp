@@ -37,6 +37,7 @@
 #include <vector>
 
 #include "predictor_conformance.hpp"
+#include "reference.hpp"
 #include "support.hpp"
 
 namespace {
@@ -445,7 +446,7 @@ TEST_CASE("properties: solve_dare returns a finite stabilizing solution or a Dar
   const Mat R = random_pd(rng, q);
   // B of full row rank (q >= n): (A, B) is controllable.  Otherwise random.
   const Mat B = rng.normal(n, q);
-  const bool b_full_row_rank = q >= n && Eigen::JacobiSVD<Mat>(B).singularValues()(n - 1) > 0.05;
+  const bool b_full_row_rank = q >= n && onlinekf_test::jacobi_singular_values(B)(n - 1) > 0.05;
   // Sufficient for a stabilizing solution: (A, B) stabilizable and (A, Q)
   // detectable; Q > 0 and B of full row rank give both.
   const bool must_succeed = qrank == n && b_full_row_rank;
@@ -459,8 +460,7 @@ TEST_CASE("properties: solve_dare returns a finite stabilizing solution or a Dar
     REQUIRE(X.cols() == n);
     REQUIRE(X.allFinite());
     REQUIRE(same_bits(X, X.transpose()));
-    const Eigen::SelfAdjointEigenSolver<Mat> es(X, Eigen::EigenvaluesOnly);
-    REQUIRE(es.eigenvalues()(0) >= -1e-9 * (1.0 + X.norm()));
+    REQUIRE(onlinekf_test::self_adjoint_eigenvalues(X)(0) >= -1e-9 * (1.0 + X.norm()));
     REQUIRE(dare_residual(A, B, Q, R, X) <= 1e-10);
     const Mat K = (R + B.transpose() * X * B).ldlt().solve(B.transpose() * X * A);
     REQUIRE(spectral_radius_of(A - B * K) < 1.0);
@@ -570,7 +570,7 @@ TEST_CASE("properties: Kalman filter and Simulator on random systems", "[propert
   // (A, C) observable when C has full column rank; with Q > 0 the filter
   // DARE then has a stabilizing solution.
   const bool must_succeed =
-      s.q_full_rank && m >= n && Eigen::JacobiSVD<Mat>(s.C).singularValues()(n - 1) > 0.05;
+      s.q_full_rank && m >= n && onlinekf_test::jacobi_singular_values(s.C)(n - 1) > 0.05;
   INFO("n = " << n << ", m = " << m << ", rho(A) = " << spectral_radius_of(s.A));
 
   std::optional<onlinekf::SteadyStateKalmanFilter<double>> kf;

@@ -21,6 +21,7 @@
 #include "onlinekf/error.hpp"
 #include "onlinekf/example_systems.hpp"
 #include "onlinekf/riccati.hpp"
+#include "reference.hpp"
 #include "support.hpp"
 
 namespace {
@@ -246,10 +247,8 @@ TEST_CASE("riccati: random stabilizable systems (some open-loop unstable)", "[ri
     // a rounding allowance of 1e-12 ||X||.
     const MatrixXd Xs = 0.5 * (X + X.transpose());
     const MatrixXd D = 0.5 * ((X - Q) + (X - Q).transpose());
-    Eigen::SelfAdjointEigenSolver<MatrixXd> ex(Xs, Eigen::EigenvaluesOnly);
-    Eigen::SelfAdjointEigenSolver<MatrixXd> ed(D, Eigen::EigenvaluesOnly);
-    CHECK(ex.eigenvalues()(0) > 0.0);
-    CHECK(ed.eigenvalues()(0) >= -1e-12 * X.norm());
+    CHECK(onlinekf_test::self_adjoint_eigenvalues(Xs)(0) > 0.0);
+    CHECK(onlinekf_test::self_adjoint_eigenvalues(D)(0) >= -1e-12 * X.norm());
 
     // Stabilizing.
     const double rho_cl = spectral_radius_of(closed_loop(A, B, R, X));
@@ -498,8 +497,7 @@ TEST_CASE("riccati: stabilizability and detectability of a complex pair of unsta
     const MatrixXd Kc = (R + B_rotation.transpose() * X * B_rotation)
                             .llt()
                             .solve(B_rotation.transpose() * X * A);
-    const Eigen::EigenSolver<MatrixXd> closed(A - B_rotation * Kc, false);
-    CHECK(closed.eigenvalues().cwiseAbs().maxCoeff() < 1.0);
+    CHECK(onlinekf_test::spectral_radius_of(A - B_rotation * Kc) < 1.0);
 
     const MatrixXd C = Tinv.row(2);
     const DareError d = expect_dare_error(

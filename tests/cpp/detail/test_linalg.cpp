@@ -16,6 +16,8 @@
 #include <complex>
 #include <vector>
 
+#include "../reference.hpp"
+
 namespace {
 
 using Eigen::MatrixXd;
@@ -49,7 +51,7 @@ TEST_CASE("linalg: eigenvalues from the Schur form match EigenSolver", "[linalg]
   for (Eigen::Index n : {1, 2, 3, 5, 8, 20}) {
     for (int trial = 0; trial < 5; ++trial) {
       const MatrixXd A = random_matrix(gen, n, n);
-      const Eigen::VectorXcd ref = Eigen::EigenSolver<MatrixXd>(A, false).eigenvalues();
+      const Eigen::VectorXcd ref = onlinekf_test::eigen_solver_eigenvalues(A);
       const Eigen::VectorXcd got = d::eigenvalues_dynamic<double>(A);
       REQUIRE(got.size() == n);
       // Well-separated random eigenvalues: both are accurate to ~eps ||A||
@@ -88,13 +90,13 @@ TEST_CASE("linalg: symmetric eigenvalues and the PSD square root match SelfAdjoi
       if (trial == 2) lambda(0) = 0.0;
       MatrixXd M = trial == 3 ? MatrixXd(MatrixXd::Identity(n, n)) : MatrixXd(U * lambda.asDiagonal() * U.transpose());
       M = 0.5 * (M + M.transpose());
-      const Eigen::SelfAdjointEigenSolver<MatrixXd> es(M);
+      const onlinekf_test::SymmetricEigenPairs es = onlinekf_test::self_adjoint_pairs(M);
       const VectorXd got = d::symmetric_eigenvalues_dynamic<double>(M);
       INFO("n = " << n << ", trial " << trial);
       // Both are backward stable: eigenvalues to O(eps ||M||) (Weyl).
-      CHECK((got - es.eigenvalues()).cwiseAbs().maxCoeff() <= 1e-13 * std::max(1.0, M.norm()));
-      const MatrixXd ref_sqrt = es.eigenvectors() * es.eigenvalues().cwiseMax(0).cwiseSqrt().asDiagonal() *
-                                es.eigenvectors().transpose();
+      CHECK((got - es.values).cwiseAbs().maxCoeff() <= 1e-13 * std::max(1.0, M.norm()));
+      const MatrixXd ref_sqrt = es.vectors * es.values.cwiseMax(0).cwiseSqrt().asDiagonal() *
+                                es.vectors.transpose();
       const MatrixXd X = d::psd_sqrt_dynamic<double>(M);
       CHECK(X == X.transpose());
       CHECK((X * X - M).norm() <= 1e-13 * std::max(1.0, M.norm()));
@@ -183,7 +185,7 @@ TEST_CASE("linalg: smallest singular value matches JacobiSVD, tall, wide and ran
         else
           M.col(0) = 0.5 * M.col(1) - 2.0 * M.col(M.cols() - 1);
       }
-      const VectorXd sv = Eigen::JacobiSVD<MatrixXd>(M).singularValues();
+      const VectorXd sv = onlinekf_test::jacobi_singular_values(M);
       const double got = d::smallest_singular_value_dynamic<double>(M);
       INFO(M.rows() << "x" << M.cols() << ", deficient " << deficient << ": " << got << " vs "
                     << sv(sv.size() - 1));

@@ -10,6 +10,8 @@
 
 #include <cmath>
 
+#include "../reference.hpp"
+
 TEST_CASE("ridge_refit: gram_condition_estimate is a tight lower bound of cond_2(R^T R)", "[ridge_refit]") {
   onlinekf::NormalGenerator gen(5);
   for (Eigen::Index d : {1, 4, 20, 60}) {
@@ -27,7 +29,7 @@ TEST_CASE("ridge_refit: gram_condition_estimate is a tight lower bound of cond_2
       const Eigen::MatrixXd M = U * sigma.asDiagonal() * W.transpose();
       const Eigen::MatrixXd R =
           Eigen::HouseholderQR<Eigen::MatrixXd>(M).matrixQR().triangularView<Eigen::Upper>();
-      const Eigen::VectorXd sv = Eigen::JacobiSVD<Eigen::MatrixXd>(R).singularValues();
+      const Eigen::VectorXd sv = onlinekf_test::jacobi_singular_values(R);
       const double exact = std::pow(sv(0) / sv(d - 1), 2);
       const double est = onlinekf::detail::gram_condition_estimate(R);
       INFO("d = " << d << ", cond = " << exact << ", estimate = " << est);

@@ -1,0 +1,39 @@
+// The references of reference.hpp, compiled once.
+#include "reference.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/SVD>
+
+namespace onlinekf_test {
+
+Eigen::VectorXcd eigen_solver_eigenvalues(const Eigen::MatrixXd& A) {
+  return Eigen::EigenSolver<Eigen::MatrixXd>(A, false).eigenvalues();
+}
+
+EigenPairs eigen_solver_pairs(const Eigen::MatrixXd& A) {
+  const Eigen::EigenSolver<Eigen::MatrixXd> es(A);
+  return {es.eigenvalues(), es.eigenvectors()};
+}
+
+Eigen::VectorXd jacobi_singular_values(const Eigen::MatrixXd& M) {
+  return Eigen::JacobiSVD<Eigen::MatrixXd>(M).singularValues();
+}
+
+Eigen::VectorXd jacobi_singular_values(const Eigen::MatrixXcd& M) {
+  return Eigen::JacobiSVD<Eigen::MatrixXcd>(M).singularValues();
+}
+
+Eigen::VectorXd self_adjoint_eigenvalues(const Eigen::MatrixXd& M) {
+  return Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(M, Eigen::EigenvaluesOnly).eigenvalues();
+}
+
+LdVector self_adjoint_eigenvalues(const LdMatrix& M) {
+  return Eigen::SelfAdjointEigenSolver<LdMatrix>(M, Eigen::EigenvaluesOnly).eigenvalues();
+}
+
+SymmetricEigenPairs self_adjoint_pairs(const Eigen::MatrixXd& M) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(M);
+  return {es.eigenvalues(), es.eigenvectors()};
+}
+
+}  // namespace onlinekf_test
