@@ -50,7 +50,9 @@ else()
 endif()
 
 # The tests' references that use Eigen's heaviest decompositions
-# (cpp/reference.hpp), compiled once for all the test files.
+# (cpp/reference.hpp), compiled once for all the test files (with the same
+# flags: under AddressSanitizer Eigen's aligned_malloc changes, so every
+# file of an executable must be compiled with it).
 add_library(onlinekf_test_reference STATIC EXCLUDE_FROM_ALL cpp/reference.cpp)
 target_link_libraries(onlinekf_test_reference PUBLIC onlinekf::onlinekf PRIVATE onlinekf_warnings)
 
