@@ -25,9 +25,6 @@ template class LinearSystem<ONLINEKF_SCALAR>;
 template class SteadyStateKalmanFilter<ONLINEKF_SCALAR>;
 template class Simulator<ONLINEKF_SCALAR>;
 template class ClosedLoopSimulator<ONLINEKF_SCALAR>;
-template Eigen::Matrix<ONLINEKF_SCALAR, Eigen::Dynamic, Eigen::Dynamic> markov_parameters(
-    const SteadyStateKalmanFilter<ONLINEKF_SCALAR>&, std::size_t);
-template Eigen::Matrix<ONLINEKF_SCALAR, Eigen::Dynamic, Eigen::Dynamic> input_markov_parameters(
-    const SteadyStateKalmanFilter<ONLINEKF_SCALAR>&, std::size_t);
+ONLINEKF_MARKOV_INSTANTIATIONS(template, ONLINEKF_SCALAR)
 
 }  // namespace onlinekf

@@ -56,17 +56,19 @@ Eigen::Matrix<Scalar, M, Eigen::Dynamic> input_markov_parameters(
   return G;
 }
 
+/// The instantiations of onlinekf::precompiled for the scalar S (src/models.cpp).
+/// KEYWORD is `extern template` (declarations, below) or `template`.
+#define ONLINEKF_MARKOV_INSTANTIATIONS(KEYWORD, S)                                                               \
+  KEYWORD Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic> markov_parameters(const SteadyStateKalmanFilter<S>&,       \
+                                                                             std::size_t);                            \
+  KEYWORD Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic> input_markov_parameters(const SteadyStateKalmanFilter<S>&, \
+                                                                                   std::size_t);
+
 #if defined(ONLINEKF_PRECOMPILED)
-extern template Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic> markov_parameters(
-    const SteadyStateKalmanFilter<double>&, std::size_t);
-extern template Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic> input_markov_parameters(
-    const SteadyStateKalmanFilter<double>&, std::size_t);
+ONLINEKF_MARKOV_INSTANTIATIONS(extern template, double)
 #endif
 #if defined(ONLINEKF_PRECOMPILED_FLOAT)
-extern template Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic> markov_parameters(
-    const SteadyStateKalmanFilter<float>&, std::size_t);
-extern template Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic> input_markov_parameters(
-    const SteadyStateKalmanFilter<float>&, std::size_t);
+ONLINEKF_MARKOV_INSTANTIATIONS(extern template, float)
 #endif
 
 }  // namespace onlinekf
