@@ -24,6 +24,27 @@
 // with max_past_horizon each member's history is released once its p is
 // final, which bounds that memory too.  Per step the aggregate costs the K
 // members' updates plus O(K m).
+//
+// All or none: an update either updates every member or changes nothing
+// (std::domain_error from a re-fit's overflow, std::bad_alloc).  Only a
+// member's update that starts an epoch with a re-fit can throw, so it runs
+// in two phases (detail::EpochRegression): phase 1 appends y_k and does
+// everything that can throw -- the re-fit up to its overflow check and
+// every allocation its commit needs (with RefitSchedule::Spread the last
+// rows of the fit when they could overflow, then undoably) -- keeping the
+// new fit pending; phase 2 installs it by swaps and cannot throw.  The
+// aggregate runs phase 1 of every such member, then the other members'
+// updates, then phase 2; if one throws, the pending fits and records are
+// dropped (the members are bit for bit as before) and the error propagates.
+// So the rollback costs nothing: no copy of a member and no allocation
+// beyond the members' own updates (none with Spread after reserve()).  The
+// one update not undone is a member's repair of a Sherman-Morrison
+// breakdown inside an epoch, a re-fit that could overflow where the
+// epoch's own re-fit did not: the members updated before it in that step
+// stay updated.  (A re-fit overflows only where lambda plus a regressor
+// column's sum of squares exceeds the largest Scalar: with lambda <= max / 2
+// that takes about 5e11 samples at Member::max_observation() = sqrt(max)
+// 1e-6, so in practice only for a lambda next to the largest Scalar.)
 #pragma once
 
 #include <Eigen/Core>
@@ -128,9 +149,21 @@ class AggregatedPredictor {
   /// and every member.  Throws std::invalid_argument if y does not have m
   /// finite entries or one exceeds Member::max_observation(),
   /// std::domain_error if a member's re-fit overflows; in both cases
-  /// nothing changes.
+  /// nothing changes (see the header comment for how, and its one exception).
   template <typename DY>
   void update(const Eigen::MatrixBase<DY>& y);
+
+  /// For real-time loops: Member::reserve(steps) for every member, so that
+  /// the updates before time `steps` allocate nothing beyond the members'
+  /// batch re-fits -- nothing at all with RefitSchedule::Spread, epoch
+  /// starts included; with AtEpochStart only the update that starts an
+  /// epoch allocates (its re-fit).  Changes no result and is not part of the
+  /// saved state (call it again after load()).  Throws
+  /// std::invalid_argument, naming `steps`, if it is beyond a member's
+  /// largest history (checked for every member before any reserves), or
+  /// std::bad_alloc; then the state is unchanged (members before the one
+  /// that failed may keep their reservations).
+  void reserve(std::size_t steps);
 
   /// The exact state as a versioned binary image (serialization.hpp).
   std::string serialize() const;
@@ -147,7 +180,10 @@ class AggregatedPredictor {
   static constexpr const char* kName = PredictorTraits<AggregatedPredictor>::kName;
 
  private:
+  using Engine = detail::EpochRegression<Scalar>;
   void refresh();  // weights from (losses_, gap_), member predictions, the mixture
+  // Drops phase 1 of the members 0 ... end - 1 that have it pending.
+  void discard_staged(std::size_t end) noexcept;
 
   Eigen::Index m_;
   AggregationOptions options_;
@@ -158,6 +194,7 @@ class AggregatedPredictor {
   double gap_ = 0.0, own_loss_ = 0.0;
   Eigen::MatrixXd member_pred_;  // m x K: the members' predictions of y_k
   Vector prediction_, scratch_;
+  std::vector<unsigned char> staged_;  // update(): whether member j's re-fit is pending (K entries)
 };
 
 template <typename Scalar_>
@@ -190,6 +227,7 @@ AggregatedPredictor<Scalar_>::AggregatedPredictor(Eigen::Index m, const Aggregat
   member_pred_ = Eigen::MatrixXd::Zero(m, K);
   prediction_ = Vector::Zero(m);
   scratch_ = Vector::Zero(m);
+  staged_.assign(members_.size(), 0);
 }
 
 template <typename Scalar_>
@@ -224,27 +262,37 @@ void AggregatedPredictor<Scalar_>::update(const Eigen::MatrixBase<DY>& y) {
     if (!(std::abs(v) <= bound))
       fail(" has an entry larger than " + std::to_string(double(bound)) + " in magnitude; rescale the observations");
   }
-  // A member's update can throw only from a re-fit (std::domain_error,
-  // overflow).  Epoch starts are known in advance: at a step where some
-  // member starts an epoch, the members are saved first (an O(N) copy, at
-  // most as costly as that re-fit) so that a failure rolls all of them back.
-  // (The Sherman-Morrison breakdown repair inside an epoch re-fits data the
-  // epoch's re-fit already fitted without overflow.)
-  bool boundary = false;
-  for (const Member& p : members_)
-    boundary = boundary || (k_ + 1 == (p.ready() ? 2 * p.epoch_length() : p.t_init()));
-  std::vector<std::string> saved;
-  if (boundary) {
-    saved.reserve(members_.size());
-    for (const Member& p : members_) saved.push_back(p.serialize());
-  }
-  std::size_t done = 0;
+  // All or none (header comment).  Phase 1 of every member whose update
+  // re-fits (the members' schedules differ when t_init is unset): on a
+  // throw, member j has undone itself and 0 ... j - 1 are undone here.
+  const std::size_t K_members = members_.size();
+  std::size_t j = 0;
   try {
-    for (; done < members_.size(); ++done) members_[done].update(y);
+    for (; j < K_members; ++j) {
+      Engine& e = members_[j];
+      staged_[j] = e.refits_next();
+      if (!staged_[j]) continue;
+      e.reserve_record();
+      e.append(y);
+      e.prepare_advance();
+    }
   } catch (...) {
-    for (std::size_t j = 0; j < done && boundary; ++j) members_[j] = Member::deserialize(saved[j]);
+    discard_staged(j);
     throw;
   }
+  // The other members' updates (one can throw only from a breakdown
+  // repair: the pending re-fits are dropped, but the members updated before
+  // it here stay updated; see the header comment).
+  try {
+    for (std::size_t i = 0; i < K_members; ++i)
+      if (!staged_[i]) members_[i].update(y);
+  } catch (...) {
+    discard_staged(K_members);
+    throw;
+  }
+  // Phase 2 (cannot throw).
+  for (std::size_t i = 0; i < K_members; ++i)
+    if (staged_[i]) static_cast<Engine&>(members_[i]).commit_advance();
   if (ready()) {
     // Score the predictions of y_k made before it (AdaHedge, header comment).
     const Eigen::Index K = static_cast<Eigen::Index>(members_.size());
@@ -281,6 +329,24 @@ void AggregatedPredictor<Scalar_>::update(const Eigen::MatrixBase<DY>& y) {
   }
   ++k_;
   refresh();
+}
+
+template <typename Scalar_>
+void AggregatedPredictor<Scalar_>::discard_staged(std::size_t end) noexcept {
+  for (std::size_t i = 0; i < end; ++i)
+    if (staged_[i]) static_cast<Engine&>(members_[i]).discard_advance();
+}
+
+template <typename Scalar_>
+void AggregatedPredictor<Scalar_>::reserve(std::size_t steps) {
+  for (const Member& p : members_) {
+    const Engine& e = p;
+    if (steps > e.reserve_limit())
+      detail::throw_invalid_argument(std::string(kName) + "::reserve: steps = " + std::to_string(steps) +
+                                     " is too large (at most " + std::to_string(e.reserve_limit()) +
+                                     " for records of " + std::to_string(m_) + " entries)");
+  }
+  for (Member& p : members_) p.reserve(steps);
 }
 
 template <typename Scalar_>

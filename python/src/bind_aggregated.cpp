@@ -45,6 +45,12 @@ lam, t_init, method, max_past_horizon, refit
       .def("update", [](Bound& p, py::handle y) { p.update(to_vector(y, "y", p.m())); }, py::arg("y"),
            "Consume y_k: score the members, update the weights and every member; ValueError (changing\n"
            "nothing) for a wrong shape or a NaN/Inf.")
+      .def("reserve", [](Bound& p, py::handle steps) { p.reserve(static_cast<std::size_t>(to_count(steps, "steps"))); },
+           py::arg("steps"),
+           "For real-time loops: reserve(steps) of every member, so that the updates before time `steps`\n"
+           "allocate nothing beyond the members' batch re-fits (with refit='spread' nothing at all, epoch\n"
+           "starts included).  Changes no result and is not saved (call it again after load()).  ValueError\n"
+           "(changing nothing) if steps is not a non-negative integer or is beyond the largest history.")
       .def("predict_sequence", [](Bound& p, py::handle Y, py::handle missing) {
         return predictor_sequence(p, Y, {}, missing, Agg::Member::max_observation());
       }, py::arg("Y"), py::arg("missing") = "error",

@@ -11,6 +11,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "support.hpp"
@@ -178,4 +180,157 @@ TEST_CASE("AggregatedPredictor: bad settings and bad input change nothing", "[ag
   Eigen::VectorXd wrong(3);
   REQUIRE_THROWS_AS(agg.predict(Eigen::Ref<Eigen::VectorXd>(wrong)), std::invalid_argument);
   REQUIRE(agg.serialize() == before);
+}
+
+namespace {
+
+// The members' re-fits overflow only for a ridge lambda next to the largest
+// double (with lambda and |y| <= max_observation() in range, a column of
+// V_bar needs ~1e12 samples to overflow: max_observation() is chosen so).
+// With lambda = DBL_MAX - 13 c^2 and every observation c = max_observation(),
+// a re-fit's Householder step of the regressor column of lag l forms
+// lambda + sum_t y_{t-l}^2 (the reflections barely rotate anything when
+// lambda dominates), over the T - p samples t = p ... T - 1.  At the first
+// epoch start T = 20: p = ceil(4 ln 20) = 12 gives 8 c^2 < 13 c^2 (finite) and
+// p = ceil(0.5 ln 20) = 2 gives 18 c^2 > 13 c^2 (overflow).  Spread's Givens
+// rotations form the same sums, row by row during the warm-up.  So of the
+// members {beta = 4, beta = 0.5} only the second overflows.  (The
+// observation of the failing update is the target of the last sample, never
+// in a regressor column, so it does not matter: every y at that step throws.)
+onlinekf::OnlinePredictorOptions overflow_options(onlinekf::RefitSchedule refit) {
+  const double c = Online::max_observation();
+  onlinekf::OnlinePredictorOptions o;
+  o.t_init = 20;
+  o.method = onlinekf::UpdateMethod::SquareRoot;
+  o.refit = refit;
+  o.lambda = std::numeric_limits<double>::max() - 13.0 * c * c;
+  return o;
+}
+
+}  // namespace
+
+TEST_CASE("AggregatedPredictor: a re-fit that overflows in a later member changes nothing", "[aggregated]") {
+  using onlinekf::RefitSchedule;
+  const double c = Online::max_observation();
+  const Eigen::VectorXd big = Eigen::VectorXd::Constant(1, c);
+  for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
+    for (const bool reserved : {false, true}) {
+      INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart") << (reserved ? ", reserved" : ""));
+      AggregationOptions o;
+      o.betas = {4.0, 0.5};
+      o.member = overflow_options(refit);
+      // The premise, on separate predictors: beta = 4 re-fits at k = 19,
+      // beta = 0.5 throws there, and its own state is left as it was.
+      for (const double beta : o.betas) {
+        onlinekf::OnlinePredictorOptions mo = o.member;
+        mo.beta = beta;
+        Online p(1, mo);
+        for (int k = 0; k < 19; ++k) p.update(big);
+        const std::string before = p.serialize();
+        if (beta == 4.0) {
+          p.update(big);
+          REQUIRE(p.epoch() == 1);
+          REQUIRE(p.past_horizon() == 12);
+        } else {
+          REQUIRE(p.past_horizon() == 0);
+          REQUIRE_THROWS_AS(p.update(big), std::domain_error);
+          REQUIRE(p.serialize() == before);
+          REQUIRE(p.n_observed() == 19);
+        }
+      }
+      AggregatedPredictor<double> agg(1, o);
+      if (reserved) agg.reserve(100);  // Spread: member 0's next fit comes from (and goes back to) the pool
+      for (int k = 0; k < 19; ++k) agg.update(big);
+      const std::string before = agg.serialize();
+      // Member 0 is re-fitted (phase 1) and then rolled back when member 1 throws.
+      REQUIRE_THROWS_WITH(agg.update(big), Catch::Contains("the ridge fit overflowed"));
+      REQUIRE(agg.serialize() == before);
+      REQUIRE(agg.n_observed() == 19);
+      REQUIRE(agg.member(0).n_observed() == 19);
+      REQUIRE(agg.member(0).epoch() == 0);
+      REQUIRE(agg.member(0).history().size() == 19);
+      // Again, with another y (the rollback left nothing pending).
+      REQUIRE_THROWS_AS(agg.update(Eigen::VectorXd::Zero(1)), std::domain_error);
+      REQUIRE(agg.serialize() == before);
+    }
+  }
+}
+
+TEST_CASE("AggregatedPredictor: members on different schedules update exactly like separate members",
+          "[aggregated]") {
+  // t_init unset: each beta has its own T_init (2, 2, 6, 17 for 0.5 ... 4),
+  // so at most steps some members re-fit (two phases) while the others are
+  // inside an epoch.  The aggregate's members must be the separately fed
+  // predictors to the bit, with and without reserve().
+  using onlinekf::RefitSchedule;
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 21, 1100);
+  for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
+    for (const bool reserved : {false, true}) {
+      INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart") << (reserved ? ", reserved" : ""));
+      AggregationOptions o;
+      o.member.refit = refit;
+      AggregatedPredictor<double> agg(1, o);
+      std::vector<Online> members;
+      for (double b : o.betas) {
+        onlinekf::OnlinePredictorOptions mo = o.member;
+        mo.beta = b;
+        members.emplace_back(1, mo);
+      }
+      REQUIRE(members[0].t_init() == 2);
+      REQUIRE(members[2].t_init() == 6);
+      REQUIRE(members[3].t_init() == 17);
+      if (reserved) agg.reserve(static_cast<std::size_t>(Y.cols()));
+      std::size_t mixed = 0;  // steps where some but not all members start an epoch
+      for (Eigen::Index k = 0; k < Y.cols(); ++k) {
+        std::size_t starts = 0;
+        for (std::size_t j = 0; j < members.size(); ++j) {
+          const std::size_t e = members[j].epoch();
+          members[j].update(Y.col(k));
+          starts += members[j].epoch() != e;
+        }
+        mixed += starts > 0 && starts < members.size();
+        agg.update(Y.col(k));
+        for (std::size_t j = 0; j < members.size(); ++j) {
+          INFO("k = " << k << ", member " << j);
+          REQUIRE(agg.member(j).epoch() == members[j].epoch());
+          if (members[j].ready()) REQUIRE(onlinekf_test::same_bits(*agg.member(j).predict(), *members[j].predict()));
+        }
+      }
+      REQUIRE(mixed >= 10);
+      for (std::size_t j = 0; j < members.size(); ++j) REQUIRE(agg.member(j).serialize() == members[j].serialize());
+    }
+  }
+}
+
+TEST_CASE("AggregatedPredictor: reserve() changes no result; a bad steps changes nothing", "[aggregated]") {
+  using onlinekf::RefitSchedule;
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 22, 1300);
+  for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
+    INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart"));
+    AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0});
+    o.member.refit = refit;
+    AggregatedPredictor<double> plain(2, o), reserved(2, o);
+    reserved.reserve(600);   // covers the first epochs only
+    reserved.reserve(1300);  // extended
+    for (Eigen::Index k = 0; k < Y.cols(); ++k) {
+      REQUIRE(plain.predict().has_value() == reserved.predict().has_value());
+      if (plain.ready()) REQUIRE(onlinekf_test::same_bits(*plain.predict(), *reserved.predict()));
+      plain.update(Y.col(k));
+      reserved.update(Y.col(k));
+      if (k == 700) REQUIRE(plain.serialize() == reserved.serialize());
+    }
+    REQUIRE(plain.serialize() == reserved.serialize());
+    REQUIRE(plain.weights() == reserved.weights());
+    // Beyond the members' largest history (2^40 entries, records of m = 2):
+    // std::invalid_argument naming steps, and the aggregate is as it was.
+    const std::string before = reserved.serialize();
+    const std::size_t limit = Online::kMaxHistoryEntries / (2 * 2);
+    REQUIRE_THROWS_WITH(reserved.reserve(limit + 1), Catch::Contains("AggregatedPredictor::reserve: steps = ") &&
+                                                         Catch::Contains("is too large"));
+    REQUIRE_THROWS_AS(reserved.reserve(std::numeric_limits<std::size_t>::max()), std::invalid_argument);
+    REQUIRE(reserved.serialize() == before);
+    // Steps already consumed: nothing to do.
+    reserved.reserve(10);
+    REQUIRE(reserved.serialize() == before);
+  }
 }

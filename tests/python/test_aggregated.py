@@ -136,3 +136,28 @@ def test_max_past_horizon_caps_p_and_bounds_the_state():
         onlinekf.OnlinePredictor(1, max_past_horizon=0)
     with pytest.raises(ValueError, match="refit"):
         onlinekf.OnlinePredictor(1, refit="sometimes")
+
+
+@pytest.mark.parametrize("refit", ["epoch_start", "spread"])
+@pytest.mark.parametrize("t_init", [None, 20])
+def test_reserve_changes_no_result_and_rejects_bad_steps(refit, t_init):
+    # Against the same aggregate without reserve(): the same bits and the same state image.
+    Y = np.asarray(onlinekf.paper_system().simulate(900, seed=12)).reshape(900, -1)
+    a = onlinekf.AggregatedPredictor(1, t_init=t_init, refit=refit)
+    b = onlinekf.AggregatedPredictor(1, t_init=t_init, refit=refit)
+    b.reserve(400)
+    b.reserve(900)
+    assert np.array_equal(a.predict_sequence(Y), b.predict_sequence(Y), equal_nan=True)
+    assert a.to_bytes() == b.to_bytes()
+    before = b.to_bytes()
+    for bad in (-1, 1.5, "10", True, 2**64):
+        with pytest.raises(ValueError, match="steps"):
+            b.reserve(bad)
+    with pytest.raises(ValueError, match="AggregatedPredictor::reserve: steps = .* is too large"):
+        b.reserve(2**62)
+    assert b.to_bytes() == before
+    # The reserved aggregate goes on like the other one.
+    Z = np.asarray(onlinekf.paper_system().simulate(300, seed=13)).reshape(300, -1)
+    b.reserve(1200)
+    assert np.array_equal(a.predict_sequence(Z), b.predict_sequence(Z), equal_nan=True)
+    assert a.to_bytes() == b.to_bytes()

@@ -83,6 +83,20 @@
 //     breakdown stays a batch re-fit.  The update that starts an epoch
 //     allocates the next fit (nothing after reserve()), and frees nothing:
 //     the previous fit and state are freed a group per update (Spent).
+//   * an update that re-fits runs in two phases: phase 1 does everything
+//     that can throw -- the re-fit up to its overflow check and every
+//     allocation of the commit -- into Pending, leaving the state as it
+//     was; phase 2 installs it by swaps and cannot throw.  update() runs
+//     them back to back; AggregatedPredictor runs phase 1 on all its members
+//     before phase 2 on any, so that a failure in one changes none.  With
+//     Spread, the fit's last rows (the sample completed by this update) are
+//     rotated in by phase 2 when a bound shows they cannot overflow: every
+//     square a Givens rotation forms is at most the squared Frobenius norm
+//     of [R | S] plus the rows' squared norms, and below max / 4 none
+//     overflows (one pass over [R | S], which replaces the finiteness check
+//     the install made after the rows); otherwise phase 1
+//     rotates them in after copying the factor (undone from the copy if a
+//     later member fails) and checks the result.
 #pragma once
 
 #include <Eigen/Core>
@@ -111,6 +125,9 @@
 #include "onlinekf/options.hpp"
 
 namespace onlinekf {
+
+template <typename Scalar_>
+class AggregatedPredictor;
 
 namespace detail {
 
@@ -342,9 +359,40 @@ class EpochRegression {
   Matrix raw_coefficients() const;
 
  private:
+  // The two-phase update below, for an aggregate of predictors that must
+  // update all or none of them.
+  template <typename>
+  friend class ::onlinekf::AggregatedPredictor;
+
+  // Whether the next update (of y_k) starts an epoch with a re-fit, the
+  // only update that can throw (std::domain_error, std::bad_alloc) short of
+  // a Sherman-Morrison breakdown repair inside an epoch.
+  bool refits_next() const { return k_ + 1 == next_refit_ && !steady_; }
+  // The largest `steps` reserve() accepts.
+  std::size_t reserve_limit() const { return kMaxHistoryEntries / (2 * static_cast<std::size_t>(layout_.record())); }
+  // Phase 1 of such an update, after reserve_record() and append(): the
+  // re-fit up to its overflow check and every allocation of its commit
+  // (the spread fit: also its last rows), kept pending in pending_; the
+  // state is otherwise unchanged.  If it throws, the record is removed again
+  // and nothing has changed.
+  void prepare_advance() { prepare_refit_step(k_, true); }
+  // Phase 2: installs the pending fit and ends the update; cannot throw.
+  void commit_advance() noexcept {
+    apply_pending();
+    k_ = k_ + 1;
+  }
+  // Instead of phase 2: drops the pending fit and the record, so that the
+  // state (and serialize()) is bit for bit that before the update.
+  void discard_advance() noexcept;
+
   // advance() for every case (an epoch boundary, the spread re-fit, a
   // breakdown, the warm-up).
   void advance_general();
+  // Phase 1 of a re-fit at time k: the epoch start (refit_now) or the
+  // repair of a breakdown; on a throw it removes record k and rethrows.
+  void prepare_refit_step(std::size_t k, bool refit_now);
+  // Phase 2 of prepare_refit_step(); cannot throw.
+  void apply_pending() noexcept;
   // The rank-one update of advance() at time k with the sample t = k - f:
   // regressor records t - p ... t - 1, target right after it; the next
   // sample's regressor is one record later, and the next prediction's
@@ -379,20 +427,27 @@ class EpochRegression {
   // chosen afresh; otherwise it is the recovery from a Sherman-Morrison
   // breakdown inside the epoch, which rebuilds the state at the current time
   // (Auto moves to SquareRoot for the rest of the epoch; an explicit
-  // ShermanMorrison rebuilds P).  Builds everything into locals and commits
-  // with non-throwing swaps.
+  // ShermanMorrison rebuilds P).  Phase 1 only: builds everything into
+  // pending_, which apply_pending() commits with non-throwing swaps.
   void refit(std::size_t T, std::size_t p, bool new_epoch);
-  // Starts epoch T (new_epoch) or repairs the current one from the factor
-  // [R | S] of its samples and Auto's two condition estimates: chooses the
-  // update form, assigns it, releases the history after the last re-fit,
-  // starts the spread fit of the next epoch; commits with non-throwing swaps.
+  // Phase 1 of starting epoch T (new_epoch) or repairing the current one
+  // from the factor [R | S] of its samples and Auto's two condition
+  // estimates: chooses the update form and assigns it into pending_, then
+  // prepare_commit().
   void install(const RowMatrix<Scalar>& RS, Scalar cond_half, Scalar cond, std::size_t T, std::size_t p,
                bool new_epoch);
-  // The commit of install() and install_spread(): swaps in sm and sr (the
-  // one of `method` is the new state), starts the next spread fit, moves or
-  // releases the history; the swaps cannot throw, the allocations come first.
-  void commit(detail::ShermanMorrisonState<Scalar>& sm, detail::SquareRootState<Scalar>& sr, UpdateMethod method,
-              Scalar cond, std::size_t T, std::size_t p, bool new_epoch);
+  // Phase 1 of the commit of install() and of the spread install: every
+  // allocation (the next spread fit, the released history's window, the
+  // history's next buffer), into pending_.
+  void prepare_commit(std::size_t T, std::size_t p, bool new_epoch);
+  // Phase 2, cannot throw: swaps in sm and sr (the one of `method` is the
+  // new state), starts the next spread fit, moves or releases the history,
+  // then empties pending_.
+  void apply_commit(detail::ShermanMorrisonState<Scalar>& sm, detail::SquareRootState<Scalar>& sr,
+                    UpdateMethod method, Scalar cond) noexcept;
+  // Drops pending_ (phase 1 undone: the spread fit's last rows, the fit
+  // taken from reserve()'s pool); cannot throw.
+  void discard_pending() noexcept;
   // Whether the re-fit that starts epoch T is the last one (see the header comment).
   bool last_refit(std::size_t T) const;
 
@@ -630,11 +685,22 @@ class EpochRegression {
   // One update's share of the spread fit after record k is stored (newest =
   // k - f, the sample that has just become complete); `final`: the update
   // that starts the next epoch, which finishes everything.  No allocation.
-  void spread_step(std::size_t newest, bool final);
+  // It is the rows, then the stages after them; `parts` selects them (the
+  // update that starts the epoch does them in its two phases).
+  enum SpreadParts : int { kSpreadRows = 1, kSpreadStages = 2, kSpreadAll = 3 };
+  void spread_step(std::size_t newest, bool final, int parts = kSpreadAll);
+  // Whether rotating the samples cursor ... newest into the spread fit's
+  // factor cannot overflow (see prepare_install_spread()).
+  bool spread_rows_cannot_overflow(std::size_t newest);
   // Auto under Spread: cond(V_bar) of the snapshot extrapolated to the epoch start.
   Scalar extrapolate_condition(const SpreadFit& s, Scalar cond) const;
-  // Starts the next epoch from the spread fit (after spread_step(.., true)).
-  void install_spread(std::size_t T);
+  // The update k that starts the next epoch from the spread fit, phase 1:
+  // fills the shadow, prepare_commit(), and the fit's last rows if they
+  // could overflow (then with a copy of the factor to undo them, and the
+  // overflow check); phase 2 (finish_install_spread(), cannot throw): the
+  // rows if not done, the stages (spread_step(.., true)), the install.
+  void prepare_install_spread(std::size_t k);
+  void finish_install_spread() noexcept;
   // Buffers the Spread schedule no longer needs (the history's previous
   // buffer) are released a page per update (madvise on Linux) instead of
   // freed at once: freeing a touched buffer of 5 MB costs ~0.4 ms and one of
@@ -744,6 +810,43 @@ class EpochRegression {
   // spread fit (newest = k - f after record k is stored); no allocation.
   void spread_rows(std::size_t newest, std::size_t budget);
 
+  // A re-fit between its two phases (prepare_refit_step() and
+  // apply_pending()): what the commit installs and the storage it
+  // allocated; empty outside an update.  Not copied with the predictor
+  // (Transient), not part of its state.
+  struct Pending {
+    enum Kind : int { kNone = 0, kBatch = 1, kSpread = 2 };
+    int kind = kNone;
+    std::size_t T = 0, p = 0;
+    bool new_epoch = false, last = false, use_shadow = false, shadow_ready = false;
+    UpdateMethod method = UpdateMethod::Auto;  // kBatch: the form of sm / sr
+    Scalar cond{};
+    ShermanMorrisonState<Scalar> sm;  // kBatch: the new state (the one of `method`)
+    SquareRootState<Scalar> sr;
+    SpreadFit spread;                 // the next epoch's spread fit
+    SpreadFit* slot = nullptr;        // the entry of prepared_ it came from, or null
+    std::vector<Scalar> window, next_shadow;
+    // kSpread: the fit's last rows done in phase 1 (undone by
+    // discard_pending(): from spread_undo_ if `backup`, by zeroing if the
+    // fit was in Init) and the fit's counters before them.
+    bool rows_done = false, backup = false;
+    int stage = 0;
+    std::size_t init = 0, cursor = 0;
+    bool have_half = false;
+  };
+  // Empties pending_ (frees what it holds; no allocation).
+  void clear_pending() noexcept {
+    Pending& q = pending_;
+    q.kind = Pending::kNone;
+    q.slot = nullptr;
+    q.rows_done = q.backup = false;
+    q.sm = ShermanMorrisonState<Scalar>();
+    q.sr = SquareRootState<Scalar>();
+    q.spread = SpreadFit();
+    std::vector<Scalar>().swap(q.window);
+    std::vector<Scalar>().swap(q.next_shadow);
+  }
+
   // Released history: the window holds the records from k - f - p on
   // (what the next update and prediction read) and room for more; its
   // capacity, fixed when the history is released, is O(p + f) records.
@@ -785,6 +888,8 @@ class EpochRegression {
   Touched touched_history_, touched_shadow_;  // Spread: see pretouch()
   Transient<Spent> spent_;                    // Spread: see release_spent()
   Transient<Prepared> prepared_;              // Spread: see reserve()
+  Transient<Pending> pending_;                // a re-fit between its two phases
+  Transient<std::vector<Scalar>> spread_undo_;  // Spread: a copy of the fit's factor (prepare_install_spread())
   std::size_t reserved_until_ = 0;            // reserve(): the history holds records 0 ... this - 1 without growing
 };
 
@@ -805,9 +910,9 @@ EpochRegression<Scalar_>::EpochRegression(const char* who, const RegressionLayou
 template <typename Scalar_>
 void EpochRegression<Scalar_>::reserve(std::size_t steps) {
   const std::size_t r = static_cast<std::size_t>(layout_.record());
-  if (steps > kMaxHistoryEntries / (2 * r))
+  if (steps > reserve_limit())
     detail::throw_invalid_argument(std::string(who_) + "::reserve: steps = " + std::to_string(steps) +
-                                   " is too large (at most " + std::to_string(kMaxHistoryEntries / (2 * r)) +
+                                   " is too large (at most " + std::to_string(reserve_limit()) +
                                    " for records of " + std::to_string(r) + " entries)");
   if (steady_ || steps <= k_) return;  // a released history has its fixed window
   // The capacity every epoch start before `steps` reserves for its epoch:
@@ -1147,7 +1252,7 @@ void EpochRegression<Scalar_>::advance_general() {
   bool ok = true;
   if (!refit_now && ready()) ok = rank_one_step(k);
   if (!boundary && options_.refit == RefitSchedule::Spread) {
-    // One group of the previous epoch's storage freed (see commit(); not
+    // One group of the previous epoch's storage freed (see apply_commit(); not
     // part of the state).
     release_spent();
     const std::size_t shadow_before = shadow_.size();
@@ -1169,28 +1274,69 @@ void EpochRegression<Scalar_>::advance_general() {
       release_retired();
   }
   if (refit_now || !ok) {
-    try {
-      if (refit_now && spread_.active && spread_.T == k + 1) {
-        // The spread fit: the last sample and whatever a short epoch left.
-        spread_step(k - layout_.lead, true);
-        fill_shadow(std::numeric_limits<std::size_t>::max() / (r + 1));
-        install_spread(k + 1);
-      } else if (refit_now) {
-        refit(k + 1, horizon_for(k + 1), true);
-      } else {
-        refit(k + 1, p_, false);
-      }
-    } catch (...) {
-      history_.resize(history_.size() - r);
-      if (shadow_.size() > history_.size()) shadow_.resize(history_.size());
-      throw;
-    }
+    // The two phases of AggregatedPredictor's update, back to back.
+    prepare_refit_step(k, refit_now);
+    apply_pending();
   } else if (boundary) {
     T_ = k + 1;
     next_refit_ = 2 * T_;
     ++epoch_;
   }
   k_ = k + 1;
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::prepare_refit_step(std::size_t k, bool refit_now) {
+  try {
+    if (refit_now && spread_.active && spread_.T == k + 1) {
+      // The spread fit: the last sample and whatever a short epoch left.
+      prepare_install_spread(k);
+    } else if (refit_now) {
+      refit(k + 1, horizon_for(k + 1), true);
+    } else {
+      refit(k + 1, p_, false);
+    }
+  } catch (...) {
+    discard_advance();
+    throw;
+  }
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::apply_pending() noexcept {
+  Pending& q = pending_;
+  if (q.kind == Pending::kSpread)
+    finish_install_spread();
+  else
+    apply_commit(q.sm, q.sr, q.method, q.cond);
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::discard_advance() noexcept {
+  discard_pending();
+  history_.resize(history_.size() - static_cast<std::size_t>(layout_.record()));
+  if (shadow_.size() > history_.size()) shadow_.resize(history_.size());
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::discard_pending() noexcept {
+  Pending& q = pending_;
+  if (q.kind == Pending::kSpread && q.rows_done) {
+    SpreadFit& s = spread_;
+    if (q.stage == SpreadFit::kInit)
+      s.zero_storage(false);  // Init continues from q.init, rewriting zeros (as after a restore)
+    else if (q.backup)
+      std::copy(spread_undo_.begin(), spread_undo_.begin() + static_cast<std::ptrdiff_t>(s.factor.factor().size()),
+                s.factor.storage());
+    // (frozen may hold the first-half copy of the undone rows: unread
+    // while have_half is false, overwritten when the cursor passes half.)
+    s.stage = q.stage;
+    s.init = q.init;
+    s.cursor = q.cursor;
+    s.have_half = q.have_half;
+  }
+  if (q.slot) std::swap(*q.slot, q.spread);  // back into reserve()'s pool, as it was
+  clear_pending();
 }
 
 template <typename Scalar_>
@@ -1213,13 +1359,16 @@ void EpochRegression<Scalar_>::spread_rows(std::size_t newest, std::size_t budge
 }
 
 template <typename Scalar_>
-void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final) {
+void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final, int parts) {
   SpreadFit& s = spread_;
-  if (s.stage == SpreadFit::kInit) {
-    if (!final) return;  // the rows start once the storage is initialised
-    s.zero_storage(true);
+  if (parts & kSpreadRows) {
+    if (s.stage == SpreadFit::kInit) {
+      if (!final) return;  // the rows start once the storage is initialised
+      s.zero_storage(true);
+    }
+    spread_rows(newest, final ? std::numeric_limits<std::size_t>::max() : SpreadFit::kRowsPerStep);
   }
-  spread_rows(newest, final ? std::numeric_limits<std::size_t>::max() : SpreadFit::kRowsPerStep);
+  if (!(parts & kSpreadStages)) return;
   // The stages start once every complete sample is in: not while the
   // backlog lasts, and in the warm-up not before the first sample
   // (cursor = p' > newest + 1) nor before Auto's first half.  In a short
@@ -1361,28 +1510,82 @@ auto EpochRegression<Scalar_>::extrapolate_condition(const SpreadFit& s, Scalar 
 }
 
 template <typename Scalar_>
-void EpochRegression<Scalar_>::install_spread(std::size_t T) {
+bool EpochRegression<Scalar_>::spread_rows_cannot_overflow(std::size_t newest) {
+  // The Givens rotations of rows into [R | S] keep the Frobenius norm of
+  // the stacked [R | S; rows] (up to rounding), and every square they form
+  // (a^2 + b^2 for a new diagonal entry, the rotated entries) is at most
+  // the squared norm of one column after the rows, so at most
+  // ||[R | S]||_F^2 + the rows' squared norms.  Below max / 4 no rotation
+  // can overflow (the margin covers the O(d eps) relative rounding).  One
+  // vectorised pass over [R | S], as long as the finiteness check after the
+  // rows that it makes unnecessary; false for a factor that already holds
+  // an inf or NaN.  A crude bound (the trace of V_bar, not its largest
+  // diagonal entry), but only data near overflow fails it, and then the
+  // rows are checked after all (prepare_install_spread()).
+  const SpreadFit& s = spread_;
+  const RowMatrix<Scalar>& RS = s.factor.factor();
+  Scalar sum = RS.squaredNorm();
+  const std::size_t rec = static_cast<std::size_t>(layout_.record());
+  const Eigen::Index w = RS.cols();
+  for (std::size_t t = s.cursor; t <= newest; ++t) {
+    // [Z_t^T | targets]: the records t - p' ... t + f
+    const Scalar* row = history_.data() + (t - s.p - base_) * rec;
+    sum += Eigen::Map<const Vector>(row, w).squaredNorm();
+  }
+  return sum <= std::numeric_limits<Scalar>::max() / Scalar(4);  // false for NaN too
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::prepare_install_spread(std::size_t k) {
   SpreadFit& s = spread_;
+  Pending& q = pending_;
+  const std::size_t newest = k - layout_.lead, r = static_cast<std::size_t>(layout_.record());
+  q.kind = Pending::kSpread;
+  q.stage = s.stage;
+  q.init = s.init;
+  q.cursor = s.cursor;
+  q.have_half = s.have_half;
+  // The rest of the history into the next buffer (copies of stored
+  // records: nothing to undo but the new one, see discard_advance()).
+  fill_shadow(std::numeric_limits<std::size_t>::max() / (r + 1));
+  prepare_commit(k + 1, s.p, true);
+  // The last rows (the sample that has just become complete, and whatever a
+  // short epoch left): in phase 2 when they cannot overflow, the common
+  // case; otherwise now, undoably, with the overflow check.
+  if (s.stage != SpreadFit::kInit && spread_rows_cannot_overflow(newest)) return;
+  if (s.stage != SpreadFit::kInit) {
+    const std::size_t n = static_cast<std::size_t>(s.factor.factor().size());
+    if (spread_undo_.size() < n) spread_undo_.resize(n);  // may throw std::bad_alloc: nothing changed yet
+    std::copy(s.factor.storage(), s.factor.storage() + n, spread_undo_.data());
+    q.backup = true;
+  }
+  q.rows_done = true;
+  spread_step(newest, true, kSpreadRows);
   const RowMatrix<Scalar>& RS = s.factor.factor();
   // Finite iff sum(x * 0) is 0 (an inf or NaN entry makes it NaN): one
-  // vectorised pass, about 3x faster than allFinite()'s scalar loop
-  // (3.4 us instead of 9.7 us for d = 112, m = 4, on the 2-core test
-  // machine), and this O(d^2) pass is in the update that starts the epoch.
+  // vectorised pass, about 3x faster than allFinite()'s scalar loop.
   if (!std::isfinite((RS.array() * Scalar(0)).sum()))
     detail::throw_domain_error(std::string(who_) + "::update: the ridge fit overflowed; rescale the observations");
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::finish_install_spread() noexcept {
+  SpreadFit& s = spread_;
+  const std::size_t T = pending_.T, newest = T - 1 - layout_.lead;
+  spread_step(newest, true, pending_.rows_done ? kSpreadStages : kSpreadAll);
   UpdateMethod method = s.method;
   if (method == UpdateMethod::ShermanMorrison && !s.sm_ok) method = UpdateMethod::SquareRoot;  // see SpreadFit
   // Nothing is freed here (a free can be a system call): a Sherman-Morrison
   // state built for nothing and the inactive live state (empty but for a
   // repaired epoch) go to spent_, freed over the next updates like the rest
-  // of the previous fit (see commit()).
+  // of the previous fit (see apply_commit()).
   if (method == UpdateMethod::SquareRoot) bury(spent_.sm, s.sm);
   if (active_ == UpdateMethod::SquareRoot)
     bury(spent_.sm_live, sm_);
   else
     bury(spent_.sr_live, sr_);
   if (method == UpdateMethod::SquareRoot) s.factor.predict_from(regressor(T, s.p));
-  commit(s.sm, s.factor, method, s.cond, T, s.p, true);
+  apply_commit(s.sm, s.factor, method, s.cond);
 }
 
 template <typename Scalar_>
@@ -1434,62 +1637,84 @@ void EpochRegression<Scalar_>::install(const RowMatrix<Scalar>& RS, Scalar cond_
     sm.assign_factor(RS, layout_.targets(), z_next, z_pred);
   else
     sr.assign_factor(RS, layout_.targets(), z_pred);
-  commit(sm, sr, method, cond, T, p, new_epoch);
+  Pending& q = pending_;
+  q.kind = Pending::kBatch;
+  q.method = method;
+  q.cond = cond;
+  std::swap(q.sm, sm);
+  std::swap(q.sr, sr);
+  prepare_commit(T, p, new_epoch);
 }
 
 template <typename Scalar_>
-void EpochRegression<Scalar_>::commit(detail::ShermanMorrisonState<Scalar>& sm, detail::SquareRootState<Scalar>& sr,
-                                      UpdateMethod method, Scalar cond, std::size_t T, std::size_t p, bool new_epoch) {
+void EpochRegression<Scalar_>::prepare_commit(std::size_t T, std::size_t p, bool new_epoch) {
+  Pending& q = pending_;
   const std::size_t r = static_cast<std::size_t>(layout_.record());
   const bool last = new_epoch && last_refit(T);
   const bool spread_schedule = options_.refit == RefitSchedule::Spread;
+  q.T = T;
+  q.p = p;
+  q.new_epoch = new_epoch;
+  q.last = last;
   // Spread: the next epoch's fit starts now, from [sqrt(lambda) I | 0].
-  SpreadFit spread;
   if (new_epoch && spread_schedule && !last) {
-    take_prepared(spread, 2 * T);  // reserve(): its storage exists and is touched
-    spread.start(*this, 2 * T);
+    // reserve(): its storage exists and is touched (start() allocates
+    // nothing then); discard_pending() puts it back.
+    q.slot = find_prepared(2 * T);
+    if (q.slot) std::swap(q.spread, *q.slot);
+    q.spread.start(*this, 2 * T);
   }
   const std::size_t epoch_start = new_epoch ? T : T_;
   const std::size_t need = 2 * epoch_start * r;
-  std::vector<Scalar> window;  // the released history: records T - f - p ... T - 1
+  // The released history: records T - f - p ... T - 1.
   const std::size_t keep_from = T - layout_.lead - p;
   if (last) {
-    window.reserve(window_capacity(p, layout_.lead, r));
-    window.assign(history_.begin() + static_cast<std::ptrdiff_t>((keep_from - base_) * r), history_.end());
+    q.window.reserve(window_capacity(p, layout_.lead, r));
+    q.window.assign(history_.begin() + static_cast<std::ptrdiff_t>((keep_from - base_) * r), history_.end());
   }
   // Spread: the buffer the history moves to at the next epoch start
   // (shadow_, capacity for that epoch) is filled a few records per step,
   // so that no update copies the O(T) history to grow it; at this epoch
   // start it is swapped in if complete (not after a restore: then this one
   // epoch start grows the history by a copy).
-  const bool use_shadow = new_epoch && !last && spread_schedule;
-  const bool shadow_ready = use_shadow && shadow_.size() == history_.size() && shadow_.capacity() >= need;
-  std::vector<Scalar> next_shadow;  // empty; after the commit it holds the buffer left over
-  if (!last && !shadow_ready && history_.capacity() < need) history_.reserve(need);
-  // The epoch starting at 2 T stores up to 4 T records: the next buffer,
-  // unless the history will hold them or reserve() covered this epoch (then
-  // nothing before its end allocates).
-  const std::size_t capacity_after = shadow_ready ? shadow_.capacity() : std::max(history_.capacity(), need);
-  if (use_shadow && capacity_after < 2 * need && reserved_until_ <= T) next_shadow.reserve(2 * need);
-  // Commit (nothing below throws).
-  if (shadow_ready) history_.swap(shadow_);
-  if (use_shadow || last) shadow_.swap(next_shadow);
+  q.use_shadow = new_epoch && !last && spread_schedule;
+  q.shadow_ready = q.use_shadow && shadow_.size() == history_.size() && shadow_.capacity() >= need;
+  // (A larger capacity changes no state: nothing to undo.)
+  if (!last && !q.shadow_ready && history_.capacity() < need) history_.reserve(need);
+  // The epoch starting at 2 T stores up to 4 T records: the next buffer
+  // (q.next_shadow, empty otherwise; after the commit it holds the buffer
+  // left over), unless the history will hold them or reserve() covered
+  // this epoch (then nothing before its end allocates).
+  const std::size_t capacity_after = q.shadow_ready ? shadow_.capacity() : std::max(history_.capacity(), need);
+  if (q.use_shadow && capacity_after < 2 * need && reserved_until_ <= T) q.next_shadow.reserve(2 * need);
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::apply_commit(detail::ShermanMorrisonState<Scalar>& sm,
+                                            detail::SquareRootState<Scalar>& sr, UpdateMethod method,
+                                            Scalar cond) noexcept {
+  Pending& q = pending_;
+  const std::size_t T = q.T, p = q.p;
+  const bool new_epoch = q.new_epoch, last = q.last;
+  const bool spread_schedule = options_.refit == RefitSchedule::Spread;
+  if (q.shadow_ready) history_.swap(shadow_);
+  if (q.use_shadow || last) shadow_.swap(q.next_shadow);
   std::swap(sm_, sm);
   std::swap(sr_, sr);
-  if (new_epoch) std::swap(spread_, spread);  // a repair keeps the spread fit in progress
-  // Spread: the previous fit's storage (its factors and, in `spread` now,
+  if (new_epoch) std::swap(spread_, q.spread);  // a repair keeps the spread fit in progress
+  // Spread: the previous fit's storage (its factors and, in q.spread now,
   // the previous epoch's live state) is freed a group per update.
-  if (new_epoch && spread_schedule) bury(spent_.fit, spread);
+  if (new_epoch && spread_schedule) bury(spent_.fit, q.spread);
   active_ = method;
   cond_ = cond;
   if (last) {
-    history_.swap(window);
-    base_ = keep_from;
+    history_.swap(q.window);
+    base_ = T - layout_.lead - p;
     steady_ = true;
   }
   // Spread: the buffers left over (the previous history) are released
   // page by page over the next updates (see release_retired()).
-  if (spread_schedule && new_epoch) retire(last ? window : next_shadow);
+  if (spread_schedule && new_epoch) retire(last ? q.window : q.next_shadow);
   if (new_epoch) {
     p_ = p;
     T_ = T;
@@ -1498,6 +1723,7 @@ void EpochRegression<Scalar_>::commit(detail::ShermanMorrisonState<Scalar>& sm, 
   } else {
     ++recoveries_;
   }
+  clear_pending();  // frees what is left, as the commit's locals were
 }
 
 #if defined(ONLINEKF_PRECOMPILED)

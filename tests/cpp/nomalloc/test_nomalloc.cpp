@@ -2,7 +2,8 @@
 // MultiStepPredictor and InputPredictor inside an epoch (Sherman-Morrison,
 // square-root and Auto, m = 1 and m = 2; the cases of
 // predictor_conformance.hpp), SteadyStateKalmanFilter::predict(out) /
-// update(y), Simulator::step_into(y) and RegretTracker::add.
+// update(y), Simulator::step_into(y) and RegretTracker::add; after
+// reserve(), AggregatedPredictor's updates (epoch starts included).
 //
 // Built into its own executable with EIGEN_RUNTIME_NO_MALLOC, with the two
 // detectors of allocation_counters.hpp (Eigen's heap allocations, any global
@@ -17,6 +18,7 @@
 
 #include <catch2/catch.hpp>
 
+#include <onlinekf/aggregated_predictor.hpp>
 #include <onlinekf/example_systems.hpp>
 #include <onlinekf/kalman_filter.hpp>
 #include <onlinekf/regret.hpp>
@@ -365,4 +367,89 @@ TEST_CASE("nomalloc: the whole online loop (simulate, filter, learn, score) insi
     REQUIRE(pred.n_observed() == w.end);
   }
   REQUIRE(std::isfinite(tracker.regret()));
+}
+
+TEST_CASE("nomalloc: after reserve(N), AggregatedPredictor allocates nothing beyond its members' batch re-fits",
+          "[nomalloc]") {
+  // The default betas 0.5, 1, 2, 4 with t_init unset (T_init = 2, 2, 6, 17:
+  // the members start epochs at different steps, so many updates re-fit some
+  // members in two phases while the others are inside an epoch) and with
+  // t_init = 20 (shared epoch starts), on the paper's system.  Spread: no
+  // allocation at all in N = 3000 updates, epoch starts included.
+  // AtEpochStart: a batch re-fit allocates its factor and state, so the
+  // updates that re-fit allocate exactly what the K members fed separately
+  // (after the same reserve()) do, and the others nothing; the rollback
+  // machinery adds nothing.  Without reserve() the control allocates.
+  const std::size_t N = 3000;
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 113, N);
+  for (const bool shared : {false, true}) {
+    for (const auto refit : {onlinekf::RefitSchedule::AtEpochStart, onlinekf::RefitSchedule::Spread}) {
+      const bool spread = refit == onlinekf::RefitSchedule::Spread;
+      for (const bool reserved : {true, false}) {
+        INFO((spread ? "Spread" : "AtEpochStart") << (shared ? ", t_init = 20" : ", t_init unset")
+                                                  << (reserved ? ", reserved" : ", not reserved"));
+        onlinekf::AggregationOptions o;
+        if (shared) o.member.t_init = 20;
+        o.member.refit = refit;
+        onlinekf::AggregatedPredictor<double> agg(1, o);
+        std::vector<OnlinePredictor<double>> members;
+        for (const double b : o.betas) {
+          onlinekf::OnlinePredictorOptions mo = o.member;
+          mo.beta = b;
+          members.emplace_back(1, mo);
+        }
+        if (reserved) {
+          agg.reserve(N);
+          for (auto& p : members) p.reserve(N);
+        }
+        Eigen::VectorXd y(1), out(1);
+        std::vector<unsigned char> refits(N, 0);
+        Allocations in_epoch, at_refit, separate;
+        for (std::size_t k = 0; k < N; ++k) {
+          // Whether some member re-fits in this update (its epoch starts and
+          // its history is not released).
+          bool refit_now = false;
+          for (std::size_t j = 0; j < agg.size(); ++j) {
+            const auto& p = agg.member(j);
+            const std::size_t next = p.ready() ? 2 * p.epoch_length() : p.t_init();
+            refit_now = refit_now || (k + 1 == next && !p.history_released());
+          }
+          refits[k] = refit_now;
+          y = Y.col(Eigen::Index(k));
+          const Allocations a = count_allocations([&] {
+            agg.predict(out);
+            agg.update(y);
+          });
+          const Allocations b = count_allocations([&] {
+            for (auto& p : members) p.update(y);
+          });
+          Allocations& into = refit_now ? at_refit : in_epoch;
+          into.eigen += a.eigen;
+          into.operator_new += a.operator_new;
+          separate.eigen += b.eigen;
+          separate.operator_new += b.operator_new;
+        }
+        REQUIRE(agg.n_observed() == N);
+        REQUIRE(agg.member(3).epoch() >= 7);
+        std::size_t n_refits = 0;
+        for (unsigned char r : refits) n_refits += r;
+        REQUIRE(n_refits >= (shared ? 8u : 20u));
+        if (reserved) {
+          CHECK(in_epoch.eigen == 0);
+          CHECK(in_epoch.operator_new == 0);
+          if (spread) {
+            CHECK(at_refit.eigen == 0);
+            CHECK(at_refit.operator_new == 0);
+          } else {
+            CHECK(at_refit.eigen > 0);
+          }
+          CHECK(at_refit.eigen == separate.eigen);
+          CHECK(at_refit.operator_new == separate.operator_new);
+        } else {
+          CHECK(at_refit.eigen + at_refit.operator_new > 0);
+        }
+        for (std::size_t j = 0; j < agg.size(); ++j) REQUIRE(agg.member(j).serialize() == members[j].serialize());
+      }
+    }
+  }
 }
