@@ -302,7 +302,7 @@ TEST_CASE("AggregatedPredictor: members on different schedules update exactly li
   }
 }
 
-TEST_CASE("AggregatedPredictor: reserve() changes no result; a bad steps changes nothing", "[aggregated]") {
+TEST_CASE("AggregatedPredictor: reserve() changes no result, and a rejected steps changes nothing", "[aggregated]") {
   using onlinekf::RefitSchedule;
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 22, 1300);
   for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
