@@ -220,7 +220,10 @@ add_test(NAME subdirectory_consumer
           -DONLINEKF_SOURCE_DIR=${PROJECT_SOURCE_DIR}
           -DONLINEKF_WORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer-subdirectory
           -P "${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.cmake")
-set_tests_properties(subdirectory_consumer PROPERTIES TIMEOUT 600)
+# COST: the subdirectory consumer compiles the headers alone (about 35 s);
+# ctest starts the costliest tests first, so it runs beside the unit tests
+# instead of last and alone.
+set_tests_properties(subdirectory_consumer PROPERTIES TIMEOUT 600 COST 1000)
 if(TEST installed_package_consumer)
   set_tests_properties(installed_package_consumer PROPERTIES TIMEOUT 600)
 endif()
