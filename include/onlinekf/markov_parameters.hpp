@@ -15,24 +15,30 @@
 
 namespace onlinekf {
 
+namespace detail {
+/// [C F^{p-1} X, ..., C F X, C X] (m x cols(X) p), oldest lag first: G_p of
+/// eq. (8) for X = K, G_p^in of Section VI for X = B (F = A - K C); p >= 1.
+template <typename DC, typename DF, typename DX>
+Eigen::Matrix<typename DC::Scalar, DC::RowsAtCompileTime, Eigen::Dynamic> lagged_markov_blocks(
+    const Eigen::MatrixBase<DC>& C, const Eigen::MatrixBase<DF>& F, const Eigen::MatrixBase<DX>& Xmat, std::size_t p) {
+  const Eigen::Index pp = static_cast<Eigen::Index>(p), w = Xmat.cols();
+  Eigen::Matrix<typename DC::Scalar, DC::RowsAtCompileTime, Eigen::Dynamic> G(C.rows(), w * pp);
+  // Block j (0-based, from the right) is C F^j X; the newest lag is last.
+  typename DX::PlainObject FjX = Xmat;
+  for (Eigen::Index j = 0; j < pp; ++j) {
+    G.middleCols((pp - 1 - j) * w, w).noalias() = C * FjX;
+    FjX = F * FjX;
+  }
+  return G;
+}
+}  // namespace detail
+
 /// G_p of eq. (8) for a steady-state Kalman filter; p >= 1.
 template <typename Scalar, int N, int M, int U>
 Eigen::Matrix<Scalar, M, Eigen::Dynamic> markov_parameters(const SteadyStateKalmanFilter<Scalar, N, M, U>& filter,
                                                            std::size_t p) {
   if (p < 1) detail::throw_invalid_argument("markov_parameters: p must be >= 1, got 0");
-  const auto& C = filter.system().C();
-  const auto& K = filter.gain();
-  const auto& F = filter.closed_loop_matrix();
-  const Eigen::Index m = C.rows();
-  const Eigen::Index pp = static_cast<Eigen::Index>(p);
-  Eigen::Matrix<Scalar, M, Eigen::Dynamic> G(m, m * pp);
-  // Block j (0-based, from the right) is C F^j K; the newest lag is last.
-  Eigen::Matrix<Scalar, N, M> FjK = K;
-  for (Eigen::Index j = 0; j < pp; ++j) {
-    G.middleCols((pp - 1 - j) * m, m).noalias() = C * FjK;
-    FjK = F * FjK;
-  }
-  return G;
+  return detail::lagged_markov_blocks(filter.system().C(), filter.closed_loop_matrix(), filter.gain(), p);
 }
 
 /// G_p^in of Section VI ("Prediction with inputs") for a steady-state Kalman
@@ -41,19 +47,9 @@ template <typename Scalar, int N, int M, int U>
 Eigen::Matrix<Scalar, M, Eigen::Dynamic> input_markov_parameters(
     const SteadyStateKalmanFilter<Scalar, N, M, U>& filter, std::size_t p) {
   if (p < 1) detail::throw_invalid_argument("input_markov_parameters: p must be >= 1, got 0");
-  const auto& C = filter.system().C();
-  const auto& B = filter.system().B();
-  const auto& F = filter.closed_loop_matrix();
-  const Eigen::Index m = C.rows(), q = B.cols();
-  if (q < 1) detail::throw_invalid_argument("input_markov_parameters: the system has no inputs (q = 0)");
-  const Eigen::Index pp = static_cast<Eigen::Index>(p);
-  Eigen::Matrix<Scalar, M, Eigen::Dynamic> G(m, q * pp);
-  Eigen::Matrix<Scalar, N, U> FjB = B;
-  for (Eigen::Index j = 0; j < pp; ++j) {
-    G.middleCols((pp - 1 - j) * q, q).noalias() = C * FjB;
-    FjB = F * FjB;
-  }
-  return G;
+  if (filter.system().B().cols() < 1)
+    detail::throw_invalid_argument("input_markov_parameters: the system has no inputs (q = 0)");
+  return detail::lagged_markov_blocks(filter.system().C(), filter.closed_loop_matrix(), filter.system().B(), p);
 }
 
 /// The instantiations of onlinekf::precompiled for the scalar S (src/models.cpp).

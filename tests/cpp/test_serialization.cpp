@@ -27,30 +27,11 @@ using onlinekf::StateFormatError;
 using onlinekf::StateReader;
 using onlinekf::StateWriter;
 
+using onlinekf::detail::bit_cast;
 /// Bits of a double, to compare NaN payloads and signed zeros exactly.
-inline std::uint64_t bits_of(double x) {
-  std::uint64_t u;
-  std::memcpy(&u, &x, sizeof u);
-  return u;
-}
+inline std::uint64_t bits_of(double x) { return bit_cast<std::uint64_t>(x); }
 /// Bits of a float.
-inline std::uint32_t bits_of(float x) {
-  std::uint32_t u;
-  std::memcpy(&u, &x, sizeof u);
-  return u;
-}
-/// The double with the given bits.
-inline double f64_from_bits(std::uint64_t u) {
-  double x;
-  std::memcpy(&x, &u, sizeof x);
-  return x;
-}
-/// The float with the given bits.
-inline float f32_from_bits(std::uint32_t u) {
-  float x;
-  std::memcpy(&x, &u, sizeof x);
-  return x;
-}
+inline std::uint32_t bits_of(float x) { return bit_cast<std::uint32_t>(x); }
 
 /// Doubles whose bits a naive text or arithmetic round trip would change.
 inline std::vector<double> special_doubles() {
@@ -65,9 +46,9 @@ inline std::vector<double> special_doubles() {
           -L::max(),
           L::infinity(),
           -L::infinity(),
-          f64_from_bits(0x7FF8000000001234ull),  // quiet NaN with a payload
-          f64_from_bits(0xFFF800000000ABCDull),  // negative quiet NaN with a payload
-          f64_from_bits(0x7FF0000000000001ull),  // signalling NaN
+          bit_cast<double>(0x7FF8000000001234ull),  // quiet NaN with a payload
+          bit_cast<double>(0xFFF800000000ABCDull),  // negative quiet NaN with a payload
+          bit_cast<double>(0x7FF0000000000001ull),  // signalling NaN
           0.1,
           -1.0 / 3.0};
 }
@@ -76,7 +57,7 @@ inline std::vector<double> special_doubles() {
 inline std::vector<float> special_floats() {
   using L = std::numeric_limits<float>;
   return {0.0f,        -0.0f,        L::denorm_min(), L::min() / 3.0f, L::max(), L::infinity(), -L::infinity(),
-          f32_from_bits(0x7FC01234u), f32_from_bits(0xFFC0ABCDu), f32_from_bits(0x7F800001u), 0.1f};
+          bit_cast<float>(0x7FC01234u), bit_cast<float>(0xFFC0ABCDu), bit_cast<float>(0x7F800001u), 0.1f};
 }
 
 /// A file with one record of every type, including special values and empty arrays.

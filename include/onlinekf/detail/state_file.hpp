@@ -184,29 +184,14 @@ inline std::uint64_t get_le(const char* p, int n) {
   return value;
 }
 
-/// IEEE-754 bits of a double.
-inline std::uint64_t bits_of(double x) {
-  std::uint64_t u;
-  std::memcpy(&u, &x, sizeof u);
-  return u;
-}
-/// IEEE-754 bits of a float.
-inline std::uint32_t bits_of(float x) {
-  std::uint32_t u;
-  std::memcpy(&u, &x, sizeof u);
-  return u;
-}
-/// The double with IEEE-754 bits u.
-inline double f64_from_bits(std::uint64_t u) {
-  double x;
-  std::memcpy(&x, &u, sizeof x);
-  return x;
-}
-/// The float with IEEE-754 bits u.
-inline float f32_from_bits(std::uint32_t u) {
-  float x;
-  std::memcpy(&x, &u, sizeof x);
-  return x;
+/// The value of type To with the bytes of `from` (C++20's std::bit_cast):
+/// the IEEE-754 bits of a double or float, or the number with given bits.
+template <class To, class From>
+To bit_cast(const From& from) {
+  static_assert(sizeof(To) == sizeof(From), "bit_cast: the two types differ in size");
+  To to;
+  std::memcpy(&to, &from, sizeof to);
+  return to;
 }
 
 static_assert(sizeof(double) == 8 && std::numeric_limits<double>::is_iec559, "state files need IEEE-754 double");
@@ -232,9 +217,9 @@ struct state_array_type<std::uint64_t> {
 };
 
 /// Appends one array element's little-endian bytes.
-inline void put_element(std::string& out, double x) { put_le(out, bits_of(x), 8); }
+inline void put_element(std::string& out, double x) { put_le(out, bit_cast<std::uint64_t>(x), 8); }
 /// Appends one array element's little-endian bytes.
-inline void put_element(std::string& out, float x) { put_le(out, bits_of(x), 4); }
+inline void put_element(std::string& out, float x) { put_le(out, bit_cast<std::uint32_t>(x), 4); }
 /// Appends one array element's little-endian bytes.
 inline void put_element(std::string& out, std::uint64_t x) { put_le(out, x, 8); }
 
@@ -242,9 +227,9 @@ inline void put_element(std::string& out, std::uint64_t x) { put_le(out, x, 8); 
 template <typename T>
 T get_element(const char* p) {
   if constexpr (std::is_same_v<T, double>) {
-    return f64_from_bits(get_le(p, 8));
+    return bit_cast<double>(get_le(p, 8));
   } else if constexpr (std::is_same_v<T, float>) {
-    return f32_from_bits(static_cast<std::uint32_t>(get_le(p, 4)));
+    return bit_cast<float>(static_cast<std::uint32_t>(get_le(p, 4)));
   } else {
     return get_le(p, 8);
   }
@@ -288,7 +273,7 @@ class StateWriter {
   /// Adds a double record (its exact IEEE-754 bits).
   StateWriter& put(std::string_view name, double value) {
     begin_record(name, StateType::F64);
-    detail::put_le(body_, detail::bits_of(value), 8);
+    detail::put_le(body_, detail::bit_cast<std::uint64_t>(value), 8);
     return *this;
   }
   /// Adds a bool record.
@@ -466,7 +451,7 @@ class StateReader {
   }
   /// The double record `name`, bit-exact.
   double get_f64(std::string_view name) const {
-    return detail::f64_from_bits(detail::get_le(data_of(name, StateType::F64), 8));
+    return detail::bit_cast<double>(detail::get_le(data_of(name, StateType::F64), 8));
   }
   /// The bool record `name`.
   bool get_bool(std::string_view name) const { return *data_of(name, StateType::Bool) != '\0'; }
