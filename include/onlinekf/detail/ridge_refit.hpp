@@ -112,30 +112,31 @@ class GramConditionEstimator {
   /// The estimate of cond_2(R^T R) (infinite if an iterate overflowed); only when done().
   Scalar value() const { return infinite_ ? std::numeric_limits<Scalar>::infinity() : smax2_ * sminv2_; }
 
-  /// One iteration on the upper triangle of R (d x d, as given to reset()).
+  /// One iteration on the upper triangle of R (d x d, as given to reset();
+  /// a matrix or block with direct access, row- or column-major).
   template <typename DR>
   void step(const Eigen::MatrixBase<DR>& R) {
-    const auto U = R.template triangularView<Eigen::Upper>();
+    static_assert(bool(DR::Flags & Eigen::DirectAccessBit), "GramConditionEstimator::step needs a matrix or a block");
     const Scalar rtol = Scalar(1e-3);
     if (stage_ == kPower) {
-      u_.noalias() = U * x_;
+      upper_times(R, x_, u_);
       const Scalar prev = smax2_;
       smax2_ = u_.squaredNorm();  // ||R x||^2 = x^T V_bar x with ||x|| = 1
       if (!std::isfinite(smax2_)) return finish_infinite();
       if (it_ > 0 && smax2_ - prev <= rtol * smax2_) return next_loop();
-      x_.noalias() = U.transpose() * u_;
+      upper_transpose_times(R, u_, x_);
       const Scalar nx = x_.norm();
       if (!(nx > Scalar(0))) return next_loop();
       x_ /= nx;
       if (++it_ == kMaxSteps) next_loop();
     } else if (stage_ == kInverse) {
       u_ = x_;
-      U.transpose().solveInPlace(u_);  // R^{-T} x
+      upper_transpose_solve(R, u_);  // R^{-T} x
       const Scalar prev = sminv2_;
       sminv2_ = u_.squaredNorm();  // x^T V_bar^{-1} x with ||x|| = 1 -> 1 / lambda_min(V_bar)
       if (!std::isfinite(sminv2_)) return finish_infinite();
       if (it_ > 0 && sminv2_ - prev <= rtol * sminv2_) return finish();
-      U.solveInPlace(u_);  // V_bar^{-1} x
+      upper_solve(R, u_);  // V_bar^{-1} x
       const Scalar nu = u_.norm();
       if (!(nu > Scalar(0)) || !std::isfinite(nu)) return finish();
       x_ = u_ / nu;
@@ -170,6 +171,82 @@ class GramConditionEstimator {
     for (Eigen::Index i = 0; i < x_.size(); ++i) x_(i) = Scalar(1) + Scalar(i % 7) / Scalar(7);
     x_.normalize();
     infinite_ = false;
+  }
+  // The four triangular operations of step(), as dot products and axpys
+  // over the contiguous rows (row-major R) or columns (column-major R) of
+  // the upper triangle: the same O(d^2) multiply-adds as Eigen's
+  // triangular products and solves, in a different order (the same result
+  // up to rounding), but compiled into two small vector kernels.  Why:
+  // the spread re-fit runs the estimate only in a few updates per epoch,
+  // hundreds of thousands of updates apart, so its code is never in the
+  // instruction cache there; Eigen's blocked kernels made those updates
+  // take ~100 instruction-cache misses each (callgrind --cache-sim=yes),
+  // several microseconds on the test machine, 2-4x a median update.
+  using Map = Eigen::Map<Vector<Scalar>>;
+  using ConstMap = Eigen::Map<const Vector<Scalar>>;
+  static Scalar dot(const Scalar* a, const Scalar* b, Eigen::Index n) { return ConstMap(a, n).dot(ConstMap(b, n)); }
+  // y -= s a (n entries)
+  static void axpy(Scalar s, const Scalar* a, Scalar* y, Eigen::Index n) { Map(y, n) -= s * ConstMap(a, n); }
+  // Entry (i, j) of R is at R.data()[i * ld + j] (row-major) or [i + j * ld].
+  template <typename DR>
+  static const Scalar* line(const Eigen::MatrixBase<DR>& R, Eigen::Index i) {
+    return R.derived().data() + i * R.derived().outerStride();
+  }
+  // u = U x (U the upper triangle of R).
+  template <typename DR>
+  static void upper_times(const Eigen::MatrixBase<DR>& R, const Vector<Scalar>& x, Vector<Scalar>& u) {
+    const Eigen::Index d = R.rows();
+    if constexpr (bool(DR::IsRowMajor)) {
+      for (Eigen::Index i = 0; i < d; ++i) u(i) = dot(line(R, i) + i, x.data() + i, d - i);
+    } else {
+      u.setZero();
+      for (Eigen::Index j = 0; j < d; ++j) axpy(-x(j), line(R, j), u.data(), j + 1);
+    }
+  }
+  // x = U^T u.
+  template <typename DR>
+  static void upper_transpose_times(const Eigen::MatrixBase<DR>& R, const Vector<Scalar>& u, Vector<Scalar>& x) {
+    const Eigen::Index d = R.rows();
+    if constexpr (bool(DR::IsRowMajor)) {
+      x.setZero();
+      for (Eigen::Index i = 0; i < d; ++i) axpy(-u(i), line(R, i) + i, x.data() + i, d - i);
+    } else {
+      for (Eigen::Index j = 0; j < d; ++j) x(j) = dot(line(R, j), u.data(), j + 1);
+    }
+  }
+  // b = U^{-T} b (forward substitution).
+  template <typename DR>
+  static void upper_transpose_solve(const Eigen::MatrixBase<DR>& R, Vector<Scalar>& b) {
+    const Eigen::Index d = R.rows();
+    if constexpr (bool(DR::IsRowMajor)) {
+      for (Eigen::Index i = 0; i < d; ++i) {
+        const Scalar* r = line(R, i);
+        b(i) /= r[i];
+        axpy(b(i), r + i + 1, b.data() + i + 1, d - i - 1);
+      }
+    } else {
+      for (Eigen::Index j = 0; j < d; ++j) {
+        const Scalar* c = line(R, j);
+        b(j) = (b(j) - dot(c, b.data(), j)) / c[j];
+      }
+    }
+  }
+  // b = U^{-1} b (back substitution).
+  template <typename DR>
+  static void upper_solve(const Eigen::MatrixBase<DR>& R, Vector<Scalar>& b) {
+    const Eigen::Index d = R.rows();
+    if constexpr (bool(DR::IsRowMajor)) {
+      for (Eigen::Index i = d - 1; i >= 0; --i) {
+        const Scalar* r = line(R, i);
+        b(i) = (b(i) - dot(r + i + 1, b.data() + i + 1, d - i - 1)) / r[i];
+      }
+    } else {
+      for (Eigen::Index j = d - 1; j >= 0; --j) {
+        const Scalar* c = line(R, j);
+        b(j) /= c[j];
+        axpy(b(j), c, b.data(), j);
+      }
+    }
   }
   void next_loop() {
     start_vector();

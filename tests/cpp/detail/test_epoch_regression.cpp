@@ -7,9 +7,11 @@
 // the schedule.
 #include <catch2/catch.hpp>
 
+#include <onlinekf/detail/ridge_refit.hpp>
 #include <onlinekf/input_predictor.hpp>
 #include <onlinekf/multi_step_predictor.hpp>
 #include <onlinekf/online_predictor.hpp>
+#include <onlinekf/random.hpp>
 
 #include <Eigen/Dense>
 
@@ -22,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "../reference.hpp"
 #include "../support.hpp"
 
 namespace {
@@ -524,5 +527,58 @@ TEST_CASE("spread re-fit: on the paper's system the forms and predictions agree 
     CHECK(forms.find('S') != std::string::npos);
     CHECK(forms.find('R') != std::string::npos);  // the switch happens in this run
     CHECK(worst < 1e-6);
+  }
+}
+
+// The condition estimate of the spread re-fit runs step by step on the
+// factor's first d columns of a row-major [R | S] (the snapshot), the batch
+// re-fit's on the top-left corner of a column-major matrix; the estimator
+// works on the rows or the columns of the upper triangle accordingly.  Both
+// layouts, with a leading dimension larger than d, against the condition
+// number from a Jacobi SVD of R.
+TEST_CASE("spread re-fit: the stepwise condition estimate on row- and column-major factors matches an SVD",
+          "[epoch_regression][spread]") {
+  onlinekf::NormalGenerator gen(11);
+  for (Eigen::Index d : {1, 3, 27, 108}) {
+    for (double log_cond : {1.0, 6.0, 13.0}) {
+      // R = triangular factor of U diag(sigma) W^T, singular values
+      // geometrically spaced from 1 to 10^(log_cond / 2).
+      Eigen::MatrixXd X(d, d), Z(d, d);
+      gen.fill(X);
+      gen.fill(Z);
+      const Eigen::MatrixXd U = Eigen::HouseholderQR<Eigen::MatrixXd>(X).householderQ();
+      const Eigen::MatrixXd W = Eigen::HouseholderQR<Eigen::MatrixXd>(Z).householderQ();
+      Eigen::VectorXd sigma(d);
+      for (Eigen::Index i = 0; i < d; ++i)
+        sigma(i) = d == 1 ? 2.0 : std::pow(10.0, 0.5 * log_cond * double(i) / double(d - 1));
+      const Eigen::MatrixXd R = Eigen::HouseholderQR<Eigen::MatrixXd>(U * sigma.asDiagonal() * W.transpose())
+                                    .matrixQR()
+                                    .triangularView<Eigen::Upper>();
+      const Eigen::VectorXd sv = onlinekf_test::jacobi_singular_values(R);
+      const double exact = std::pow(sv(0) / sv(d - 1), 2);
+      // The layouts of the two re-fits, with garbage outside R's upper
+      // triangle (S to the right, rows below, the strict lower triangle),
+      // which the estimate must not read.
+      onlinekf::detail::RowMatrix<double> rows(d, d + 2);
+      gen.fill(rows);
+      Eigen::MatrixXd cols(d + 3, d + 1);
+      gen.fill(cols);
+      for (Eigen::Index i = 0; i < d; ++i)
+        for (Eigen::Index j = i; j < d; ++j) rows(i, j) = cols(i, j) = R(i, j);
+      onlinekf::detail::GramConditionEstimator<double> a, b;
+      a.reset(d);
+      b.reset(d);
+      int steps = 0;
+      while (!a.done()) a.step(rows.leftCols(d)), ++steps;
+      while (!b.done()) b.step(cols.topLeftCorner(d, d));
+      INFO("d = " << d << ", cond = " << exact << ", row-major " << a.value() << ", column-major " << b.value());
+      CHECK(steps <= 2 * onlinekf::detail::GramConditionEstimator<double>::kMaxSteps);
+      // Rayleigh quotients: never above the true value (up to rounding),
+      // and within 10% after the early stop (geometric spacing).
+      for (const double est : {a.value(), b.value()}) {
+        CHECK(est <= exact * (1.0 + 1e-6));
+        CHECK(est >= 0.9 * exact);
+      }
+    }
   }
 }
