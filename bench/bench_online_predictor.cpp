@@ -8,6 +8,8 @@
 
 #include <sys/resource.h>
 
+#include <algorithm>
+#include <string>
 #include <vector>
 
 namespace {
@@ -40,13 +42,11 @@ onlinekf::UpdateMethod method_of(int64_t i) {
                 : i == 1 ? onlinekf::UpdateMethod::SquareRoot : onlinekf::UpdateMethod::Auto;
 }
 
-// Steady state inside an epoch: args (method, m, d).  The predictor is
-// re-created (timing paused) when its epoch is about to end, so no re-fit is
-// ever timed.
-void BM_PredictUpdate(benchmark::State& state) {
-  const auto method = method_of(state.range(0));
-  const Eigen::Index m = state.range(1);
-  const std::size_t p = static_cast<std::size_t>(state.range(2) / m);
+// Steady state inside an epoch at regressor dimension d = p m.  The
+// predictor is re-created (timing paused) when its epoch is about to end, so
+// no re-fit is ever timed.
+void predict_update(benchmark::State& state, onlinekf::UpdateMethod method, Eigen::Index m, int64_t d) {
+  const std::size_t p = static_cast<std::size_t>(d / m);
   onlinekf::OnlinePredictorOptions o;
   o.past_horizon = p;
   o.t_init = std::max<std::size_t>(4 * p * static_cast<std::size_t>(m), 256);
@@ -73,14 +73,19 @@ void BM_PredictUpdate(benchmark::State& state) {
     pred.update(ys[k]);
     ++k;
   }
-  state.SetComplexityN(state.range(2));
-  state.counters["d"] = double(state.range(2));
+  state.SetComplexityN(d);
+  state.counters["d"] = double(d);
+}
+
+// Args (method, m, d).
+void BM_PredictUpdate(benchmark::State& state) {
+  predict_update(state, method_of(state.range(0)), state.range(1), state.range(2));
 }
 
 void predict_update_args(benchmark::internal::Benchmark* b) {
   for (int method : {0, 1})
     for (int m : {1, 4})
-      for (int d : {6, 16, 64, 256, 512})
+      for (int d : {6, 16, 28, 64, 256, 512})
         if (d % m == 0 && !(m == 4 && d == 6)) b->Args({method, m, d});
   // d = 13: p of the paper's last epoch at N = 1000; d = 27: the last
   // epochs of a default run to N = 1e6 (for BM_WholeRun).
@@ -91,6 +96,34 @@ void predict_update_args(benchmark::internal::Benchmark* b) {
   b->ArgNames({"method", "m", "d"});
 }
 BENCHMARK(BM_PredictUpdate)->Apply(predict_update_args)->Complexity(benchmark::oNSquared);
+
+// BM_PredictUpdate at one vector level of the dynamic-size kernels (d > 16;
+// onlinekf/simd.hpp): args (level: 0 sse2, 1 avx2, 2 avx512; method, m, d).
+// A level this build or CPU lacks is reported as skipped.  With the headers
+// alone only the level of the compile flags exists.  The level is set for
+// the whole process: run these with --benchmark_enable_random_interleaving
+// freely, each run sets its own.
+void BM_PredictUpdateAtLevel(benchmark::State& state) {
+  static const char* const kNames[] = {"sse2", "avx2", "avx512"};
+  const std::string level = kNames[state.range(0)];
+  const std::vector<std::string> have = onlinekf::simd_levels();
+  if (std::find(have.begin(), have.end(), level) == have.end()) {
+    state.SkipWithError(("SIMD level " + level + " not available").c_str());
+    return;
+  }
+  onlinekf::set_simd_level(level);
+  predict_update(state, method_of(state.range(1)), state.range(2), state.range(3));
+  state.SetLabel(onlinekf::simd_level());
+  onlinekf::set_simd_level("auto");
+}
+
+void predict_update_level_args(benchmark::internal::Benchmark* b) {
+  for (int level : {0, 1, 2})
+    for (int method : {0, 1})
+      for (int d : {28, 64, 256}) b->Args({level, method, 1, d});
+  b->ArgNames({"level", "method", "m", "d"});
+}
+BENCHMARK(BM_PredictUpdateAtLevel)->Apply(predict_update_level_args);
 
 // The reference for BM_PredictUpdate's overhead: a plain, self-contained
 // fixed-size Eigen Sherman-Morrison step (the recursion after eq. (11),

@@ -21,7 +21,7 @@
 // Equality with OnlinePredictor (tested in tests/cpp/test_predictor_bank.cpp):
 // bit for bit with the square-root form and with Sherman-Morrison at
 // d <= 16; at d > 16 Sherman-Morrison agrees to rounding (the scalar
-// dynamic-size kernel's Eigen dot products; see bank_kernels.hpp).
+// dynamic-size kernel sums in another order; see bank_kernels.hpp).
 // Predictions never depend on the number of streams, their order in the
 // bank, the number of threads or the vector instruction set the kernels
 // run at (onlinekf/simd.hpp: simd_level(), set_simd_level()).

@@ -82,19 +82,22 @@ released.)doc")
                     b.epoch());
       });
 
-  // The vector instruction set of the bank's kernels (onlinekf/simd.hpp).
+  // The vector instruction set of the bank's kernels and of the scalar
+  // predictors' dynamic-size kernels (onlinekf/simd.hpp).
   m.def("simd_level", &onlinekf::simd_level, R"doc(
-The vector instruction set OnlinePredictorBank's kernels run at now: one of "sse2", "avx2",
+The vector instruction set OnlinePredictorBank's kernels, and the scalar predictors' rank-one
+kernels at a regressor dimension past_horizon * m above 16, run at now: one of "sse2", "avx2",
 "avx512" (x86; "generic" elsewhere).  By default the widest the CPU supports; the environment
 variable ONLINEKF_SIMD (read at the first use) or set_simd_level() choose another.  Every level
 gives the same predictions bit for bit.  ValueError if ONLINEKF_SIMD names an unknown level or
-one this CPU lacks.
+one this CPU lacks (the scalar predictors then run at the default level).
 )doc");
   m.def("simd_levels", []() { return py::list(py::cast(onlinekf::simd_levels())); },
         "\nThe levels this build can run on this CPU, narrowest first (the last is the default).\n");
   m.def("set_simd_level", [](const std::string& level) { onlinekf::set_simd_level(level); }, py::arg("level"),
         R"doc(
-Runs every bank's kernels at `level` from now on ("auto": the widest available).  Process-wide;
+Runs the kernels of every bank and scalar predictor at `level` from now on ("auto": the widest
+available).  Process-wide;
 the predictions do not depend on it (only the speed does).  ValueError for an unknown level or
 one not in simd_levels(); the level is unchanged.
 )doc");

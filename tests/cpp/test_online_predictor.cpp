@@ -19,6 +19,7 @@
 #include <onlinekf/kalman_filter.hpp>
 #include <onlinekf/online_predictor.hpp>
 #include <onlinekf/regret.hpp>
+#include <onlinekf/simd.hpp>
 #include <onlinekf/simulator.hpp>
 
 #include <Eigen/Dense>
@@ -883,4 +884,78 @@ TEST_CASE("online_predictor: Auto's documented threshold 0.01 / eps, in both dir
   CHECK(auto_choice(below, T, lambda, k_below / 1.05) == UpdateMethod::SquareRoot);
   CHECK(auto_choice(above, T, lambda, k_above * 1.05) == UpdateMethod::ShermanMorrison);
   CHECK(auto_choice(above, T, lambda, k_above / 1.05) == UpdateMethod::SquareRoot);
+}
+
+// ===========================================================================
+// Vector levels (onlinekf/simd.hpp): the dynamic-size kernels (d > 16)
+// ===========================================================================
+
+namespace {
+
+// Restores the default level at the end of a test case.
+struct SimdLevelGuard {
+  ~SimdLevelGuard() { onlinekf::set_simd_level("auto"); }
+};
+
+}  // namespace
+
+TEST_CASE("online_predictor: dynamic-size kernels (d > 16) give the same bits at every SIMD level",
+          "[online_predictor][simd]") {
+  // With onlinekf::precompiled a step at d = p m > kMaxFixedDimension runs
+  // the copy of the rank-one kernels compiled for simd_level().  Those are
+  // plain loops of elementwise work and fixed-order partial sums, compiled
+  // without FMA contraction (rank_one.hpp, src/simd_dispatch.cpp), so every
+  // level must reproduce the first level's predictions and coefficients bit
+  // for bit: a level whose copy contracted a * b + c into an FMA, or summed
+  // in its packets' order, differs in the last bits within a few steps.
+  // The runs cross two re-fits (t_init = 60: epochs start at k = 60, 120,
+  // 240), and each ends within 1e-9 of the exact (long double) ridge solve.
+  // With the headers alone there is one level, and it is checked alone.
+  static_assert(onlinekf::detail::kMaxFixedDimension < 24, "the cases below must use the dynamic kernels");
+  struct Case {
+    System sys;
+    std::size_t p;
+    UpdateMethod method;
+  };
+  const std::vector<Case> cases = {{onlinekf_test::stable_siso_system(), 24, UpdateMethod::ShermanMorrison},
+                                   {onlinekf_test::stable_siso_system(), 24, UpdateMethod::SquareRoot},
+                                   {onlinekf_test::stable_mimo_system(), 12, UpdateMethod::ShermanMorrison},
+                                   {onlinekf_test::stable_mimo_system(), 12, UpdateMethod::SquareRoot}};
+  const std::size_t t_init = 60, N = 400;
+  const std::vector<std::string> levels = onlinekf::simd_levels();
+  for (const std::string l : {"sse2", "avx2", "avx512"})
+    if (std::find(levels.begin(), levels.end(), l) == levels.end())
+      WARN("SIMD level '" << l << "' is not available on this CPU / build: not tested");
+  SimdLevelGuard guard;
+  for (std::size_t c = 0; c < cases.size(); ++c) {
+    const Case& cs = cases[c];
+    const Eigen::Index m = cs.sys.m();
+    const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(cs.sys, 31 + c, N + 1);
+    Options o = onlinekf_test::predictor_options(cs.method, t_init);
+    o.past_horizon = cs.p;
+    Eigen::MatrixXd first_pred, first_coef;
+    for (const std::string& level : levels) {
+      INFO("case " << c << " (m = " << m << ", p = " << cs.p << ", " << onlinekf::to_string(cs.method)
+                   << "), level " << level);
+      onlinekf::set_simd_level(level);
+      REQUIRE(onlinekf::simd_level() == level);
+      OnlinePredictor<double> pred(m, o);
+      Eigen::MatrixXd out(m, static_cast<Eigen::Index>(N - t_init + 1));
+      for (std::size_t k = 0; k <= N; ++k) {
+        if (k >= t_init) out.col(static_cast<Eigen::Index>(k - t_init)) = *pred.predict();
+        if (k < N) pred.update(Y.col(static_cast<Eigen::Index>(k)));
+      }
+      const Eigen::VectorXd exact = exact_ridge_prediction<long double>(Y, cs.p, N, 1.0);
+      const double scale = std::max(1.0, Y.col(static_cast<Eigen::Index>(N)).norm());
+      REQUIRE(pred.active_method() == cs.method);
+      REQUIRE((out.col(out.cols() - 1) - exact).norm() <= 1e-9 * scale);
+      if (first_pred.size() == 0) {
+        first_pred = out;
+        first_coef = pred.coefficients();
+        continue;
+      }
+      CHECK(onlinekf_test::same_bits(out, first_pred));
+      CHECK(onlinekf_test::same_bits(pred.coefficients(), first_coef));
+    }
+  }
 }

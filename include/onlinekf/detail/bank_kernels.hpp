@@ -20,9 +20,10 @@
 // and Sherman-Morrison's initialisation at a re-fit (P = R^{-1} R^{-T},
 // G~^T = R^{-1} S) runs per lane with the scalar code's own Eigen
 // expressions; so a lane reproduces a scalar OnlinePredictor bit for bit
-// there.  Only Sherman-Morrison's dynamic-size kernel (d > 16, Eigen's
-// vectorised dot products there) has a different order in the lanes, and
-// agrees to rounding (cond(V_bar) eps relative).  Auto's estimate
+// there.  Only Sherman-Morrison's dynamic-size kernel (d > 16: the scalar
+// one passes over P's upper triangle with eight-lane partial sums,
+// rank_one.hpp dot_lanes()) has a different order in the lanes, and agrees
+// to rounding (cond(V_bar) eps relative).  Auto's estimate
 // of cond(V_bar) is the scalar gram_condition_estimate() itself, run per
 // lane on the lane's R, so the method chosen is the scalar predictor's.
 //
@@ -35,7 +36,7 @@
 // alone it holds the templates below, compiled with the user's flags.  In
 // onlinekf::precompiled the table for double is chosen at run time among
 // copies of the same templates inlined into functions compiled for SSE2,
-// AVX2 and AVX-512 (src/bank_simd.cpp, -ffp-contract=off, no FMA): the
+// AVX2 and AVX-512 (src/simd_dispatch.cpp, -ffp-contract=off, no FMA): the
 // lanes' operations and their order are the same at every width, so every
 // level gives the same bits.
 // IWYU pragma: private, include "onlinekf/predictor_bank.hpp"
@@ -245,7 +246,7 @@ void bank_sr_step(BankLaneState<Scalar>& s, BankScratch<Scalar>& sc, const Scala
           // Both rotated entries in every lane, then a select (the scalar
           // kernel's values where it rotates): a loop without branches, which
           // GCC vectorises where floating-point operations may be assumed
-          // not to trap (src/bank_simd.cpp is compiled so).
+          // not to trap (src/simd_dispatch.cpp is compiled so).
           const Scalar t = Rj[i * L + l], xi = x[i * L + l];
           const Scalar rt = c[l] * t + sn[l] * xi, rx = c[l] * xi - sn[l] * t;
           const Scalar r = bj[l] != Scalar(0) ? rt : t;
@@ -327,7 +328,7 @@ inline const BankKernelTable<Scalar>& bank_kernels() {
 }
 #if defined(ONLINEKF_PRECOMPILED)
 /// For double, the table of the level chosen at run time (onlinekf/simd.hpp;
-/// defined in src/bank_simd.cpp).  Throws std::invalid_argument for a bad
+/// defined in src/simd_dispatch.cpp).  Throws std::invalid_argument for a bad
 /// ONLINEKF_SIMD.
 template <>
 const BankKernelTable<double>& bank_kernels<double>();

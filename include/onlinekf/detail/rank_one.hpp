@@ -22,7 +22,10 @@
 // (P z_{k+1}, the prediction for z_{k+1}): the update at time k already knows
 // z_{k+1} = [y_{k-p+1}; ...; y_k], so the product is formed inside the pass
 // that writes the state, and predict() costs O(m).  Regressor dimensions
-// d <= kMaxFixedDimension run kernels compiled for that size.
+// d <= kMaxFixedDimension run kernels compiled for that size; larger d run
+// the dynamic-size kernels, which onlinekf::precompiled compiles once per
+// vector level for double and picks at run time (onlinekf/simd.hpp; they
+// give the same bits at every level).
 //
 // The batch re-fit at each epoch start (RidgeFactorizer, ridge_refit.hpp) is
 // a chunked Householder QR of the stacked data, in O(d^2) memory; it never
@@ -37,6 +40,7 @@
 #include <cstddef>
 #include <limits>
 #include <string>
+#include <type_traits>
 #include <utility>
 
 #include "onlinekf/detail/state_file.hpp"
@@ -58,14 +62,81 @@ constexpr auto make_kernel_table(std::integer_sequence<int, Ds...>) {
   return std::array<Fn, sizeof...(Ds)>{{&Kernel<Ds + 1>::run...}};
 }
 
-/// The fixed-size kernel for dimension d if d <= kMaxFixedDimension, else the
-/// dynamic one (Kernel<Eigen::Dynamic>).
+/// The fixed-size kernel for dimension d if d <= kMaxFixedDimension, else
+/// `dynamic` (the state's dynamic-size step, see dynamic_step()).
 template <typename Fn, template <int> class Kernel>
-Fn select_kernel(Eigen::Index d) {
+Fn select_kernel(Eigen::Index d, Fn dynamic) {
   static constexpr auto table =
       make_kernel_table<Fn, Kernel>(std::make_integer_sequence<int, kMaxFixedDimension>{});
   if (d >= 1 && d <= kMaxFixedDimension) return table[static_cast<std::size_t>(d - 1)];
-  return &Kernel<Eigen::Dynamic>::run;
+  return dynamic;
+}
+
+template <typename Scalar>
+class ShermanMorrisonState;
+template <typename Scalar>
+class SquareRootState;
+
+/// The dynamic-size (d > kMaxFixedDimension) step kernels of the two forms,
+/// as one vector level runs them (onlinekf/simd.hpp).
+template <typename Scalar>
+struct RankOneKernelTable {
+  /// ShermanMorrisonState::dynamic_kernel
+  bool (*sm_step)(ShermanMorrisonState<Scalar>&, const Scalar*, const Scalar*, const Scalar*, const Scalar*);
+  /// SquareRootState::dynamic_kernel
+  bool (*sr_step)(SquareRootState<Scalar>&, const Scalar*, const Scalar*, const Scalar*);
+};
+
+/// Whether the dynamic-size kernels for Scalar are chosen at run time among
+/// copies compiled per vector level: for double in onlinekf::precompiled
+/// (src/simd_dispatch.cpp, through rank_one_kernels<double>()).  Otherwise
+/// (the headers alone, float) the states call the kernel compiled with the
+/// translation unit's own flags directly.
+template <typename Scalar>
+inline constexpr bool kDispatchedRankOne =
+#if defined(ONLINEKF_PRECOMPILED)
+    std::is_same_v<Scalar, double>;
+#else
+    false;
+#endif
+
+/// The dynamic-size kernels of the current simd_level(); defined below (the
+/// portable ones) and, for double in onlinekf::precompiled, in
+/// src/simd_dispatch.cpp.  Never throws: with an invalid ONLINEKF_SIMD
+/// (which simd_level() and the bank's constructor report) the kernels of
+/// the default level run -- every level gives the same bits.
+template <typename Scalar>
+const RankOneKernelTable<Scalar>& rank_one_kernels() noexcept;
+
+/// x^T y for a run-time length n in a fixed order: over the first
+/// n - n mod kDotLanes entries, kDotLanes partial sums (entry i goes to sum
+/// i mod kDotLanes) combined pairwise, then the remaining entries added in
+/// turn.  The sums are separate sequential chains, so the result is the
+/// same bits whatever the vector width the compiler maps the lanes to
+/// (without -ffast-math it does not reorder them; eight lanes are two AVX2,
+/// four SSE2 or one AVX-512 register).  Eigen's own dot products are not:
+/// their packet reductions depend on the packet width.  (The remainder is
+/// not folded into the lanes: a lane picked at run time would keep the
+/// sums in memory instead of registers.)
+inline constexpr int kDotLanes = 8;
+
+/// The kDotLanes partial sums of x^T y combined pairwise (see kDotLanes).
+template <typename Scalar>
+inline Scalar combine_lanes(const Scalar* acc) {
+  return ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+}
+
+/// x^T y (n entries) in the order of kDotLanes.
+template <typename Scalar>
+inline Scalar dot_lanes(const Scalar* ONLINEKF_RESTRICT x, const Scalar* ONLINEKF_RESTRICT y, Eigen::Index n) {
+  static_assert(kDotLanes == 8, "combine_lanes() adds eight sums");
+  Scalar acc[kDotLanes] = {};
+  Eigen::Index i = 0;
+  for (; i + kDotLanes <= n; i += kDotLanes)
+    for (int l = 0; l < kDotLanes; ++l) acc[l] += x[i + l] * y[i + l];
+  Scalar sum = combine_lanes(acc);
+  for (; i < n; ++i) sum += x[i] * y[i];
+  return sum;
 }
 
 /// x^T y for a compile-time length D, with four partial sums so that the
@@ -219,6 +290,14 @@ class ShermanMorrisonState {
     return Step<D>::run(s, z, y, z_next, z_next);
   }
 
+  /// The dynamic-size step (any d) with the prediction from `z_pred`,
+  /// compiled with the including translation unit's flags: the kernel that
+  /// src/simd_dispatch.cpp compiles once per vector level.
+  static bool dynamic_kernel(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* z_next,
+                             const Scalar* z_pred) {
+    return Step<Eigen::Dynamic>::run(s, z, y, z_next, z_pred);
+  }
+
   /// G~ (m x d); allocates, not for the hot path.
   Matrix<Scalar> coefficients() const;
 
@@ -242,12 +321,16 @@ class ShermanMorrisonState {
  private:
   using StepFn = bool (*)(ShermanMorrisonState&, const Scalar*, const Scalar*, const Scalar*, const Scalar*);
 
-  // Breakdown test of update(); zg = z^T g.
-  template <typename DZ, typename DG>
-  static bool broken(Scalar zg, const Eigen::MatrixBase<DZ>& z, const Eigen::MatrixBase<DG>& g) {
+  // Breakdown test of update(); zg = z^T g, z and g of d entries.  The
+  // norms are sequential sums (the bank's order, bank_sm_broken; no packet
+  // reduction, so the same bits at every vector level).  Out of line: the
+  // kernels inline only its common case (and keep their registers).
+  EIGEN_DONT_INLINE static bool broken(Scalar zg, const Scalar* z, const Scalar* g, Eigen::Index d) {
     if (!std::isfinite(Scalar(1) + zg)) return true;
-    return zg < Scalar(0) &&
-           -zg > Scalar(10) * Scalar(z.size()) * std::numeric_limits<Scalar>::epsilon() * z.norm() * g.norm();
+    if (!(zg < Scalar(0))) return false;
+    Scalar zz = 0, gg = 0;
+    for (Eigen::Index i = 0; i < d; ++i) zz += z[i] * z[i], gg += g[i] * g[i];
+    return -zg > Scalar(10) * Scalar(d) * std::numeric_limits<Scalar>::epsilon() * std::sqrt(zz) * std::sqrt(gg);
   }
 
   // Step<D> for a compile-time d = D: plain loops, which the compiler
@@ -274,9 +357,7 @@ class ShermanMorrisonState {
       const Scalar zg = dot<D>(z, g);
       // The breakdown test's common case inline (zg >= 0 and 1 + zg finite:
       // not broken); the rest, with its two norms, only when it can hold.
-      if (!(zg >= Scalar(0) && std::isfinite(Scalar(1) + zg)) &&
-          broken(zg, Eigen::Map<const Vector<Scalar>>(z, D), s.g_))
-        return false;
+      if (!(zg >= Scalar(0) && std::isfinite(Scalar(1) + zg)) && broken(zg, z, g, D)) return false;
       const Scalar a = Scalar(1) / (Scalar(1) + zg);
       // h = a g and gn = P_k z_next are locals (registers): through the
       // heap vectors every column would store gn and load it back (a
@@ -303,41 +384,80 @@ class ShermanMorrisonState {
       return true;
     }
     // Dynamic d: the upper triangle only, one fused pass per column j:
-    // P(0:j, j) -= h(0:j) g_j, then that column's contributions to P_k z_next.
-    static bool run_dynamic(ShermanMorrisonState& s, const Scalar* zptr, const Scalar* yp, const Scalar* znp,
-                            const Scalar* zpp) {
+    // P(0:j, j) -= h(0:j) g_j, then that column's contributions to
+    // gn = P_k z_next: gn_i += z_next,j P_ij (i < j), and the column's own
+    // term P(0:j, j)^T z_next(0:j) in dot_lanes()'s order, kept in g_j (read
+    // for the last time by this column) and added to gn_j after the last
+    // column: so no column waits for the previous column's sum.  Plain
+    // loops of elementwise work and the fixed-order sums of dot_lanes(), so
+    // that the compiler vectorises them for the target (the per-level
+    // copies of src/simd_dispatch.cpp) and every width gives the same bits.
+    static bool run_dynamic(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* zn,
+                            const Scalar* zp) {
       const Eigen::Index d = s.d_, m = s.m_;
-      const Eigen::Map<const Vector<Scalar>> z(zptr, d), zn(znp, d), zpred(zpp, d);
-      Vector<Scalar>& g = s.g_;
-      Vector<Scalar>& h = s.h_;
-      Vector<Scalar>& gn = s.gn_;
-      const Scalar zg = z.dot(g);
-      if (broken(zg, z, g)) return false;
+      Scalar* ONLINEKF_RESTRICT g = s.g_.data();  // P_{k-1} z, then the columns' own terms
+      Scalar* ONLINEKF_RESTRICT h = s.h_.data();
+      Scalar* ONLINEKF_RESTRICT gn = s.gn_.data();
+      Scalar* ONLINEKF_RESTRICT P = s.P_.data();
+      const Scalar zg = dot_lanes(z, g, d);
+      if (!(zg >= Scalar(0) && std::isfinite(Scalar(1) + zg)) && broken(zg, z, g, d)) return false;
       const Scalar a = Scalar(1) / (Scalar(1) + zg);
-      h = a * g;
-      gn.setZero();
+      for (Eigen::Index i = 0; i < d; ++i) h[i] = a * g[i], gn[i] = Scalar(0);
       for (Eigen::Index j = 0; j < d; ++j) {
-        auto col = s.P_.col(j).head(j + 1);
-        col -= g(j) * h.head(j + 1);
-        gn(j) += col.dot(zn.head(j + 1));
-        gn.head(j) += zn(j) * col.head(j);
+        Scalar* ONLINEKF_RESTRICT Pj = P + j * d;
+        const Scalar gj = g[j], znj = zn[j];
+        Scalar acc[kDotLanes] = {};
+        Eigen::Index i = 0;
+        for (; i + kDotLanes <= j; i += kDotLanes)
+          for (int l = 0; l < kDotLanes; ++l) {
+            const Scalar v = Pj[i + l] - gj * h[i + l];
+            Pj[i + l] = v;
+            gn[i + l] += znj * v;
+            acc[l] += v * zn[i + l];
+          }
+        Scalar sum = combine_lanes(acc);
+        for (; i < j; ++i) {
+          const Scalar v = Pj[i] - gj * h[i];
+          Pj[i] = v;
+          gn[i] += znj * v;
+          sum += v * zn[i];
+        }
+        const Scalar v = Pj[j] - gj * h[j];  // the diagonal
+        Pj[j] = v;
+        g[j] = sum + v * znj;
       }
+      for (Eigen::Index j = 0; j < d; ++j) gn[j] += g[j];
       for (Eigen::Index r = 0; r < m; ++r) {
-        auto Gr = s.Gt_.col(r);
-        const Scalar e = yp[r] - Gr.dot(z);
-        Gr += e * h;
-        s.pred_(r) = Gr.dot(zpred);
+        Scalar* ONLINEKF_RESTRICT Gr = s.Gt_.data() + r * d;
+        const Scalar e = y[r] - dot_lanes(Gr, z, d);
+        for (Eigen::Index i = 0; i < d; ++i) Gr[i] += e * h[i];
+        s.pred_(r) = dot_lanes(Gr, zp, d);
       }
       s.g_.swap(s.gn_);
       return true;
     }
   };
 
+  // The step for d > kMaxFixedDimension: with run-time dispatch
+  // (kDispatchedRankOne) a call through the table of the current
+  // simd_level(), looked up per step (so set_simd_level() applies at once);
+  // otherwise Step<Dynamic> itself.
+  static bool dispatched_step(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* zn,
+                              const Scalar* zp) {
+    return rank_one_kernels<Scalar>().sm_step(s, z, y, zn, zp);
+  }
+  static StepFn dynamic_step() {
+    if constexpr (kDispatchedRankOne<Scalar>)
+      return &dispatched_step;
+    else
+      return &Step<Eigen::Dynamic>::run;
+  }
+
   // The dimension, the number of targets and the step kernel for them.
   void set_shape(Eigen::Index d, Eigen::Index m) {
     d_ = d;
     m_ = m;
-    step_ = select_kernel<StepFn, Step>(d_);
+    step_ = select_kernel<StepFn, Step>(d_, dynamic_step());
   }
 
   Matrix<Scalar> P_, Gt_;
@@ -508,6 +628,13 @@ class SquareRootState {
     return Step<D>::run(s, z, y, z_next);
   }
 
+  /// The dynamic-size step (any d) with the prediction from `z_pred`,
+  /// compiled with the including translation unit's flags: the kernel that
+  /// src/simd_dispatch.cpp compiles once per vector level.
+  static bool dynamic_kernel(SquareRootState& s, const Scalar* z, const Scalar* y, const Scalar* z_pred) {
+    return Step<Eigen::Dynamic>::run(s, z, y, z_pred);
+  }
+
   /// G~ = (R^{-1} S)^T (m x d); allocates, not for the hot path.
   Matrix<Scalar> coefficients() const;
   /// The triangular factor [R | S] with R^T R = V_bar.
@@ -528,10 +655,21 @@ class SquareRootState {
     x_.resize(d + m);
     w_.resize(d + m);
     pred_.resize(m);
-    step_ = select_kernel<StepFn, Step>(d);
+    step_ = select_kernel<StepFn, Step>(d, dynamic_step());
   }
 
   using StepFn = bool (*)(SquareRootState&, const Scalar*, const Scalar*, const Scalar*);
+
+  // The step for d > kMaxFixedDimension, as ShermanMorrisonState's.
+  static bool dispatched_step(SquareRootState& s, const Scalar* z, const Scalar* y, const Scalar* zp) {
+    return rank_one_kernels<Scalar>().sr_step(s, z, y, zp);
+  }
+  static StepFn dynamic_step() {
+    if constexpr (kDispatchedRankOne<Scalar>)
+      return &dispatched_step;
+    else
+      return &Step<Eigen::Dynamic>::run;
+  }
 
   template <int D>
   struct Step {
@@ -645,10 +783,24 @@ void SquareRootState<Scalar>::read(const StateReader& r, Eigen::Index d, Eigen::
   w_.swap(w);
   d_ = d;
   m_ = m;
-  step_ = select_kernel<StepFn, Step>(d_);
+  step_ = select_kernel<StepFn, Step>(d_, dynamic_step());
+}
+
+/// The dynamic-size kernels compiled with the translation unit's flags.
+template <typename Scalar>
+inline constexpr RankOneKernelTable<Scalar> kPortableRankOneKernels{&ShermanMorrisonState<Scalar>::dynamic_kernel,
+                                                                    &SquareRootState<Scalar>::dynamic_kernel};
+
+template <typename Scalar>
+const RankOneKernelTable<Scalar>& rank_one_kernels() noexcept {
+  return kPortableRankOneKernels<Scalar>;
 }
 
 #if defined(ONLINEKF_PRECOMPILED)
+/// For double, the table of the current simd_level() (src/simd_dispatch.cpp).
+template <>
+const RankOneKernelTable<double>& rank_one_kernels<double>() noexcept;
+
 // Compiled once in onlinekf::precompiled (src/predictors.cpp).
 extern template class ShermanMorrisonState<double>;
 extern template class SquareRootState<double>;

@@ -4,11 +4,14 @@
 //     (d > kMaxFixedDimension, the fused upper-triangle Sherman-Morrison pass)
 //     both track an exact ridge solve computed by a second algorithm (normal
 //     equations solved by Cholesky in long double on well-conditioned data);
-//   * the square-root factor satisfies R^T R = V_bar.
+//   * the square-root factor satisfies R^T R = V_bar;
+//   * at every SIMD level (onlinekf/simd.hpp), update() at d > 16 gives the
+//     bits of the dynamic kernel compiled in this file.
 // The states start from the batch re-fit of detail/ridge_refit.hpp.
 #include <catch2/catch.hpp>
 
 #include <onlinekf/random.hpp>
+#include <onlinekf/simd.hpp>
 #include <onlinekf/detail/rank_one.hpp>
 #include <onlinekf/detail/ridge_refit.hpp>
 
@@ -17,6 +20,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -311,4 +315,72 @@ TEST_CASE("rank_one: the assignment by columns gives P = V_bar^{-1} and G~^T = V
     INFO("worst relative error of the updates after the assignment " << worst);
     CHECK(worst < 1e-11);
   }
+}
+
+namespace {
+
+// The same bits (signed zeros and NaN payloads included).
+bool same_bits(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+}
+
+struct LevelGuard {
+  ~LevelGuard() { onlinekf::set_simd_level("auto"); }
+};
+
+}  // namespace
+
+TEST_CASE("rank_one: update() at d > 16 gives the bits of this file's dynamic kernel at every SIMD level",
+          "[rank_one][simd]") {
+  // update() at d > kMaxFixedDimension runs the state's dynamic step: with
+  // onlinekf::precompiled the library's copy for simd_level()
+  // (src/simd_dispatch.cpp), with the headers alone Step<Dynamic> itself.
+  // run_kernel<Eigen::Dynamic> is that kernel instantiated here, with this
+  // file's flags.  Plain loops, fixed-order sums (dot_lanes) and no FMA on
+  // either side: the bits must agree at every level.  d = 17, 23, 40 cover
+  // the tails of the eight-lane sums (d mod 8 = 1, 7, 0); every fourth row
+  // starts with exact zeros (the square-root form's unrotated columns).
+#if defined(__FMA__) || defined(__FAST_MATH__)
+  WARN("this file is compiled with FMA or -ffast-math: its copy of the kernels may round differently; not tested");
+#else
+  using SM = onlinekf::detail::ShermanMorrisonState<double>;
+  using SR = onlinekf::detail::SquareRootState<double>;
+  LevelGuard guard;
+  for (const std::string& level : onlinekf::simd_levels()) {
+    onlinekf::set_simd_level(level);
+    REQUIRE(onlinekf::simd_level() == level);
+    for (Eigen::Index d : {17, 23, 40}) {
+      const Eigen::Index m = d == 23 ? 1 : 3, n0 = 2 * d, steps = 30;
+      INFO("level " << level << ", d = " << d << ", m = " << m);
+      RegressionStream s = regression_stream(d, m, n0 + steps + 1, 500 + static_cast<std::uint64_t>(d));
+      for (Eigen::Index t = n0; t <= n0 + steps; t += 4) s.Z.col(t).head(d / 3).setZero();
+      const auto f = batch_factor(s, n0, 0.5);
+      const Eigen::VectorXd z0 = s.Z.col(n0);
+      SM sm_lib, sm_here;
+      SR sr_lib, sr_here;
+      sm_lib.assign(f.R(), f.S(), z0.data());
+      sm_here.assign(f.R(), f.S(), z0.data());
+      sr_lib.assign(f.R(), f.S(), z0.data());
+      sr_here.assign(f.R(), f.S(), z0.data());
+      for (Eigen::Index t = n0; t < n0 + steps; ++t) {
+        const Eigen::VectorXd zt = s.Z.col(t), yt = s.Y.col(t), zn = s.Z.col(t + 1);
+        REQUIRE(sm_lib.update(zt.data(), yt.data(), zn.data()));
+        REQUIRE(SM::run_kernel<Eigen::Dynamic>(sm_here, zt.data(), yt.data(), zn.data()));
+        REQUIRE(sr_lib.update(zt.data(), yt.data(), zn.data()));
+        REQUIRE(SR::run_kernel<Eigen::Dynamic>(sr_here, zt.data(), yt.data(), zn.data()));
+      }
+      CHECK(same_bits(sm_lib.inverse_gram(), sm_here.inverse_gram()));
+      CHECK(same_bits(sm_lib.coefficients(), sm_here.coefficients()));
+      CHECK(same_bits(sm_lib.prediction(), sm_here.prediction()));
+      CHECK(same_bits(sr_lib.factor(), sr_here.factor()));
+      CHECK(same_bits(sr_lib.prediction(), sr_here.prediction()));
+      // And the common result is the ridge solve (cond(V_bar) < 1e3 here).
+      const Eigen::VectorXd exact = exact_prediction(s, n0 + steps, 0.5, s.Z.col(n0 + steps));
+      const double scale = std::max(1.0, exact.cwiseAbs().maxCoeff());
+      CHECK((sm_lib.prediction() - exact).cwiseAbs().maxCoeff() <= 1e-11 * scale);
+      CHECK((sr_lib.prediction() - exact).cwiseAbs().maxCoeff() <= 1e-11 * scale);
+    }
+  }
+#endif
 }
