@@ -11,7 +11,7 @@
 #                  predictors and the state files under AddressSanitizer +
 #                  UBSan (the asan preset says which files)
 #   wheel          one wheel; build/venv with .[test,all] (river, sktime,
-#                  pandas, dask, tqdm)
+#                  pandas, dask, tqdm), installed while the wheel compiles
 #   pytest         the whole pytest suite, a real Dask LocalCluster
 #                  included; build/venv-system from /usr/bin/python3 (the
 #                  PEP 668 install path of the README)
@@ -108,7 +108,21 @@ wheel() {
   #    python3 -m venv + pip install, then the installed command line.
   rm -rf "$VENV" "$WHEELS" "$SYSTEM_VENV"
   python3 -m venv "$VENV"
+  # The dependencies and extras install while the wheel compiles (pip keeps
+  # about one core busy, mostly unpacking): their list is read from
+  # pyproject.toml, which needs Python >= 3.11 (tomllib); with an older
+  # interpreter they install with the wheel afterwards.
+  local deps=""
+  if "$VENV/bin/python" -c '
+import tomllib
+project = tomllib.load(open("pyproject.toml", "rb"))["project"]
+extras = project["optional-dependencies"]
+print("\n".join(project["dependencies"] + extras["test"] + extras["all"]))' > build/requirements.txt 2>/dev/null; then
+    "$VENV/bin/python" "${PIP[@]}" install -r build/requirements.txt &
+    deps=$!
+  fi
   CMAKE_BUILD_PARALLEL_LEVEL="$JOBS" "$VENV/bin/python" "${PIP[@]}" wheel --no-deps --wheel-dir "$WHEELS" .
+  [[ -z "$deps" ]] || wait "$deps"
   "$VENV/bin/python" "${PIP[@]}" install "$(echo "$WHEELS"/onlinekf-*.whl)[test,all]"
 }
 
