@@ -339,13 +339,7 @@ void AggregatedPredictor<Scalar_>::discard_staged(std::size_t end) noexcept {
 
 template <typename Scalar_>
 void AggregatedPredictor<Scalar_>::reserve(std::size_t steps) {
-  for (const Member& p : members_) {
-    const Engine& e = p;
-    if (steps > e.reserve_limit())
-      detail::throw_invalid_argument(std::string(kName) + "::reserve: steps = " + std::to_string(steps) +
-                                     " is too large (at most " + std::to_string(e.reserve_limit()) +
-                                     " for records of " + std::to_string(m_) + " entries)");
-  }
+  for (const Member& p : members_) static_cast<const Engine&>(p).check_reserve(steps, kName);
   for (Member& p : members_) p.reserve(steps);
 }
 

@@ -368,8 +368,14 @@ class EpochRegression {
   // only update that can throw (std::domain_error, std::bad_alloc) short of
   // a Sherman-Morrison breakdown repair inside an epoch.
   bool refits_next() const { return k_ + 1 == next_refit_ && !steady_; }
-  // The largest `steps` reserve() accepts.
-  std::size_t reserve_limit() const { return kMaxHistoryEntries / (2 * static_cast<std::size_t>(layout_.record())); }
+  // reserve()'s argument check: std::invalid_argument, naming who::reserve
+  // and `steps`, if the history could not hold `steps` records.
+  void check_reserve(std::size_t steps, const std::string& who) const {
+    const std::size_t r = static_cast<std::size_t>(layout_.record()), limit = kMaxHistoryEntries / (2 * r);
+    if (steps > limit)
+      detail::throw_invalid_argument(who + "::reserve: steps = " + std::to_string(steps) + " is too large (at most " +
+                                     std::to_string(limit) + " for records of " + std::to_string(r) + " entries)");
+  }
   // Phase 1 of such an update, after reserve_record() and append(): the
   // re-fit up to its overflow check and every allocation of its commit
   // (the spread fit: also its last rows), kept pending in pending_; the
@@ -910,10 +916,7 @@ EpochRegression<Scalar_>::EpochRegression(const char* who, const RegressionLayou
 template <typename Scalar_>
 void EpochRegression<Scalar_>::reserve(std::size_t steps) {
   const std::size_t r = static_cast<std::size_t>(layout_.record());
-  if (steps > reserve_limit())
-    detail::throw_invalid_argument(std::string(who_) + "::reserve: steps = " + std::to_string(steps) +
-                                   " is too large (at most " + std::to_string(reserve_limit()) +
-                                   " for records of " + std::to_string(r) + " entries)");
+  check_reserve(steps, who_);
   if (steady_ || steps <= k_) return;  // a released history has its fixed window
   // The capacity every epoch start before `steps` reserves for its epoch:
   // 2 T records for the last epoch T_i < steps (T_init records before).
