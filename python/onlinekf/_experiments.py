@@ -89,7 +89,7 @@ class MonteCarloResult:
 
     def _data(self, name: str, quantity: str = "regret", step: Any = None) -> np.ndarray:
         """The (runs, columns) array of one predictor's quantity, or of its step ``step``."""
-        if name not in self.t_init:
+        if not isinstance(name, str) or name not in self.t_init:
             raise ValueError(f"unknown predictor name {name!r}; known names: " + ", ".join(map(repr, self.names)))
         step = _check_quantity(quantity, step)
         if step is not None and step > self.horizon[name]:
@@ -122,17 +122,14 @@ class MonteCarloResult:
         step = _check_quantity(quantity, step)
         points = (default_checkpoints(self.n_steps) if checkpoints is None
                   else [_integer(t, "checkpoints", 1, self.n_steps) for t in checkpoints])
-        rows = []
-        for t in points:
-            cells = {}
-            for name in self.names:
-                start = self.t_init[name]
-                if t < start or (step is not None and step > self.horizon[name]):
-                    continue
-                column = self._data(name, quantity, step)[:, t - 1 - start] if t > start else np.zeros(1)
-                cells[name] = (float(column.mean()), float(column.std(ddof=1)) if len(column) > 1 else 0.0)
-            rows.append((t, cells))
-        return rows
+
+        def cell(name: str, t: int) -> tuple[float, float]:
+            start = self.t_init[name]
+            column = self._data(name, quantity, step)[:, t - 1 - start] if t > start else np.zeros(1)
+            return float(column.mean()), float(column.std(ddof=1)) if len(column) > 1 else 0.0
+
+        shown = [n for n in self.names if step is None or step <= self.horizon[n]]  # the predictors with that step
+        return [(t, {n: cell(n, t) for n in shown if t >= self.t_init[n]}) for t in points]
 
     def format_table(
         self, checkpoints: Iterable[int] | None = None, quantity: str = "regret", decimals: int = 1,

@@ -44,9 +44,8 @@ def _names(result: MonteCarloResult, names: Any, default: Sequence[str], empty: 
     selected = list(default) if names is None else [names] if isinstance(names, str) else list(names)
     if not selected:
         raise ValueError(empty)
-    unknown = [name for name in selected if not isinstance(name, str) or name not in result.names]
-    if unknown:
-        raise ValueError(f"unknown predictor name {unknown[0]!r}; known names: " + ", ".join(map(repr, result.names)))
+    for name in selected:
+        result.times(name)  # its ValueError for a name that is not one of result's predictors
     return selected
 
 
