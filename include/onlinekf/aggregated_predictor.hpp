@@ -18,12 +18,19 @@
 // so its regret against the best member in hindsight is at most AdaHedge's
 // bound, 2 sqrt(ln K * L* (S - L*) / S) + O(S ln K) with S the loss range.
 //
-// The members do not share one stored history: each OnlinePredictor owns its
-// own (the engine reads regressors as windows of its own buffer), so the
-// history costs K times the memory of one predictor and K appends per step;
-// with max_past_horizon each member's history is released once its p is
-// final, which bounds that memory too.  Per step the aggregate costs the K
-// members' updates plus O(K m).
+// The members share one stored history (y_0, y_1, ...: the same records for
+// every beta).  One member, the owner, stores it -- appends, grows, and
+// releases it with max_past_horizon -- and the others read it (the engine's
+// regressors are windows of the owner's buffer; detail::EpochRegression's
+// History).  The owner is the member whose history is released last: the
+// first epoch start E with a final p (EpochRegression::last_refit) is the
+// latest (ties: the first such member; none released: member 0).  Every
+// other member then needs only records the owner still keeps: before its
+// own release all of them, after it the window of its last p records, and
+// every final p is max_past_horizon.  So the history costs the memory of
+// one predictor and one append per step, whatever K is.  Per step the
+// aggregate costs the K members' updates plus O(K m).  A copy of
+// member(j) is a predictor of its own with its own copy of the records.
 //
 // All or none: an update either updates every member or changes nothing
 // (std::domain_error from a re-fit's overflow, std::bad_alloc).  Only a
@@ -41,7 +48,8 @@
 // one update not undone is a member's repair of a Sherman-Morrison
 // breakdown inside an epoch, a re-fit that could overflow where the
 // epoch's own re-fit did not: the members updated before it in that step
-// stay updated.  (A re-fit overflows only where lambda plus a regressor
+// have consumed y_k and the others not, so the aggregate refuses every
+// later update() and serialize() (std::domain_error).  (A re-fit overflows only where lambda plus a regressor
 // column's sum of squares exceeds the largest Scalar: with lambda <= max / 2
 // that takes about 5e11 samples at Member::max_observation() = sqrt(max)
 // 1e-6, so in practice only for a lambda next to the largest Scalar.)
@@ -112,9 +120,13 @@ class AggregatedPredictor {
   /// The options the aggregate was built with.
   const AggregationOptions& options() const { return options_; }
   /// Number of members K.
-  std::size_t size() const { return members_.size(); }
-  /// Member j (the OnlinePredictor with beta = options().betas[j]).
-  const Member& member(std::size_t j) const { return members_.at(j); }
+  std::size_t size() const { return members_.list.size(); }
+  /// Member j (the OnlinePredictor with beta = options().betas[j]).  Its
+  /// history() is the aggregate's one history; a copy of it owns a copy.
+  const Member& member(std::size_t j) const { return members_.list.at(j); }
+  /// The member that stores the aggregate's one history (the others read
+  /// it): the one whose history is released last (see the header comment).
+  std::size_t history_owner() const { return members_.owner; }
   /// Number of observations consumed.
   std::size_t n_observed() const { return k_; }
   /// The first k with a prediction: the largest member T_init.
@@ -174,8 +186,10 @@ class AggregatedPredictor {
   /// The aggregate saved to `path` by save(); StateFormatError for a bad file.
   static AggregatedPredictor load(const std::string& path) { return deserialize(load_state_file(path)); }
 
-  /// Payload version of the state files.
-  static constexpr std::uint32_t kStateVersion = 1;
+  /// Payload version of the state files.  Version 2 stores the history once
+  /// (the owner's image; the other members' images without it); version 1
+  /// files, one full image per member, still load.
+  static constexpr std::uint32_t kStateVersion = 2;
   /// Kind of the state files.
   static constexpr const char* kName = PredictorTraits<AggregatedPredictor>::kName;
 
@@ -185,9 +199,58 @@ class AggregatedPredictor {
   // Drops phase 1 of the members 0 ... end - 1 that have it pending.
   void discard_staged(std::size_t end) noexcept;
 
+  // The members and the owner of the one history.  A copy links the copy's
+  // readers to the copy's owner (copying a reader copies the records it
+  // reads, which the link then frees again); moves keep the links.
+  struct Members {
+    std::vector<Member> list;
+    std::size_t owner = 0;
+    Members() = default;
+    Members(const Members& o) : list(o.list), owner(o.owner) { link(); }
+    Members(Members&&) noexcept = default;
+    Members& operator=(const Members& o) {
+      if (this != &o) {
+        list = o.list;
+        owner = o.owner;
+        link();
+      }
+      return *this;
+    }
+    Members& operator=(Members&&) noexcept = default;
+    // Makes every member but the owner read the owner's history (frees theirs).
+    void link() noexcept {
+      for (std::size_t j = 0; j < list.size(); ++j) {
+        if (j == owner) continue;
+        auto& h = static_cast<Engine&>(list[j]).history_;
+        std::vector<Scalar>().swap(h);
+        h.base = 0;
+        h.shared = &static_cast<Engine&>(list[owner]).history_;
+      }
+    }
+    // The owner for these members' settings (see the header comment).
+    static std::size_t choose_owner(const std::vector<Member>& list) {
+      std::size_t owner = 0, latest = 0;
+      for (std::size_t j = 0; j < list.size(); ++j) {
+        const Engine& e = list[j];
+        std::size_t release = std::numeric_limits<std::size_t>::max();
+        for (std::size_t E = e.t_init(); E <= Engine::kMaxHistoryEntries; E *= 2)
+          if (e.last_refit(E)) {
+            release = E;
+            break;
+          }
+        if (j == 0 || release > latest) {
+          owner = j;
+          latest = release;
+        }
+      }
+      return owner;
+    }
+  };
+  [[noreturn]] static void fail_broken(const char* what);
+
   Eigen::Index m_;
   AggregationOptions options_;
-  std::vector<Member> members_;
+  Members members_;
   std::size_t t_init_ = 0;
   std::size_t k_ = 0;
   Eigen::VectorXd weights_, losses_, step_loss_;
@@ -195,6 +258,7 @@ class AggregatedPredictor {
   Eigen::MatrixXd member_pred_;  // m x K: the members' predictions of y_k
   Vector prediction_, scratch_;
   std::vector<unsigned char> staged_;  // update(): whether member j's re-fit is pending (K entries)
+  bool broken_ = false;  // a breakdown repair overflowed half-way through an update (header comment)
 };
 
 template <typename Scalar_>
@@ -205,7 +269,8 @@ AggregatedPredictor<Scalar_>::AggregatedPredictor(Eigen::Index m, const Aggregat
   if (options.betas.empty()) detail::throw_invalid_argument(who + ": betas must not be empty");
   if (options.member.past_horizon)
     detail::throw_invalid_argument(who + ": past_horizon must be unset (a constant p makes every beta the same)");
-  members_.reserve(options.betas.size());
+  std::vector<Member>& members = members_.list;
+  members.reserve(options.betas.size());
   for (std::size_t j = 0; j < options.betas.size(); ++j) {
     OnlinePredictorOptions o = options.member;
     o.beta = options.betas[j];
@@ -213,27 +278,36 @@ AggregatedPredictor<Scalar_>::AggregatedPredictor(Eigen::Index m, const Aggregat
       detail::throw_invalid_argument(who + ": betas[" + std::to_string(j) + "] must be positive and finite, got " +
                                      std::to_string(o.beta));
     try {
-      members_.emplace_back(m, o);
+      members.emplace_back(m, o);
     } catch (const std::invalid_argument& e) {
       detail::throw_invalid_argument(who + ": betas[" + std::to_string(j) + "] = " + std::to_string(o.beta) + ": " +
                                      e.what());
     }
-    t_init_ = std::max(t_init_, members_.back().t_init());
+    t_init_ = std::max(t_init_, members.back().t_init());
   }
-  const Eigen::Index K = static_cast<Eigen::Index>(members_.size());
+  members_.owner = Members::choose_owner(members);
+  members_.link();
+  const Eigen::Index K = static_cast<Eigen::Index>(members.size());
   weights_ = Eigen::VectorXd::Constant(K, 1.0 / double(K));
   losses_ = Eigen::VectorXd::Zero(K);
   step_loss_ = Eigen::VectorXd::Zero(K);
   member_pred_ = Eigen::MatrixXd::Zero(m, K);
   prediction_ = Vector::Zero(m);
   scratch_ = Vector::Zero(m);
-  staged_.assign(members_.size(), 0);
+  staged_.assign(members.size(), 0);
+}
+
+template <typename Scalar_>
+void AggregatedPredictor<Scalar_>::fail_broken(const char* what) {
+  detail::throw_domain_error(std::string(kName) + "::" + what +
+                             ": a member's re-fit overflowed half-way through an earlier update, so the members "
+                             "are at different times; the aggregate cannot continue (rebuild or load it)");
 }
 
 template <typename Scalar_>
 double AggregatedPredictor<Scalar_>::learning_rate() const {
   if (!(gap_ > 0.0)) return std::numeric_limits<double>::infinity();
-  return std::log(double(members_.size())) / gap_;
+  return std::log(double(size())) / gap_;
 }
 
 template <typename Scalar_>
@@ -262,40 +336,52 @@ void AggregatedPredictor<Scalar_>::update(const Eigen::MatrixBase<DY>& y) {
     if (!(std::abs(v) <= bound))
       fail(" has an entry larger than " + std::to_string(double(bound)) + " in magnitude; rescale the observations");
   }
-  // All or none (header comment).  Phase 1 of every member whose update
-  // re-fits (the members' schedules differ when t_init is unset): on a
-  // throw, member j has undone itself and 0 ... j - 1 are undone here.
-  const std::size_t K_members = members_.size();
+  if (broken_) fail_broken("update");
+  // All or none (header comment).  The owner stores y_k for every member
+  // (reserve_record() may throw std::bad_alloc: nothing has changed then).
+  std::vector<Member>& members = members_.list;
+  const std::size_t K_members = members.size();
+  Engine& owner = members[members_.owner];
+  owner.reserve_record();
+  owner.append(y);
+  // Phase 1 of every member whose update re-fits (the members' schedules
+  // differ when t_init is unset): on a throw, member j has undone itself,
+  // 0 ... j - 1 are undone here, and the owner's record is removed.
   std::size_t j = 0;
   try {
     for (; j < K_members; ++j) {
-      Engine& e = members_[j];
+      Engine& e = members[j];
       staged_[j] = e.refits_next();
-      if (!staged_[j]) continue;
-      e.reserve_record();
-      e.append(y);
-      e.prepare_advance();
+      if (staged_[j]) e.prepare_advance();
     }
   } catch (...) {
     discard_staged(j);
+    owner.drop_record();
     throw;
   }
   // The other members' updates (one can throw only from a breakdown
   // repair: the pending re-fits are dropped, but the members updated before
-  // it here stay updated; see the header comment).
+  // it here have consumed y_k; see the header comment).
+  std::size_t i = 0;
   try {
-    for (std::size_t i = 0; i < K_members; ++i)
-      if (!staged_[i]) members_[i].update(y);
+    for (; i < K_members; ++i)
+      if (!staged_[i]) static_cast<Engine&>(members[i]).advance();
   } catch (...) {
     discard_staged(K_members);
+    bool advanced = false;
+    for (std::size_t a = 0; a < i; ++a) advanced |= !staged_[a];
+    if (advanced)
+      broken_ = true;
+    else
+      owner.drop_record();
     throw;
   }
   // Phase 2 (cannot throw).
-  for (std::size_t i = 0; i < K_members; ++i)
-    if (staged_[i]) static_cast<Engine&>(members_[i]).commit_advance();
+  for (std::size_t a = 0; a < K_members; ++a)
+    if (staged_[a]) static_cast<Engine&>(members[a]).commit_advance();
   if (ready()) {
     // Score the predictions of y_k made before it (AdaHedge, header comment).
-    const Eigen::Index K = static_cast<Eigen::Index>(members_.size());
+    const Eigen::Index K = static_cast<Eigen::Index>(K_members);
     for (Eigen::Index j = 0; j < K; ++j) {
       double l = 0.0;
       for (Eigen::Index i = 0; i < m_; ++i) {
@@ -334,18 +420,19 @@ void AggregatedPredictor<Scalar_>::update(const Eigen::MatrixBase<DY>& y) {
 template <typename Scalar_>
 void AggregatedPredictor<Scalar_>::discard_staged(std::size_t end) noexcept {
   for (std::size_t i = 0; i < end; ++i)
-    if (staged_[i]) static_cast<Engine&>(members_[i]).discard_advance();
+    if (staged_[i]) static_cast<Engine&>(members_.list[i]).discard_advance();
 }
 
 template <typename Scalar_>
 void AggregatedPredictor<Scalar_>::reserve(std::size_t steps) {
-  for (const Member& p : members_) static_cast<const Engine&>(p).check_reserve(steps, kName);
-  for (Member& p : members_) p.reserve(steps);
+  // The owner reserves the history, every member its spread fits.
+  for (const Member& p : members_.list) static_cast<const Engine&>(p).check_reserve(steps, kName);
+  for (Member& p : members_.list) p.reserve(steps);
 }
 
 template <typename Scalar_>
 void AggregatedPredictor<Scalar_>::refresh() {
-  const Eigen::Index K = static_cast<Eigen::Index>(members_.size());
+  const Eigen::Index K = static_cast<Eigen::Index>(size());
   if (!ready()) return;
   // w_j ∝ exp(-eta (L_j - min L)); with eta = inf, uniform over the leaders.
   const double eta = learning_rate();
@@ -359,7 +446,7 @@ void AggregatedPredictor<Scalar_>::refresh() {
   weights_ /= weights_.sum();
   // The mixture sum_j w_j y~^j, accumulated in double.
   for (Eigen::Index j = 0; j < K; ++j) {
-    members_[static_cast<std::size_t>(j)].predict(Eigen::Ref<Vector>(scratch_));
+    members_.list[static_cast<std::size_t>(j)].predict(Eigen::Ref<Vector>(scratch_));
     member_pred_.col(j) = scratch_.template cast<double>();
   }
   for (Eigen::Index i = 0; i < m_; ++i) {
@@ -371,11 +458,19 @@ void AggregatedPredictor<Scalar_>::refresh() {
 
 template <typename Scalar_>
 std::string AggregatedPredictor<Scalar_>::serialize() const {
+  if (broken_) fail_broken("serialize");
+  const std::vector<Member>& members = members_.list;
   StateWriter w(kName, kStateVersion);
-  w.put("m", static_cast<std::uint64_t>(m_)).put("members", static_cast<std::uint64_t>(members_.size()));
+  w.put("m", static_cast<std::uint64_t>(m_)).put("members", static_cast<std::uint64_t>(members.size()));
   w.put("k", static_cast<std::uint64_t>(k_)).put("gap", gap_).put("own_loss", own_loss_);
   w.put_array("losses", losses_);
-  for (std::size_t j = 0; j < members_.size(); ++j) w.put("member_" + std::to_string(j), members_[j].serialize());
+  w.put("history_owner", static_cast<std::uint64_t>(members_.owner));
+  // The owner's image holds the history, the others' do not (version 2).
+  for (std::size_t j = 0; j < members.size(); ++j) {
+    StateWriter mw(PredictorTraits<Member>::kName, Engine::kStateVersion);
+    static_cast<const Engine&>(members[j]).write_state(mw, j == members_.owner);
+    w.put("member_" + std::to_string(j), mw.bytes());
+  }
   return w.bytes();
 }
 
@@ -385,8 +480,30 @@ AggregatedPredictor<Scalar_> AggregatedPredictor<Scalar_>::deserialize(std::stri
   const StateReader r(bytes, kName, kStateVersion);
   const std::uint64_t m = r.get_u64("m"), K = r.get_u64("members"), k = r.get_u64("k");
   if (m < 1 || m > (std::uint64_t(1) << 20) || K < 1 || K > 4096) fail("m or the number of members is out of range");
+  const bool shared = r.payload_version() >= 2;  // version 1: one full image per member
+  const std::uint64_t owner = shared ? r.get_u64("history_owner") : 0;
+  if (owner >= K) fail("history_owner = " + std::to_string(owner) + " is out of range");
+  auto image = [&](std::uint64_t j) { return r.get_string("member_" + std::to_string(j)); };
+  // Version 2: the owner first, then the others read its history.
+  std::optional<Member> first;
+  if (shared) first.emplace(Member::deserialize(image(owner)));
   std::vector<Member> members;
-  for (std::uint64_t j = 0; j < K; ++j) members.push_back(Member::deserialize(r.get_string("member_" + std::to_string(j))));
+  members.reserve(static_cast<std::size_t>(K));
+  for (std::uint64_t j = 0; j < K; ++j) {
+    if (shared && j == owner) {
+      members.push_back(std::move(*first));
+      continue;
+    }
+    if (!shared) {
+      members.push_back(Member::deserialize(image(j)));
+      continue;
+    }
+    const std::string bytes_j = image(j);
+    const StateReader mr(bytes_j, PredictorTraits<Member>::kName, Engine::kStateVersion);
+    members.push_back(Engine::template restore<Member>(
+        mr, [](const typename Engine::StoredSettings& s) { return Member(s.layout.outputs, s.options); },
+        j > owner ? &members[owner] : &*first));  // (members holds the owner once it is past it)
+  }
   AggregationOptions o;
   o.member = members.front().options();
   o.betas.clear();
@@ -406,15 +523,35 @@ AggregatedPredictor<Scalar_> AggregatedPredictor<Scalar_>::deserialize(std::stri
   } catch (const std::invalid_argument& e) {
     fail(std::string("invalid settings: ") + e.what());
   }
+  // The owner is a function of the settings: a file naming another could
+  // make it release records that a member still reads.
+  const std::size_t own = out->members_.owner;
+  if (shared && owner != own) fail("history_owner = " + std::to_string(owner) + " does not fit the members' settings");
+  if (!shared) {
+    // Version 1: every member stored its own copy.  Each must be the part
+    // of the owner's that it keeps (a member's records start at its own
+    // release, never before the owner's), so that reading the owner's
+    // instead changes nothing.
+    const std::vector<Scalar>& ho = members[own].history();
+    const std::size_t rec = static_cast<std::size_t>(m), base = members[own].history_begin();
+    for (const Member& p : members) {
+      const std::vector<Scalar>& h = p.history();
+      const std::size_t b = p.history_begin();
+      if (b < base || !std::equal(h.begin(), h.end(), ho.begin() + static_cast<std::ptrdiff_t>((b - base) * rec)))
+        fail("the members' histories do not agree");
+    }
+  }
   const Eigen::VectorXd losses = detail::read_finite_array<double>(r, "losses", static_cast<Eigen::Index>(K), 1);
-  const double gap = r.get_f64("gap"), own = r.get_f64("own_loss");
-  if (!(losses.minCoeff() >= 0.0) || !(gap >= 0.0) || !std::isfinite(gap) || !(own >= 0.0) || !std::isfinite(own))
+  const double gap = r.get_f64("gap"), own_loss = r.get_f64("own_loss");
+  if (!(losses.minCoeff() >= 0.0) || !(gap >= 0.0) || !std::isfinite(gap) || !(own_loss >= 0.0) ||
+      !std::isfinite(own_loss))
     fail("negative or non-finite losses");
-  out->members_ = std::move(members);
+  out->members_.list = std::move(members);
+  out->members_.link();
   out->k_ = static_cast<std::size_t>(k);
   out->losses_ = losses;
   out->gap_ = gap;
-  out->own_loss_ = own;
+  out->own_loss_ = own_loss;
   out->refresh();
   return std::move(*out);
 }

@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -261,14 +262,21 @@ TEST_CASE("AggregatedPredictor: members on different schedules update exactly li
   // t_init unset: each beta has its own T_init (2, 2, 6, 17 for 0.5 ... 4),
   // so at most steps some members re-fit (two phases) while the others are
   // inside an epoch.  The aggregate's members must be the separately fed
-  // predictors to the bit, with and without reserve().
+  // predictors to the bit, with and without reserve(), and with
+  // max_past_horizon = 4, where the members' histories are released at
+  // different epoch starts (beta = 2, 4 at their first, 6 and 17; beta = 1
+  // at 32; beta = 0.5 at 512: p = ceil(0.5 ln T) reaches 4 at T > e^6), all
+  // reading the one history that beta = 0.5, released last, stores.
   using onlinekf::RefitSchedule;
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 21, 1100);
-  for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
+  for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread})
+  for (const bool capped : {false, true})
     for (const bool reserved : {false, true}) {
-      INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart") << (reserved ? ", reserved" : ""));
+      INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart") << (reserved ? ", reserved" : "")
+                                                                        << (capped ? ", max_past_horizon = 4" : ""));
       AggregationOptions o;
       o.member.refit = refit;
+      if (capped) o.member.max_past_horizon = 4;
       AggregatedPredictor<double> agg(1, o);
       std::vector<Online> members;
       for (double b : o.betas) {
@@ -290,16 +298,138 @@ TEST_CASE("AggregatedPredictor: members on different schedules update exactly li
         }
         mixed += starts > 0 && starts < members.size();
         agg.update(Y.col(k));
+        const std::vector<double>& shared = agg.member(agg.history_owner()).history();
         for (std::size_t j = 0; j < members.size(); ++j) {
           INFO("k = " << k << ", member " << j);
           REQUIRE(agg.member(j).epoch() == members[j].epoch());
+          REQUIRE(agg.member(j).history_released() == members[j].history_released());
+          REQUIRE(&agg.member(j).history() == &shared);  // one stored history
           if (members[j].ready()) REQUIRE(onlinekf_test::same_bits(*agg.member(j).predict(), *members[j].predict()));
         }
       }
       REQUIRE(mixed >= 10);
-      for (std::size_t j = 0; j < members.size(); ++j) REQUIRE(agg.member(j).serialize() == members[j].serialize());
+      REQUIRE(agg.history_owner() == 0);  // beta = 0.5 is released last (never, uncapped: the first member)
+      if (capped) {
+        // Every member released: the one history is the owner's window.
+        for (const Online& p : members) REQUIRE(p.history_released());
+        REQUIRE(agg.member(0).history().size() <= 2 * (4 + 1) + 64);
+      } else {
+        // A member's image stores the records it reads (here all of them):
+        // the same bytes as the separately fed member's.
+        for (std::size_t j = 0; j < members.size(); ++j) REQUIRE(agg.member(j).serialize() == members[j].serialize());
+      }
     }
+}
+
+TEST_CASE("AggregatedPredictor: the history is stored once, in memory and in the state file", "[aggregated]") {
+  // N = 3000 records of m = 2 doubles: 48,000 bytes of history.  K = 4
+  // copies would add 3 x 48,000 bytes to the aggregate's image; it holds
+  // the owner's full image and the other members' without the records.
+  const Eigen::Index N = 3000, m = 2;
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 23, N);
+  AggregatedPredictor<double> agg(m, small_options({0.5, 1.0, 2.0, 4.0}));
+  for (Eigen::Index k = 0; k < N; ++k) agg.update(Y.col(k));
+  const std::size_t history_bytes = 8 * static_cast<std::size_t>(N * m);
+  std::size_t members_bytes = 0;
+  for (std::size_t j = 0; j < agg.size(); ++j) {
+    REQUIRE(agg.member(j).history().size() == static_cast<std::size_t>(N * m));
+    REQUIRE(agg.member(j).history().data() == agg.member(0).history().data());
+    members_bytes += agg.member(j).serialize().size();  // each a complete image, history included
   }
+  const std::size_t image = agg.serialize().size();
+  INFO("image " << image << " bytes, members' full images " << members_bytes << " bytes");
+  REQUIRE(image < members_bytes - 3 * history_bytes + 4096);
+  REQUIRE(image > history_bytes);
+}
+
+TEST_CASE("AggregatedPredictor: copies own their histories", "[aggregated]") {
+  using onlinekf::RefitSchedule;
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 24, 1500);
+  for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
+    INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart"));
+    AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0});
+    o.member.refit = refit;
+    std::optional<AggregatedPredictor<double>> agg(std::in_place, 1, o);
+    onlinekf::OnlinePredictorOptions mo = o.member;
+    mo.beta = 2.0;
+    Online separate(1, mo);
+    for (Eigen::Index k = 0; k < 700; ++k) {
+      agg->update(Y.col(k));
+      separate.update(Y.col(k));
+    }
+    // A copy of the aggregate: its members read the copy's owner, and both
+    // continue like the original would.  A copy of a member that reads the
+    // aggregate's history is a predictor of its own: it outlives the aggregate.
+    AggregatedPredictor<double> copy = *agg;
+    AggregatedPredictor<double> assigned(1, small_options({1.0}));
+    assigned = copy;
+    Online solo = agg->member(2);
+    REQUIRE(agg->history_owner() != 2);
+    for (std::size_t j = 0; j < copy.size(); ++j) {
+      REQUIRE(&copy.member(j).history() == &copy.member(copy.history_owner()).history());
+      REQUIRE(&assigned.member(j).history() == &assigned.member(assigned.history_owner()).history());
+      REQUIRE(copy.member(j).history().data() != agg->member(j).history().data());
+    }
+    for (Eigen::Index k = 700; k < 1000; ++k) {
+      agg->update(Y.col(k));
+      copy.update(Y.col(k));
+      assigned.update(Y.col(k));
+      REQUIRE(onlinekf_test::same_bits(*copy.predict(), *agg->predict()));
+      REQUIRE(onlinekf_test::same_bits(*assigned.predict(), *agg->predict()));
+    }
+    agg.reset();
+    for (Eigen::Index k = 700; k < Y.cols(); ++k) {
+      solo.update(Y.col(k));
+      separate.update(Y.col(k));
+      REQUIRE(onlinekf_test::same_bits(*solo.predict(), *separate.predict()));
+    }
+    REQUIRE(solo.serialize() == separate.serialize());
+  }
+}
+
+TEST_CASE("AggregatedPredictor: state files of one full image per member (version 1) still load", "[aggregated]") {
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 25, 900);
+  AggregatedPredictor<double> agg(2, small_options({0.5, 2.0, 4.0}));
+  for (Eigen::Index k = 0; k < 400; ++k) agg.update(Y.col(k));
+  // The version-1 layout: the aggregate's records and every member's full image.
+  auto version1 = [&](const std::vector<std::string>& images) {
+    onlinekf::StateWriter w("AggregatedPredictor", 1);
+    w.put("m", std::uint64_t(2)).put("members", std::uint64_t(images.size()));
+    w.put("k", std::uint64_t(agg.n_observed())).put("gap", agg.mixability_gap()).put("own_loss", agg.aggregate_loss());
+    w.put_array("losses", agg.cumulative_losses());
+    for (std::size_t j = 0; j < images.size(); ++j) w.put("member_" + std::to_string(j), images[j]);
+    return w.bytes();
+  };
+  std::vector<std::string> images;
+  for (std::size_t j = 0; j < agg.size(); ++j) images.push_back(agg.member(j).serialize());
+  AggregatedPredictor<double> restored = AggregatedPredictor<double>::deserialize(version1(images));
+  REQUIRE(restored.serialize() == agg.serialize());
+  for (std::size_t j = 0; j < restored.size(); ++j)
+    REQUIRE(&restored.member(j).history() == &restored.member(restored.history_owner()).history());
+  for (Eigen::Index k = 400; k < Y.cols(); ++k) {
+    REQUIRE(onlinekf_test::same_bits(*restored.predict(), *agg.predict()));
+    agg.update(Y.col(k));
+    restored.update(Y.col(k));
+  }
+  // A member whose records differ from the others' (fed one other y).
+  AggregatedPredictor<double> fresh(2, small_options({0.5, 2.0, 4.0}));
+  Online other(2, agg.member(1).options());
+  for (Eigen::Index k = 0; k < 400; ++k) {
+    fresh.update(Y.col(k));
+    other.update(k == 100 ? Eigen::VectorXd(Y.col(k) * 2.0) : Eigen::VectorXd(Y.col(k)));
+  }
+  images.clear();
+  for (std::size_t j = 0; j < fresh.size(); ++j) images.push_back(j == 1 ? other.serialize() : fresh.member(j).serialize());
+  agg = fresh;  // version1() reads agg's records
+  REQUIRE_THROWS_WITH(AggregatedPredictor<double>::deserialize(version1(images)),
+                      Catch::Contains("histories do not agree"));
+  // Version 2 naming a member that is not the owner for these settings.
+  onlinekf::StateWriter w("AggregatedPredictor", 2);
+  w.put("m", std::uint64_t(2)).put("members", std::uint64_t(3)).put("k", std::uint64_t(400));
+  w.put("gap", fresh.mixability_gap()).put("own_loss", fresh.aggregate_loss()).put_array("losses", fresh.cumulative_losses());
+  w.put("history_owner", std::uint64_t(1));
+  for (std::size_t j = 0; j < 3; ++j) w.put("member_" + std::to_string(j), fresh.member(j).serialize());
+  REQUIRE_THROWS_WITH(AggregatedPredictor<double>::deserialize(w.bytes()), Catch::Contains("history_owner = 1"));
 }
 
 TEST_CASE("AggregatedPredictor: reserve() changes no result, and a rejected steps changes nothing", "[aggregated]") {

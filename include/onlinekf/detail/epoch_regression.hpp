@@ -197,10 +197,10 @@ class EpochRegression {
   std::size_t recoveries() const { return recoveries_; }
   /// The stored records (y_t, or [y_t; u_t] with inputs) of
   /// t = history_begin() ... k - 1, flattened.
-  const std::vector<Scalar>& history() const { return history_; }
+  const std::vector<Scalar>& history() const { return hist(); }
   /// Time of the first stored record: 0 until p is final (see the header
   /// comment), then the oldest record the next regressors need.
-  std::size_t history_begin() const { return base_; }
+  std::size_t history_begin() const { return hist().base; }
   /// Whether p is final and the history is released: no epoch start
   /// re-fits any more (see the header comment).
   bool history_released() const { return steady_; }
@@ -239,7 +239,9 @@ class EpochRegression {
 
   /// Writes the settings and the exact state: everything the next predict()
   /// and update() read, so that a restored predictor continues bit for bit.
-  void write_state(StateWriter& w) const;
+  /// Without `with_history` the records are left out (an aggregate's member
+  /// that reads the aggregate's one history; read_state() then takes it).
+  void write_state(StateWriter& w, bool with_history = true) const;
 
   /// The settings of a state file (StateFormatError if they are missing or
   /// out of range; the constructor validates them further).
@@ -269,9 +271,9 @@ class EpochRegression {
 
   /// Builds a predictor with `make` from the settings of a state file and
   /// restores its state.  Errors of the settings (the constructor's
-  /// std::invalid_argument) become StateFormatError.
+  /// std::invalid_argument) become StateFormatError.  `shared`: see read_state().
   template <typename Derived, typename Make>
-  static Derived restore(const StateReader& r, Make make) {
+  static Derived restore(const StateReader& r, Make make, const EpochRegression* shared = nullptr) {
     const StoredSettings s = read_settings(r);
     std::optional<Derived> out;
     try {
@@ -281,7 +283,7 @@ class EpochRegression {
     } catch (const std::invalid_argument& e) {
       detail::throw_state_format_error(std::string("state file: invalid settings: ") + e.what());
     }
-    static_cast<EpochRegression&>(*out).read_state(r, s.layout);
+    static_cast<EpochRegression&>(*out).read_state(r, s.layout, shared);
     return std::move(*out);
   }
 
@@ -289,8 +291,11 @@ class EpochRegression {
   /// built with the file's settings.  Checks that the state is one the
   /// algorithm can reach (epoch schedule, shapes, finite values), so that a
   /// crafted file with a valid checksum cannot cause out-of-range access;
-  /// throws StateFormatError, leaving *this unchanged, otherwise.
-  void read_state(const StateReader& r, const RegressionLayout& layout);
+  /// throws StateFormatError, leaving *this unchanged, otherwise.  With
+  /// `shared` (an aggregate's member written without its history) the
+  /// records are those of the owner `shared`, checked to be the ones the
+  /// state reads, and *this reads them from there.
+  void read_state(const StateReader& r, const RegressionLayout& layout, const EpochRegression* shared = nullptr);
 
   /// Throws std::invalid_argument unless v has `size` finite entries of
   /// magnitude <= max_observation(); the message starts "<Class>::update:
@@ -347,7 +352,8 @@ class EpochRegression {
   /// t - p ... t - 1 of the history, oldest first (d = p (m + q) entries;
   /// the sample's target follows it).  A pointer into the history, no copy.
   const Scalar* regressor(std::size_t t, std::size_t p) const {
-    return history_.data() + (t - p - base_) * static_cast<std::size_t>(layout_.record());
+    const History& h = hist();
+    return h.data() + (t - p - h.base) * static_cast<std::size_t>(layout_.record());
   }
 
   /// The prediction (m (f + 1) entries) for the regressor Z_k, formed by the
@@ -390,6 +396,9 @@ class EpochRegression {
   // Instead of phase 2: drops the pending fit and the record, so that the
   // state (and serialize()) is bit for bit that before the update.
   void discard_advance() noexcept;
+  // Removes record k (appended by the update in progress) if it is stored;
+  // nothing for a reader of a shared history, nothing if already removed.
+  void drop_record() noexcept;
 
   // advance() for every case (an epoch boundary, the spread re-fit, a
   // breakdown, the warm-up).
@@ -853,6 +862,37 @@ class EpochRegression {
     std::vector<Scalar>().swap(q.next_shadow);
   }
 
+  // The stored records of t = base ... k - 1, flattened.  A member of an
+  // AggregatedPredictor other than the one that stores the aggregate's
+  // single history (its "owner") stores nothing and reads the owner's
+  // through `shared` (view()); such a reader never appends, grows,
+  // compacts or releases it.  A copy owns what it copies: copying a reader
+  // (AggregatedPredictor::member(j) copied into a predictor of its own)
+  // copies the records it reads, so the copy is a complete predictor that
+  // does not depend on the aggregate.  Moves keep the link (the aggregate's
+  // member vector moves its buffer, so the owner's address stays the same).
+  struct History : std::vector<Scalar> {
+    using Base = std::vector<Scalar>;
+    std::size_t base = 0;            // time of the first stored record
+    const History* shared = nullptr;  // the owner's history, for a reader
+    History() = default;
+    History(const History& o) : Base(static_cast<const Base&>(o.view())), base(o.view().base) {}
+    History(History&&) noexcept = default;
+    History& operator=(const History& o) {
+      if (this != &o) {
+        const History& v = o.view();
+        Base::operator=(static_cast<const Base&>(v));
+        base = v.base;
+        shared = nullptr;
+      }
+      return *this;
+    }
+    History& operator=(History&&) noexcept = default;
+    const History& view() const { return shared ? *shared : *this; }
+  };
+  // The records this predictor reads (its own or the owner's).
+  const History& hist() const { return history_.view(); }
+
   // Released history: the window holds the records from k - f - p on
   // (what the next update and prediction read) and room for more; its
   // capacity, fixed when the history is released, is O(p + f) records.
@@ -864,10 +904,10 @@ class EpochRegression {
   void compact() {
     const std::size_t r = static_cast<std::size_t>(layout_.record());
     const std::size_t keep_from = k_ - layout_.lead - p_;
-    const std::size_t drop = (keep_from - base_) * r;
+    const std::size_t drop = (keep_from - history_.base) * r;
     std::copy(history_.begin() + static_cast<std::ptrdiff_t>(drop), history_.end(), history_.begin());
     history_.resize(history_.size() - drop);
-    base_ = keep_from;
+    history_.base = keep_from;
   }
 
   const char* who_;  // class name for messages (a string literal)
@@ -875,8 +915,7 @@ class EpochRegression {
   OnlinePredictorOptions options_;
   std::size_t t_init_;
   Scalar threshold_{};
-  std::vector<Scalar> history_;
-  std::size_t base_ = 0;    // time of the first stored record
+  History history_;         // the stored records, or the link to the aggregate's (see History)
   bool steady_ = false;     // p final, history released, no more re-fits
   std::size_t k_ = 0;
   std::size_t epoch_ = 0;
@@ -926,8 +965,9 @@ void EpochRegression<Scalar_>::reserve(std::size_t steps) {
     T *= 2;
   }
   const std::size_t want = records * r;
+  const bool own = !history_.shared;  // a reader's history is the owner's to reserve
   std::vector<Scalar> grown;  // may throw std::bad_alloc here or below: nothing has changed then
-  if (history_.capacity() < want) {
+  if (own && history_.capacity() < want) {
     grown.reserve(want);
     grown.assign(history_.begin(), history_.end());
   }
@@ -954,10 +994,12 @@ void EpochRegression<Scalar_>::reserve(std::size_t steps) {
   prepared_.fits.swap(fits);
   // Writes every page of the spare capacity once, so that no later append
   // faults a page in (resize within the capacity: no reallocation).
-  const std::size_t size = history_.size();
-  history_.resize(history_.capacity());
-  history_.resize(size);
-  touched_history_ = Touched{history_.data(), history_.capacity()};
+  if (own) {
+    const std::size_t size = history_.size();
+    history_.resize(history_.capacity());
+    history_.resize(size);
+    touched_history_ = Touched{history_.data(), history_.capacity()};
+  }
   reserved_until_ = std::max(reserved_until_, steps);
 }
 
@@ -978,9 +1020,9 @@ void EpochRegression<Scalar_>::write_settings(StateWriter& w, const OnlinePredic
 }
 
 template <typename Scalar_>
-void EpochRegression<Scalar_>::write_state(StateWriter& w) const {
+void EpochRegression<Scalar_>::write_state(StateWriter& w, bool with_history) const {
   write_settings(w, options_, layout_.outputs, layout_.inputs, layout_.lead);
-  w.put("history_begin", static_cast<std::uint64_t>(base_)).put("steady", steady_);
+  w.put("history_begin", static_cast<std::uint64_t>(hist().base)).put("steady", steady_);
   w.put("spread_active", spread_.active);
   if (spread_.active) {
     const SpreadFit& s = spread_;
@@ -1018,7 +1060,7 @@ void EpochRegression<Scalar_>::write_state(StateWriter& w) const {
       .put("recoveries", static_cast<std::uint64_t>(recoveries_))
       .put("active", static_cast<std::uint64_t>(active_))
       .put("cond", static_cast<double>(cond_));
-  w.put_array("history", history_.data(), static_cast<Eigen::Index>(history_.size()), 1);
+  if (with_history) w.put_array("history", hist().data(), static_cast<Eigen::Index>(hist().size()), 1);
   if (ready()) {
     if (active_ == UpdateMethod::SquareRoot)
       sr_.write(w);
@@ -1061,7 +1103,8 @@ auto EpochRegression<Scalar_>::read_settings(const StateReader& r) -> StoredSett
 }
 
 template <typename Scalar_>
-void EpochRegression<Scalar_>::read_state(const StateReader& r, const RegressionLayout& layout) {
+void EpochRegression<Scalar_>::read_state(const StateReader& r, const RegressionLayout& layout,
+                                          const EpochRegression* owner) {
   auto fail = [](const std::string& what) { detail::throw_state_format_error("state file: " + what); };
   const std::string scalar = r.get_string("scalar");
   if (scalar != scalar_name()) fail("scalar type '" + scalar + "', expected '" + scalar_name() + "'");
@@ -1111,8 +1154,12 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
       fail("inconsistent released history (history_begin = " + std::to_string(begin) + ", k = " +
            std::to_string(k) + ")");
   }
-  const Matrix hist =
-      detail::read_finite_array<Scalar>(r, "history", static_cast<Eigen::Index>((k - begin) * rec), 1);
+  const History* shared = owner ? &owner->hist() : nullptr;
+  Matrix hist;  // (the owner's records were checked when the owner was read)
+  if (shared && (shared->base != begin || shared->size() != (k - begin) * rec))
+    fail("the member's stored history does not match the aggregate's (history_begin = " + std::to_string(begin) +
+         ", k = " + std::to_string(k) + ")");
+  if (!shared) hist = detail::read_finite_array<Scalar>(r, "history", static_cast<Eigen::Index>((k - begin) * rec), 1);
   if (hist.size() > 0 && !(hist.cwiseAbs().maxCoeff() <= max_observation()))
     fail("record 'history' has an entry larger than max_observation()");
   detail::ShermanMorrisonState<Scalar> sm;
@@ -1222,12 +1269,15 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
     spread.stage = static_cast<int>(stage);
   }
   std::vector<Scalar> history(hist.data(), hist.data() + hist.size());
-  const std::size_t need = steady      ? window_capacity(static_cast<std::size_t>(p), layout_.lead, rec)
+  const std::size_t need = shared      ? 0
+                           : steady    ? window_capacity(static_cast<std::size_t>(p), layout_.lead, rec)
                            : epoch > 0 ? 2 * static_cast<std::size_t>(T) * rec
                                        : std::min<std::size_t>(t_init_ * rec, std::size_t(1) << 16);
   history.reserve(std::max(need, history.size()));
   // Commit (nothing below throws).
   history_.swap(history);
+  history_.base = static_cast<std::size_t>(begin);
+  history_.shared = shared;
   std::swap(sm_, sm);
   std::swap(sr_, sr);
   k_ = static_cast<std::size_t>(k);
@@ -1238,7 +1288,6 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
   active_ = method;
   cond_ = static_cast<Scalar>(cond);
   recoveries_ = static_cast<std::size_t>(recoveries);
-  base_ = static_cast<std::size_t>(begin);
   steady_ = steady;
   std::swap(spread_, spread);
 }
@@ -1269,7 +1318,7 @@ void EpochRegression<Scalar_>::advance_general() {
     // touched a page's worth per update (Init) and the retired buffer is
     // released a page per update, only in an update whose history or
     // shadow record did not start a new page (not part of the state).
-    const bool fault = new_page(history_, history_.size() - r, history_.size()) ||
+    const bool fault = (!history_.shared && new_page(history_, history_.size() - r, history_.size())) ||
                        new_page(shadow_, shadow_before, shadow_.size());
     if (spread_.active && spread_.stage == SpreadFit::kInit)
       spread_.init_page();
@@ -1317,7 +1366,14 @@ void EpochRegression<Scalar_>::apply_pending() noexcept {
 template <typename Scalar_>
 void EpochRegression<Scalar_>::discard_advance() noexcept {
   discard_pending();
-  history_.resize(history_.size() - static_cast<std::size_t>(layout_.record()));
+  drop_record();
+}
+
+template <typename Scalar_>
+void EpochRegression<Scalar_>::drop_record() noexcept {
+  const std::size_t r = static_cast<std::size_t>(layout_.record());
+  if (history_.shared || history_.size() <= (k_ - history_.base) * r) return;
+  history_.resize(history_.size() - r);
   if (shadow_.size() > history_.size()) shadow_.resize(history_.size());
 }
 
@@ -1355,7 +1411,7 @@ void EpochRegression<Scalar_>::spread_rows(std::size_t newest, std::size_t budge
     }
     if (n == budget || s.cursor > newest) break;
     // Row t = [Z_t^T | y_t^T ... y_{t+f}^T]: records t - p' ... t + f (eq. 7).
-    const Scalar* z = history_.data() + (s.cursor - s.p - base_) * rec;
+    const Scalar* z = hist().data() + (s.cursor - s.p - hist().base) * rec;
     s.factor.rotate_in(z, z + s.p * rec);
     ++s.cursor;
   }
@@ -1532,7 +1588,7 @@ bool EpochRegression<Scalar_>::spread_rows_cannot_overflow(std::size_t newest) {
   const Eigen::Index w = RS.cols();
   for (std::size_t t = s.cursor; t <= newest; ++t) {
     // [Z_t^T | targets]: the records t - p' ... t + f
-    const Scalar* row = history_.data() + (t - s.p - base_) * rec;
+    const Scalar* row = hist().data() + (t - s.p - hist().base) * rec;
     sum += Eigen::Map<const Vector>(row, w).squaredNorm();
   }
   return sum <= std::numeric_limits<Scalar>::max() / Scalar(4);  // false for NaN too
@@ -1609,11 +1665,11 @@ void EpochRegression<Scalar_>::refit(std::size_t T, std::size_t p, bool new_epoc
   // released (see the header comment), in the square-root form.
   const bool choose = new_epoch && options_.method == UpdateMethod::Auto && !last_refit(T);
   // (A re-fit reads the whole history: it never runs once it is released,
-  // so base_ == 0 here.)
+  // so hist().base == 0 here; a reader's owner releases it last.)
   const std::size_t half = choose ? std::clamp(end / 2, p, end) : p;
-  factor.add_rows(history_.data(), p, p, half);
+  factor.add_rows(hist().data(), p, p, half);
   const Scalar cond_half = choose ? factor.condition_estimate() : Scalar(0);
-  factor.add_rows(history_.data(), p, half, end);
+  factor.add_rows(hist().data(), p, half, end);
   if (!factor.R().allFinite() || !factor.S().allFinite())
     detail::throw_domain_error(std::string(who_) + "::update: the ridge fit overflowed; rescale the observations");
   install(factor.factor(), cond_half, factor.condition_estimate(), T, p, new_epoch);
@@ -1671,19 +1727,20 @@ void EpochRegression<Scalar_>::prepare_commit(std::size_t T, std::size_t p, bool
   const std::size_t need = 2 * epoch_start * r;
   // The released history: records T - f - p ... T - 1.
   const std::size_t keep_from = T - layout_.lead - p;
-  if (last) {
+  const bool own = !history_.shared;  // a reader's history is the owner's business
+  if (last && own) {
     q.window.reserve(window_capacity(p, layout_.lead, r));
-    q.window.assign(history_.begin() + static_cast<std::ptrdiff_t>((keep_from - base_) * r), history_.end());
+    q.window.assign(history_.begin() + static_cast<std::ptrdiff_t>((keep_from - history_.base) * r), history_.end());
   }
   // Spread: the buffer the history moves to at the next epoch start
   // (shadow_, capacity for that epoch) is filled a few records per step,
   // so that no update copies the O(T) history to grow it; at this epoch
   // start it is swapped in if complete (not after a restore: then this one
   // epoch start grows the history by a copy).
-  q.use_shadow = new_epoch && !last && spread_schedule;
+  q.use_shadow = new_epoch && !last && spread_schedule && own;
   q.shadow_ready = q.use_shadow && shadow_.size() == history_.size() && shadow_.capacity() >= need;
   // (A larger capacity changes no state: nothing to undo.)
-  if (!last && !q.shadow_ready && history_.capacity() < need) history_.reserve(need);
+  if (own && !last && !q.shadow_ready && history_.capacity() < need) history_.reserve(need);
   // The epoch starting at 2 T stores up to 4 T records: the next buffer
   // (q.next_shadow, empty otherwise; after the commit it holds the buffer
   // left over), unless the history will hold them or reserve() covered
@@ -1710,11 +1767,11 @@ void EpochRegression<Scalar_>::apply_commit(detail::ShermanMorrisonState<Scalar>
   if (new_epoch && spread_schedule) bury(spent_.fit, q.spread);
   active_ = method;
   cond_ = cond;
-  if (last) {
+  if (last && !history_.shared) {
     history_.swap(q.window);
-    base_ = T - layout_.lead - p;
-    steady_ = true;
+    history_.base = T - layout_.lead - p;
   }
+  if (last) steady_ = true;
   // Spread: the buffers left over (the previous history) are released
   // page by page over the next updates (see release_retired()).
   if (spread_schedule && new_epoch) retire(last ? q.window : q.next_shadow);
