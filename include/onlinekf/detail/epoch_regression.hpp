@@ -416,7 +416,7 @@ class EpochRegression {
     const std::size_t r = static_cast<std::size_t>(layout_.record());
     const Scalar* z = regressor(k - layout_.lead, p_);
     const Scalar* y = z + p_ * r;
-    const Scalar* z_pred = regressor(k + 1, p_);
+    const Scalar* z_pred = z + (layout_.lead + 1) * r;  // regressor(k + 1, p_)
     return active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
   }
 
