@@ -466,11 +466,14 @@ std::string AggregatedPredictor<Scalar_>::serialize() const {
   w.put_array("losses", losses_);
   w.put("history_owner", static_cast<std::uint64_t>(members_.owner));
   // The owner's image holds the history, the others' do not (version 2).
-  for (std::size_t j = 0; j < members.size(); ++j) {
+  // (The member's writer is gone before its bytes are copied into w: one
+  // fewer image-sized buffer alive at a time.)
+  auto image = [&](std::size_t j) {
     StateWriter mw(PredictorTraits<Member>::kName, Engine::kStateVersion);
     static_cast<const Engine&>(members[j]).write_state(mw, j == members_.owner);
-    w.put("member_" + std::to_string(j), mw.bytes());
-  }
+    return mw.bytes();
+  };
+  for (std::size_t j = 0; j < members.size(); ++j) w.put("member_" + std::to_string(j), image(j));
   return w.bytes();
 }
 
