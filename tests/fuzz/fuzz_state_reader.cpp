@@ -18,7 +18,8 @@
 // format is canonical, so a difference is a reader or writer bug).
 //
 // Then, if the file declares the kind of one of the persistent classes
-// (OnlinePredictor, MultiStepPredictor, InputPredictor, the Kalman filter),
+// (OnlinePredictor, MultiStepPredictor, InputPredictor, AggregatedPredictor,
+// the Kalman filter),
 // that class's deserialize() runs on it: its consistency checks (epoch
 // schedule, shapes, finite values) must turn every impossible state into a
 // StateFormatError (or, for the filter, a DareError for a model without a
@@ -29,6 +30,7 @@
 // The only exception allowed to leave StateReader or its accessors is
 // onlinekf::StateFormatError; any other exception, a sanitizer report, an
 // allocation above -malloc_limit_mb, or a failed check aborts: a finding.
+#include <onlinekf/aggregated_predictor.hpp>
 #include <onlinekf/input_predictor.hpp>
 #include <onlinekf/kalman_filter.hpp>
 #include <onlinekf/multi_step_predictor.hpp>
@@ -185,6 +187,15 @@ void fuzz_state_classes(const std::string& bytes, std::string_view kind) {
       if (p.m() > 16 || p.q() > 16) return;
       (void)p.predict();
       p.update(Eigen::VectorXd::Constant(p.m(), 0.5 * i), Eigen::VectorXd::Constant(p.q(), 1.0));
+    });
+  } else if (kind == "AggregatedPredictor") {
+    // The members' images are nested files with their own checksums; the
+    // aggregate's records (the owner of the one history, k, the losses) and
+    // the members' agreement are what its deserialize() checks.
+    fuzz_state_restore<onlinekf::AggregatedPredictor<double>>(bytes, [](auto& p, int i) {
+      if (p.m() > 16) return;
+      (void)p.predict();
+      p.update(Eigen::VectorXd::Constant(p.m(), 0.25 * i));
     });
   } else if (kind == "SteadyStateKalmanFilter") {
     fuzz_state_restore<onlinekf::SteadyStateKalmanFilter<double>>(bytes, [](auto& f, int i) {

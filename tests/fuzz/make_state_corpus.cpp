@@ -3,6 +3,7 @@
 //
 //   g++ -std=c++17 -Iinclude -isystem /usr/include/eigen3 tests/fuzz/make_state_corpus.cpp -o make_state_corpus
 //   ./make_state_corpus tests/fuzz/corpus_state
+#include <onlinekf/aggregated_predictor.hpp>
 #include <onlinekf/input_predictor.hpp>
 #include <onlinekf/kalman_filter.hpp>
 #include <onlinekf/multi_step_predictor.hpp>
@@ -89,6 +90,17 @@ int main(int argc, char** argv) {
     onlinekf::save_state_file(dir + "/multi_step_predictor.state", multi.serialize());
     onlinekf::save_state_file(dir + "/input_predictor.state", input.serialize());
     onlinekf::save_state_file(dir + "/steady_state_kalman_filter.state", kf.serialize());
+  }
+  {  // An aggregate of three betas sharing one history; with max_past_horizon
+     // = 3 the members' histories are released at different epoch starts
+     // (t_init 8: beta = 4 and 1 at the first, beta = 0.5, the owner, at 64).
+    onlinekf::AggregationOptions o;
+    o.betas = {0.5, 1.0, 4.0};
+    o.member.t_init = 8;
+    o.member.max_past_horizon = 3;
+    onlinekf::AggregatedPredictor<double> agg(1, o);
+    for (int k = 0; k < 70; ++k) agg.update(Eigen::VectorXd::Constant(1, std::sin(0.7 * k) + 0.1 * k));
+    onlinekf::save_state_file(dir + "/aggregated_predictor.state", agg.serialize());
   }
   {  // No record at all.
     StateWriter w("OnlinePredictor", 0);
