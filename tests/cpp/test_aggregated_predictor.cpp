@@ -391,18 +391,21 @@ TEST_CASE("AggregatedPredictor: state files of one full image per member (versio
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 25, 900);
   AggregatedPredictor<double> agg(2, small_options({0.5, 2.0, 4.0}));
   for (Eigen::Index k = 0; k < 400; ++k) agg.update(Y.col(k));
-  // The version-1 layout: the aggregate's records and every member's full image.
-  auto version1 = [&](const std::vector<std::string>& images) {
-    onlinekf::StateWriter w("AggregatedPredictor", 1);
+  // The version-1 layout: the aggregate's records and every member's full
+  // image (version 2 adds the owner: then the owner's image is read in full
+  // and the others' records are the owner's).
+  auto file = [&](const std::vector<std::string>& images, std::uint32_t version = 1, std::uint64_t owner = 0) {
+    onlinekf::StateWriter w("AggregatedPredictor", version);
     w.put("m", std::uint64_t(2)).put("members", std::uint64_t(images.size()));
     w.put("k", std::uint64_t(agg.n_observed())).put("gap", agg.mixability_gap()).put("own_loss", agg.aggregate_loss());
     w.put_array("losses", agg.cumulative_losses());
+    if (version >= 2) w.put("history_owner", owner);
     for (std::size_t j = 0; j < images.size(); ++j) w.put("member_" + std::to_string(j), images[j]);
     return w.bytes();
   };
   std::vector<std::string> images;
   for (std::size_t j = 0; j < agg.size(); ++j) images.push_back(agg.member(j).serialize());
-  AggregatedPredictor<double> restored = AggregatedPredictor<double>::deserialize(version1(images));
+  AggregatedPredictor<double> restored = AggregatedPredictor<double>::deserialize(file(images));
   REQUIRE(restored.serialize() == agg.serialize());
   for (std::size_t j = 0; j < restored.size(); ++j)
     REQUIRE(&restored.member(j).history() == &restored.member(restored.history_owner()).history());
@@ -420,16 +423,16 @@ TEST_CASE("AggregatedPredictor: state files of one full image per member (versio
   }
   images.clear();
   for (std::size_t j = 0; j < fresh.size(); ++j) images.push_back(j == 1 ? other.serialize() : fresh.member(j).serialize());
-  agg = fresh;  // version1() reads agg's records
-  REQUIRE_THROWS_WITH(AggregatedPredictor<double>::deserialize(version1(images)),
-                      Catch::Contains("histories do not agree"));
-  // Version 2 naming a member that is not the owner for these settings.
-  onlinekf::StateWriter w("AggregatedPredictor", 2);
-  w.put("m", std::uint64_t(2)).put("members", std::uint64_t(3)).put("k", std::uint64_t(400));
-  w.put("gap", fresh.mixability_gap()).put("own_loss", fresh.aggregate_loss()).put_array("losses", fresh.cumulative_losses());
-  w.put("history_owner", std::uint64_t(1));
-  for (std::size_t j = 0; j < 3; ++j) w.put("member_" + std::to_string(j), fresh.member(j).serialize());
-  REQUIRE_THROWS_WITH(AggregatedPredictor<double>::deserialize(w.bytes()), Catch::Contains("history_owner = 1"));
+  agg = fresh;  // file() reads agg's records
+  REQUIRE_THROWS_WITH(AggregatedPredictor<double>::deserialize(file(images)), Catch::Contains("histories do not agree"));
+  // Version 2 naming a member that is not the owner for these settings
+  // (member 0, beta = 0.5: none is released, the first member stores it).
+  images.clear();
+  for (std::size_t j = 0; j < fresh.size(); ++j) images.push_back(fresh.member(j).serialize());
+  REQUIRE(AggregatedPredictor<double>::deserialize(file(images, 2, 0)).serialize() == fresh.serialize());
+  REQUIRE_THROWS_WITH(AggregatedPredictor<double>::deserialize(file(images, 2, 1)), Catch::Contains("history_owner = 1"));
+  REQUIRE_THROWS_WITH(AggregatedPredictor<double>::deserialize(file(images, 2, 3)),
+                      Catch::Contains("history_owner = 3 is out of range"));
 }
 
 TEST_CASE("AggregatedPredictor: reserve() changes no result, and a rejected steps changes nothing", "[aggregated]") {
