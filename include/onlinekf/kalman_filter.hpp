@@ -284,9 +284,7 @@ class SteadyStateKalmanFilter {
 
   // x^ <- A x^ + K e, without a temporary.
   void advance(const OutputVector& e) {
-    tmp_.noalias() = system_.A() * xhat_;
-    tmp_.noalias() += K_ * e;
-    xhat_.swap(tmp_);
+    detail::affine_step(xhat_, tmp_, system_.A(), K_, e);
     ++k_;
   }
 

@@ -100,9 +100,7 @@ class Simulator {
   // x_{k+1} = A x_k + w_k, w_k = Q^{1/2} xi (the input term is added by the caller).
   void propagate() {
     rng_.fill(noise_x_);
-    next_.noalias() = system_.A() * x_;
-    next_.noalias() += Qh_ * noise_x_;
-    x_.swap(next_);
+    detail::affine_step(x_, next_, system_.A(), Qh_, noise_x_);
     ++k_;
   }
 

@@ -37,6 +37,16 @@
 namespace onlinekf {
 namespace detail {
 
+/// x <- A x + B v through `tmp` (the size of x), with no temporary: the
+/// state step of the Kalman filter (B = K, v = the innovation) and of the
+/// simulator (B = Q^{1/2}, v = the process noise).
+template <typename X, typename MA, typename MB, typename V>
+void affine_step(X& x, X& tmp, const MA& A, const MB& B, const V& v) {
+  tmp.noalias() = A * x;
+  tmp.noalias() += B * v;
+  x.swap(tmp);
+}
+
 /// Machine epsilon of Scalar.
 template <typename Scalar>
 constexpr Scalar eps() {
