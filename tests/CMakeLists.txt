@@ -56,6 +56,15 @@ endif()
 add_library(onlinekf_test_reference STATIC EXCLUDE_FROM_ALL cpp/reference.cpp)
 target_link_libraries(onlinekf_test_reference PUBLIC onlinekf::onlinekf PRIVATE onlinekf_warnings)
 
+# The unit tests and their references compile at -O2 in a Release build:
+# their own speed does not need -O3, and -O2 compiles about 13 % faster
+# (g++ 12, user CPU: test_kalman_filter.cpp 37.0 -> 32.2 s, nomalloc 37.1 ->
+# 32.4 s).  What users compile stays at the build type's -O3: the library
+# onlinekf::precompiled, the README example and the install and
+# add_subdirectory consumers (the headers under -O3 -Werror).
+set(_onlinekf_test_opt $<$<AND:$<CONFIG:Release>,$<CXX_COMPILER_ID:GNU,Clang>>:-O2>)
+target_compile_options(onlinekf_test_reference PRIVATE ${_onlinekf_test_opt})
+
 add_custom_target(onlinekf_tests)
 foreach(_onlinekf_src IN LISTS ONLINEKF_TEST_SOURCES)
   get_filename_component(_onlinekf_name "${_onlinekf_src}" NAME_WE)
@@ -71,6 +80,7 @@ foreach(_onlinekf_src IN LISTS ONLINEKF_TEST_SOURCES)
     target_link_libraries(${_onlinekf_name} PRIVATE
       Catch2::Catch2WithMain ${ONLINEKF_TEST_LIBRARY} onlinekf_test_reference onlinekf_warnings)
   endif()
+  target_compile_options(${_onlinekf_name} PRIVATE ${_onlinekf_test_opt})
   add_dependencies(onlinekf_tests ${_onlinekf_name})
   # ctest names are "<executable>/<test case>" (ctest -R '^test_regret/'),
   # labelled "unit".  A Catch2 2.x test whose name cannot be passed back as a
