@@ -376,9 +376,13 @@ void AggregatedPredictor<Scalar_>::update(const Eigen::MatrixBase<DY>& y) {
       owner.drop_record();
     throw;
   }
-  // Phase 2 (cannot throw).
+  // Phase 2 (cannot throw), the owner last: a member whose history is
+  // released by this update reads its last spread rows (records from
+  // k - p on) in its phase 2, and the owner's release, in its own phase 2,
+  // keeps only the records from k + 1 - p on.
   for (std::size_t a = 0; a < K_members; ++a)
-    if (staged_[a]) static_cast<Engine&>(members[a]).commit_advance();
+    if (staged_[a] && a != members_.owner) static_cast<Engine&>(members[a]).commit_advance();
+  if (staged_[members_.owner]) owner.commit_advance();
   if (ready()) {
     // Score the predictions of y_k made before it (AdaHedge, header comment).
     const Eigen::Index K = static_cast<Eigen::Index>(K_members);

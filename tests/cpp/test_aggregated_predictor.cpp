@@ -321,6 +321,37 @@ TEST_CASE("AggregatedPredictor: members on different schedules update exactly li
     }
 }
 
+TEST_CASE("AggregatedPredictor: members released at the same epoch start as the owner", "[aggregated]") {
+  // t_init = 20 for all and max_past_horizon = 2: p = ceil(beta ln 20) >= 2
+  // for every beta, so all four members make their last re-fit at k + 1 = 20
+  // and the owner (member 0) releases the history in the same update as the
+  // others, whose spread fits still read record k - p then.
+  using onlinekf::RefitSchedule;
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 26, 300);
+  for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
+    INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart"));
+    AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0});
+    o.member.refit = refit;
+    o.member.max_past_horizon = 2;
+    AggregatedPredictor<double> agg(1, o);
+    std::vector<Online> members;
+    for (double b : o.betas) {
+      onlinekf::OnlinePredictorOptions mo = o.member;
+      mo.beta = b;
+      members.emplace_back(1, mo);
+    }
+    for (Eigen::Index k = 0; k < Y.cols(); ++k) {
+      agg.update(Y.col(k));
+      for (std::size_t j = 0; j < members.size(); ++j) {
+        members[j].update(Y.col(k));
+        INFO("k = " << k << ", member " << j);
+        REQUIRE(agg.member(j).history_released() == (k >= 19));
+        if (members[j].ready()) REQUIRE(onlinekf_test::same_bits(*agg.member(j).predict(), *members[j].predict()));
+      }
+    }
+  }
+}
+
 TEST_CASE("AggregatedPredictor: the history is stored once, in memory and in the state file", "[aggregated]") {
   // N = 3000 records of m = 2 doubles: 48,000 bytes of history.  K = 4
   // copies would add 3 x 48,000 bytes to the aggregate's image; it holds
