@@ -75,7 +75,19 @@ class Predictor : public detail::EpochRegression<typename PredictorTraits<Derive
   bool predict(Eigen::Ref<Prediction> out) const {
     if (out.rows() != this->m() || out.cols() != prediction_cols()) fail_out_shape(out.rows(), out.cols());
     if (!this->ready()) return false;
-    out = prediction_map();
+    if constexpr (Traits::kMatrixPrediction) {
+      out = prediction_map();
+    } else {
+      // An m-vector (m >= 1): the first entry, then a plain loop over the
+      // rest (a Ref to a vector has inner stride 1).  Eigen's assignment of
+      // a dynamic-size map, and a loop the vectoriser versions, spend 10-15
+      // instructions on alignment and overlap tests for m = 1; the copy is
+      // the same bits either way.
+      const Scalar* src = this->prediction().data();
+      Scalar* dst = out.data();
+      dst[0] = src[0];
+      for (Eigen::Index i = 1; i < out.size(); ++i) dst[i] = src[i];
+    }
     return true;
   }
 

@@ -959,3 +959,34 @@ TEST_CASE("online_predictor: dynamic-size kernels (d > 16) give the same bits at
     }
   }
 }
+
+TEST_CASE("online_predictor: predict(out) into a segment of a longer vector writes exactly its m entries",
+          "[online_predictor][api]") {
+  // predict(out) copies an m-vector prediction entry by entry (the first
+  // entry, then the rest): into the middle of a longer vector it must write
+  // the m entries of predict() (Eigen's assignment, an independent copy) and
+  // nothing around them; m = 1 (the first entry alone) and m = 2, both forms.
+  const double kSentinel = -12345.5;
+  for (const System& sys : {onlinekf_test::stable_siso_system(), onlinekf_test::stable_mimo_system()}) {
+    const Eigen::Index m = sys.m();
+    const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(sys, 21, 60);
+    for (UpdateMethod method : {UpdateMethod::ShermanMorrison, UpdateMethod::SquareRoot}) {
+      OnlinePredictor<double> pred(m, onlinekf_test::predictor_options(method, 20, 2.0));
+      Eigen::VectorXd big = Eigen::VectorXd::Constant(m + 4, kSentinel);
+      for (Eigen::Index k = 0; k < Y.cols(); ++k) {
+        INFO("m = " << m << ", method " << onlinekf::to_string(method) << ", k = " << k);
+        const auto y = pred.predict();
+        REQUIRE(pred.predict(big.segment(2, m)) == y.has_value());
+        if (y) {
+          REQUIRE(onlinekf_test::same_bits(big.segment(2, m).eval(), *y));
+        } else {
+          REQUIRE((big.segment(2, m).array() == kSentinel).all());  // untouched in the warm-up
+        }
+        REQUIRE((big.head(2).array() == kSentinel).all());
+        REQUIRE((big.tail(2).array() == kSentinel).all());
+        pred.update(Y.col(k));
+      }
+      REQUIRE(pred.ready());
+    }
+  }
+}

@@ -300,10 +300,12 @@ class EpochRegression {
   /// Throws std::invalid_argument unless v has `size` finite entries of
   /// magnitude <= max_observation(); the message starts "<Class>::update:
   /// <name>".  One pass over the entries; the message is built only on failure.
+  /// Always inlined (the hot path's one pass over the m entries; GCC left
+  /// it out of line, a call per update): the messages of both failures are
+  /// built out of line (fail_size(), fail_entries()).
   template <typename DV>
-  void check_entries(const char* name, const Eigen::MatrixBase<DV>& v, Eigen::Index size) const {
-    if (v.size() != size)
-      fail_update(name, std::string(" must have ") + std::to_string(size) + " entries, got " + std::to_string(v.size()));
+  EIGEN_ALWAYS_INLINE void check_entries(const char* name, const Eigen::MatrixBase<DV>& v, Eigen::Index size) const {
+    if (v.size() != size) fail_size(name, size, v.size());
     const Scalar bound = max_observation();
     // |x| <= bound is false for NaN and +-inf too: one compare per entry
     // (in the caller's type, before any rounding to Scalar), and only on
@@ -315,13 +317,10 @@ class EpochRegression {
 
   /// Room for one more record (only the warm-up can allocate: each re-fit
   /// reserves its whole epoch), so that append() cannot throw half-way.
+  /// The common case (room left) is one comparison inline; growing or
+  /// compacting is grow_record(), out of line.
   void reserve_record() {
-    const std::size_t r = static_cast<std::size_t>(layout_.record());
-    if (history_.capacity() >= history_.size() + r) return;
-    if (steady_)
-      compact();  // released history: the window's capacity is fixed, nothing allocates
-    else
-      history_.reserve(std::max(2 * history_.capacity(), history_.size() + r));
+    if (history_.capacity() - history_.size() < static_cast<std::size_t>(layout_.record())) grow_record();
   }
 
   /// Appends entries of the current record (after reserve_record(); the
@@ -420,12 +419,27 @@ class EpochRegression {
     return active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
   }
 
+  // reserve_record()'s uncommon case: no room for one more record.
+  EIGEN_DONT_INLINE void grow_record() {
+    const std::size_t r = static_cast<std::size_t>(layout_.record());
+    if (steady_)
+      compact();  // released history: the window's capacity is fixed, nothing allocates
+    else
+      history_.reserve(std::max(2 * history_.capacity(), history_.size() + r));
+  }
+
   [[noreturn]] void fail_update(const char* name, const std::string& what) const {
     detail::throw_invalid_argument(std::string(who_) + "::update: " + name + what);
   }
+  // check_entries()' error for a vector of `got` entries instead of `size`
+  // (out of line: the message is built only here).
+  [[noreturn]] EIGEN_DONT_INLINE void fail_size(const char* name, Eigen::Index size, Eigen::Index got) const {
+    fail_update(name, std::string(" must have ") + std::to_string(size) + " entries, got " + std::to_string(got));
+  }
   // check_entries()' error: a NaN or infinite entry first, else the bound.
   template <typename DV>
-  [[noreturn]] void fail_entries(const char* name, const Eigen::MatrixBase<DV>& v, Eigen::Index size) const {
+  [[noreturn]] EIGEN_DONT_INLINE void fail_entries(const char* name, const Eigen::MatrixBase<DV>& v,
+                                                   Eigen::Index size) const {
     for (Eigen::Index i = 0; i < size; ++i)
       if (!std::isfinite(v(i))) fail_update(name, " has a NaN or infinite entry");
     fail_update(name, " has an entry larger than " + std::to_string(double(max_observation())) +

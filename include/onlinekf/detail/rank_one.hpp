@@ -362,25 +362,39 @@ class ShermanMorrisonState {
       // h = a g and gn = P_k z_next are locals (registers): through the
       // heap vectors every column would store gn and load it back (a
       // store-to-load chain of D steps), since the maps lose the restrict.
-      const Fixed hv = a * Eigen::Map<const Fixed>(g);
+      // g and z_next are read into locals too, before P is written, so the
+      // column loop reads no memory through pointers that may alias P
+      // (GCC ignores the restrict of local pointers; before, it loaded
+      // g_j and z_next,j between the columns' stores).  By itself this
+      // changed no instruction count at d = 6 (callgrind); the gain of this
+      // kernel's layout is the two items below.
+      const Fixed gv = Eigen::Map<const Fixed>(g), znv = Eigen::Map<const Fixed>(zn);
+      const Fixed hv = a * gv;
       Fixed gnv = Fixed::Zero();
       // P <- P - h g^T and gn = P_k z_next, column by column (fixed-size
-      // vector operations: explicit SIMD packets, cheap to compile).
+      // vector operations: explicit SIMD packets, cheap to compile): each
+      // new column is formed once in registers, stored, and multiplied
+      // into gn from the registers.
       for (int j = 0; j < D; ++j) {
         Col Pj(P + j * D);
-        Pj -= g[j] * hv;
-        gnv += zn[j] * Pj;
+        const Fixed v = Pj - gv[j] * hv;
+        Pj = v;
+        gnv += znv[j] * v;
       }
       // G~ <- G~ + a e g^T (= e z^T V_bar_k^{-1}, since V_bar_k^{-1} z = a g),
       // then the prediction for z_next.
+      Scalar* ONLINEKF_RESTRICT Gt = s.Gt_.data();
+      Scalar* ONLINEKF_RESTRICT pred = s.pred_.data();
       for (Eigen::Index r = 0; r < m; ++r) {
-        Scalar* ONLINEKF_RESTRICT Gr = s.Gt_.data() + r * D;
+        Scalar* ONLINEKF_RESTRICT Gr = Gt + r * D;
         const Scalar e = y[r] - dot<D>(Gr, z);
         Col(Gr) += e * hv;
-        s.pred_(r) = dot<D>(Gr, zp);
+        pred[r] = dot<D>(Gr, zp);
       }
-      Col(s.gn_.data()) = gnv;
-      s.g_.swap(s.gn_);  // g <- P_k z_next (swaps buffers, no copy)
+      // g <- P_k z_next, written over g itself: g was last read above (gv,
+      // hv, the breakdown test), so no second buffer and swap are needed
+      // (gn_ is the dynamic-size kernel's scratch).
+      Col(s.g_.data()) = gnv;
       return true;
     }
     // Dynamic d: the upper triangle only, one fused pass per column j:
