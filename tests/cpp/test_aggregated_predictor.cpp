@@ -32,6 +32,24 @@ AggregationOptions small_options(std::vector<double> betas) {
   return o;
 }
 
+// The members built separately: one OnlinePredictor of m outputs per beta
+// of o, with o's other settings (the second implementation the aggregate's
+// members are compared with).
+std::vector<Online> separate_members(const AggregationOptions& o, Eigen::Index m) {
+  std::vector<Online> members;
+  for (double b : o.betas) {
+    onlinekf::OnlinePredictorOptions mo = o.member;
+    mo.beta = b;
+    members.emplace_back(m, mo);
+  }
+  return members;
+}
+
+// The schedule's name, for INFO().
+const char* schedule_name(onlinekf::RefitSchedule r) {
+  return r == onlinekf::RefitSchedule::Spread ? "Spread" : "AtEpochStart";
+}
+
 // AdaHedge written out directly in long double: weights from the losses and
 // the gap, then the gap's increment h - mix for the observed losses.
 struct ReferenceHedge {
@@ -98,12 +116,7 @@ TEST_CASE("AggregatedPredictor: weights and prediction equal a direct AdaHedge o
                                   ? onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 2, 1500)
                                   : onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 3, 1500);
     AggregatedPredictor<double> agg(Y.rows(), o);
-    std::vector<Online> members;
-    for (double b : betas) {
-      onlinekf::OnlinePredictorOptions mo = o.member;
-      mo.beta = b;
-      members.emplace_back(Y.rows(), mo);
-    }
+    std::vector<Online> members = separate_members(o, Y.rows());
     ReferenceHedge ref(betas.size());
     double worst_w = 0, worst_pred = 0, own = 0;
     for (Eigen::Index k = 0; k < Y.cols(); ++k) {
@@ -216,7 +229,7 @@ TEST_CASE("AggregatedPredictor: a re-fit that overflows in a later member change
   const Eigen::VectorXd big = Eigen::VectorXd::Constant(1, c);
   for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
     for (const bool reserved : {false, true}) {
-      INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart") << (reserved ? ", reserved" : ""));
+      INFO(schedule_name(refit) << (reserved ? ", reserved" : ""));
       AggregationOptions o;
       o.betas = {4.0, 0.5};
       o.member = overflow_options(refit);
@@ -272,18 +285,13 @@ TEST_CASE("AggregatedPredictor: members on different schedules update exactly li
   for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread})
   for (const bool capped : {false, true})
     for (const bool reserved : {false, true}) {
-      INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart") << (reserved ? ", reserved" : "")
+      INFO(schedule_name(refit) << (reserved ? ", reserved" : "")
                                                                         << (capped ? ", max_past_horizon = 4" : ""));
       AggregationOptions o;
       o.member.refit = refit;
       if (capped) o.member.max_past_horizon = 4;
       AggregatedPredictor<double> agg(1, o);
-      std::vector<Online> members;
-      for (double b : o.betas) {
-        onlinekf::OnlinePredictorOptions mo = o.member;
-        mo.beta = b;
-        members.emplace_back(1, mo);
-      }
+      std::vector<Online> members = separate_members(o, 1);
       REQUIRE(members[0].t_init() == 2);
       REQUIRE(members[2].t_init() == 6);
       REQUIRE(members[3].t_init() == 17);
@@ -329,17 +337,12 @@ TEST_CASE("AggregatedPredictor: members released at the same epoch start as the 
   using onlinekf::RefitSchedule;
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 26, 300);
   for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
-    INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart"));
+    INFO(schedule_name(refit));
     AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0});
     o.member.refit = refit;
     o.member.max_past_horizon = 2;
     AggregatedPredictor<double> agg(1, o);
-    std::vector<Online> members;
-    for (double b : o.betas) {
-      onlinekf::OnlinePredictorOptions mo = o.member;
-      mo.beta = b;
-      members.emplace_back(1, mo);
-    }
+    std::vector<Online> members = separate_members(o, 1);
     for (Eigen::Index k = 0; k < Y.cols(); ++k) {
       agg.update(Y.col(k));
       for (std::size_t j = 0; j < members.size(); ++j) {
@@ -377,7 +380,7 @@ TEST_CASE("AggregatedPredictor: copies own their histories", "[aggregated]") {
   using onlinekf::RefitSchedule;
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 24, 1500);
   for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
-    INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart"));
+    INFO(schedule_name(refit));
     AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0});
     o.member.refit = refit;
     std::optional<AggregatedPredictor<double>> agg(std::in_place, 1, o);
@@ -470,7 +473,7 @@ TEST_CASE("AggregatedPredictor: reserve() changes no result, and a rejected step
   using onlinekf::RefitSchedule;
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 22, 1300);
   for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
-    INFO((refit == RefitSchedule::Spread ? "Spread" : "AtEpochStart"));
+    INFO(schedule_name(refit));
     AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0});
     o.member.refit = refit;
     AggregatedPredictor<double> plain(2, o), reserved(2, o);
