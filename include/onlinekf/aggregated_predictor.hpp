@@ -470,14 +470,8 @@ std::string AggregatedPredictor<Scalar_>::serialize() const {
   w.put_array("losses", losses_);
   w.put("history_owner", static_cast<std::uint64_t>(members_.owner));
   // The owner's image holds the history, the others' do not (version 2).
-  // (The member's writer is gone before its bytes are copied into w: one
-  // fewer image-sized buffer alive at a time.)
-  auto image = [&](std::size_t j) {
-    StateWriter mw(PredictorTraits<Member>::kName, Engine::kStateVersion);
-    static_cast<const Engine&>(members[j]).write_state(mw, j == members_.owner);
-    return mw.bytes();
-  };
-  for (std::size_t j = 0; j < members.size(); ++j) w.put("member_" + std::to_string(j), image(j));
+  for (std::size_t j = 0; j < members.size(); ++j)
+    w.put("member_" + std::to_string(j), members[j].serialize_state(j == members_.owner));
   return w.bytes();
 }
 
@@ -491,25 +485,20 @@ AggregatedPredictor<Scalar_> AggregatedPredictor<Scalar_>::deserialize(std::stri
   const std::uint64_t owner = shared ? r.get_u64("history_owner") : 0;
   if (owner >= K) fail("history_owner = " + std::to_string(owner) + " is out of range");
   auto image = [&](std::uint64_t j) { return r.get_string("member_" + std::to_string(j)); };
-  // Version 2: the owner first, then the others read its history.
+  // Version 2: the owner first, then the others read its history from
+  // `source` (the owner, wherever it is at the time).
   std::optional<Member> first;
   if (shared) first.emplace(Member::deserialize(image(owner)));
+  const Engine* source = shared ? &*first : nullptr;
   std::vector<Member> members;
   members.reserve(static_cast<std::size_t>(K));
   for (std::uint64_t j = 0; j < K; ++j) {
     if (shared && j == owner) {
       members.push_back(std::move(*first));
-      continue;
+      source = &members.back();
+    } else {
+      members.push_back(Member::deserialize_state(image(j), source));
     }
-    if (!shared) {
-      members.push_back(Member::deserialize(image(j)));
-      continue;
-    }
-    const std::string bytes_j = image(j);
-    const StateReader mr(bytes_j, PredictorTraits<Member>::kName, Engine::kStateVersion);
-    members.push_back(Engine::template restore<Member>(
-        mr, [](const typename Engine::StoredSettings& s) { return Member(s.layout.outputs, s.options); },
-        j > owner ? &members[owner] : &*first));  // (members holds the owner once it is past it)
   }
   AggregationOptions o;
   o.member = members.front().options();

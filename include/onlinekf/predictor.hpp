@@ -185,19 +185,11 @@ class Predictor : public detail::EpochRegression<typename PredictorTraits<Derive
 
   /// The exact state as a versioned binary image (serialization.hpp):
   /// deserialize() of it continues bit for bit like this predictor.
-  std::string serialize() const {
-    StateWriter w(Traits::kName, Engine::kStateVersion);
-    this->write_state(w);
-    return w.bytes();
-  }
+  std::string serialize() const { return serialize_state(true); }
 
   /// The predictor saved by serialize().  Throws StateFormatError (a
   /// std::invalid_argument) for a corrupted, truncated or foreign image.
-  static Derived deserialize(std::string_view bytes) {
-    const StateReader r(bytes, Traits::kName, Engine::kStateVersion);
-    return Engine::template restore<Derived>(
-        r, [](const typename Engine::StoredSettings& s) { return Derived::from_settings(s.layout, s.options); });
-  }
+  static Derived deserialize(std::string_view bytes) { return deserialize_state(bytes, nullptr); }
 
   /// Writes serialize() to the file `path` (std::runtime_error if it cannot).
   void save(const std::string& path) const { save_state_file(path, serialize()); }
@@ -211,6 +203,24 @@ class Predictor : public detail::EpochRegression<typename PredictorTraits<Derive
       : Engine(Traits::kName, layout, options) {}
 
  private:
+  template <typename>
+  friend class AggregatedPredictor;
+  // serialize() and deserialize() for the members of an AggregatedPredictor
+  // too: without the records (a member that reads the aggregate's one
+  // history), and reading them from the member `owner` that stores them
+  // (EpochRegression::write_state / read_state).
+  std::string serialize_state(bool with_history) const {
+    StateWriter w(Traits::kName, Engine::kStateVersion);
+    this->write_state(w, with_history);
+    return w.bytes();
+  }
+  static Derived deserialize_state(std::string_view bytes, const Engine* owner) {
+    const StateReader r(bytes, Traits::kName, Engine::kStateVersion);
+    return Engine::template restore<Derived>(
+        r, [](const typename Engine::StoredSettings& s) { return Derived::from_settings(s.layout, s.options); },
+        owner);
+  }
+
   // predict(out)'s error for an `out` of rows x cols (out of line, so that
   // predict(out) itself stays small enough to inline).
   [[noreturn]] void fail_out_shape(Eigen::Index rows, Eigen::Index cols) const {

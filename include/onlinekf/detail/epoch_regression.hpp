@@ -271,9 +271,9 @@ class EpochRegression {
 
   /// Builds a predictor with `make` from the settings of a state file and
   /// restores its state.  Errors of the settings (the constructor's
-  /// std::invalid_argument) become StateFormatError.  `shared`: see read_state().
+  /// std::invalid_argument) become StateFormatError.  `owner`: see read_state().
   template <typename Derived, typename Make>
-  static Derived restore(const StateReader& r, Make make, const EpochRegression* shared = nullptr) {
+  static Derived restore(const StateReader& r, Make make, const EpochRegression* owner = nullptr) {
     const StoredSettings s = read_settings(r);
     std::optional<Derived> out;
     try {
@@ -283,7 +283,7 @@ class EpochRegression {
     } catch (const std::invalid_argument& e) {
       detail::throw_state_format_error(std::string("state file: invalid settings: ") + e.what());
     }
-    static_cast<EpochRegression&>(*out).read_state(r, s.layout, shared);
+    static_cast<EpochRegression&>(*out).read_state(r, s.layout, owner);
     return std::move(*out);
   }
 
@@ -291,11 +291,11 @@ class EpochRegression {
   /// built with the file's settings.  Checks that the state is one the
   /// algorithm can reach (epoch schedule, shapes, finite values), so that a
   /// crafted file with a valid checksum cannot cause out-of-range access;
-  /// throws StateFormatError, leaving *this unchanged, otherwise.  With
-  /// `shared` (an aggregate's member written without its history) the
-  /// records are those of the owner `shared`, checked to be the ones the
-  /// state reads, and *this reads them from there.
-  void read_state(const StateReader& r, const RegressionLayout& layout, const EpochRegression* shared = nullptr);
+  /// throws StateFormatError, leaving *this unchanged, otherwise.  With an
+  /// `owner` (an aggregate's member written without its history) the
+  /// records are those the owner stores, checked to be the ones the state
+  /// reads, and *this reads them from there.
+  void read_state(const StateReader& r, const RegressionLayout& layout, const EpochRegression* owner = nullptr);
 
   /// Throws std::invalid_argument unless v has `size` finite entries of
   /// magnitude <= max_observation(); the message starts "<Class>::update:
