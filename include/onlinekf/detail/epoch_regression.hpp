@@ -1425,7 +1425,7 @@ void EpochRegression<Scalar_>::spread_rows(std::size_t newest, std::size_t budge
     }
     if (n == budget || s.cursor > newest) break;
     // Row t = [Z_t^T | y_t^T ... y_{t+f}^T]: records t - p' ... t + f (eq. 7).
-    const Scalar* z = hist().data() + (s.cursor - s.p - hist().base) * rec;
+    const Scalar* z = regressor(s.cursor, s.p);
     s.factor.rotate_in(z, z + s.p * rec);
     ++s.cursor;
   }
@@ -1598,11 +1598,10 @@ bool EpochRegression<Scalar_>::spread_rows_cannot_overflow(std::size_t newest) {
   const SpreadFit& s = spread_;
   const RowMatrix<Scalar>& RS = s.factor.factor();
   Scalar sum = RS.squaredNorm();
-  const std::size_t rec = static_cast<std::size_t>(layout_.record());
   const Eigen::Index w = RS.cols();
   for (std::size_t t = s.cursor; t <= newest; ++t) {
     // [Z_t^T | targets]: the records t - p' ... t + f
-    const Scalar* row = hist().data() + (t - s.p - hist().base) * rec;
+    const Scalar* row = regressor(t, s.p);
     sum += Eigen::Map<const Vector>(row, w).squaredNorm();
   }
   return sum <= std::numeric_limits<Scalar>::max() / Scalar(4);  // false for NaN too
