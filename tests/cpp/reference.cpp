@@ -19,6 +19,15 @@ Eigen::VectorXd jacobi_singular_values(const Eigen::MatrixXd& M) {
   return Eigen::JacobiSVD<Eigen::MatrixXd>(M).singularValues();
 }
 
+Eigen::MatrixXd triangular_factor_with_singular_values(const Eigen::MatrixXd& X, const Eigen::MatrixXd& Z,
+                                                       const Eigen::VectorXd& sigma) {
+  const Eigen::MatrixXd U = Eigen::HouseholderQR<Eigen::MatrixXd>(X).householderQ();
+  const Eigen::MatrixXd W = Eigen::HouseholderQR<Eigen::MatrixXd>(Z).householderQ();
+  return Eigen::HouseholderQR<Eigen::MatrixXd>(U * sigma.asDiagonal() * W.transpose())
+      .matrixQR()
+      .triangularView<Eigen::Upper>();
+}
+
 Eigen::VectorXd jacobi_singular_values(const Eigen::MatrixXcd& M) {
   return Eigen::JacobiSVD<Eigen::MatrixXcd>(M).singularValues();
 }

@@ -32,6 +32,13 @@ EigenPairs eigen_solver_pairs(const Eigen::MatrixXd& A);
 
 /// Singular values of M, descending, by Eigen's JacobiSVD.
 Eigen::VectorXd jacobi_singular_values(const Eigen::MatrixXd& M);
+
+/// An upper-triangular d x d factor R with the singular values `sigma` (d
+/// entries): the R of Householder QR of U diag(sigma) W^T, where U and W are
+/// the Q factors of the d x d matrices X and Z (Gaussian ones give a random
+/// orientation).  The test matrices of the condition estimates.
+Eigen::MatrixXd triangular_factor_with_singular_values(const Eigen::MatrixXd& X, const Eigen::MatrixXd& Z,
+                                                       const Eigen::VectorXd& sigma);
 /// Singular values of the complex matrix M, descending, by Eigen's JacobiSVD.
 Eigen::VectorXd jacobi_singular_values(const Eigen::MatrixXcd& M);
 

@@ -546,14 +546,10 @@ TEST_CASE("spread re-fit: the stepwise condition estimate on row- and column-maj
       Eigen::MatrixXd X(d, d), Z(d, d);
       gen.fill(X);
       gen.fill(Z);
-      const Eigen::MatrixXd U = Eigen::HouseholderQR<Eigen::MatrixXd>(X).householderQ();
-      const Eigen::MatrixXd W = Eigen::HouseholderQR<Eigen::MatrixXd>(Z).householderQ();
       Eigen::VectorXd sigma(d);
       for (Eigen::Index i = 0; i < d; ++i)
         sigma(i) = d == 1 ? 2.0 : std::pow(10.0, 0.5 * log_cond * double(i) / double(d - 1));
-      const Eigen::MatrixXd R = Eigen::HouseholderQR<Eigen::MatrixXd>(U * sigma.asDiagonal() * W.transpose())
-                                    .matrixQR()
-                                    .triangularView<Eigen::Upper>();
+      const Eigen::MatrixXd R = onlinekf_test::triangular_factor_with_singular_values(X, Z, sigma);
       const Eigen::VectorXd sv = onlinekf_test::jacobi_singular_values(R);
       const double exact = std::pow(sv(0) / sv(d - 1), 2);
       // The layouts of the two re-fits, with garbage outside R's upper

@@ -21,14 +21,10 @@ TEST_CASE("ridge_refit: gram_condition_estimate is a tight lower bound of cond_2
       Eigen::MatrixXd X(d, d), Y(d, d);
       gen.fill(X);
       gen.fill(Y);
-      const Eigen::MatrixXd U = Eigen::HouseholderQR<Eigen::MatrixXd>(X).householderQ();
-      const Eigen::MatrixXd W = Eigen::HouseholderQR<Eigen::MatrixXd>(Y).householderQ();
       Eigen::VectorXd sigma(d);
       for (Eigen::Index i = 0; i < d; ++i)
         sigma(i) = d == 1 ? 1.0 : std::pow(10.0, 0.5 * log_cond * double(i) / double(d - 1));
-      const Eigen::MatrixXd M = U * sigma.asDiagonal() * W.transpose();
-      const Eigen::MatrixXd R =
-          Eigen::HouseholderQR<Eigen::MatrixXd>(M).matrixQR().triangularView<Eigen::Upper>();
+      const Eigen::MatrixXd R = onlinekf_test::triangular_factor_with_singular_values(X, Y, sigma);
       const Eigen::VectorXd sv = onlinekf_test::jacobi_singular_values(R);
       const double exact = std::pow(sv(0) / sv(d - 1), 2);
       const double est = onlinekf::detail::gram_condition_estimate(R);
