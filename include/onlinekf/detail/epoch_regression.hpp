@@ -1434,6 +1434,7 @@ void EpochRegression<Scalar_>::spread_rows(std::size_t newest, std::size_t budge
 template <typename Scalar_>
 void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final, int parts) {
   SpreadFit& s = spread_;
+  const std::size_t cursor_before = s.cursor;
   if (parts & kSpreadRows) {
     if (s.stage == SpreadFit::kInit) {
       if (!final) return;  // the rows start once the storage is initialised
@@ -1442,6 +1443,16 @@ void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final, int p
     spread_rows(newest, final ? std::numeric_limits<std::size_t>::max() : SpreadFit::kRowsPerStep);
   }
   if (!(parts & kSpreadStages)) return;
+  // An update that rotated in backlog rows (more than its own new sample)
+  // leaves the stages to the next one: the update that absorbs the last of
+  // the backlog would otherwise also start Auto's first-half estimate, the
+  // largest step of the epoch (its rows, the estimate's start and its
+  // first iterations, with their code cold in the caches).  The stages
+  // still finish well before the epoch start (lead_steps() has a margin of
+  // 8 updates), and the forms and the predictions are unchanged.
+  if (!final && (parts & kSpreadRows) && s.cursor > cursor_before + 1 &&
+      s.span(*this) >= 2 * s.lead_steps(*this))
+    return;
   // The stages start once every complete sample is in: not while the
   // backlog lasts, and in the warm-up not before the first sample
   // (cursor = p' > newest + 1) nor before Auto's first half.  In a short

@@ -438,6 +438,43 @@ TEST_CASE("spread re-fit: a state saved after any update across an epoch start c
   }
 }
 
+TEST_CASE("spread re-fit: the update that absorbs the last backlog rows leaves the stages to the next update",
+          "[epoch_regression][spread]") {
+  // T = 320 ... 639 builds the fit of T' = 640: its backlog (the stored rows
+  // t = p' ... 319) goes in three rows an update, so the update that catches
+  // up adds two or three rows.  That update must not also start Auto's
+  // first-half estimate (the stage after the rows): it would be the largest
+  // step of the epoch.  The next update, with its one new row, starts it.
+  const std::size_t N = 560;
+  const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 21, N);
+  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
+  o.refit = RefitSchedule::Spread;
+  Online pred(2, o);
+  std::size_t prev_cursor = 0, caught_up_at = 0;
+  int caught_up_rows = 0;
+  std::vector<int> stage(N, -1);
+  for (std::size_t k = 0; k < N; ++k) {
+    pred.update(Y.col(Eigen::Index(k)));
+    if (k < 400) continue;
+    const std::string image = pred.serialize();
+    stage[k] = spread_stage(image, "OnlinePredictor");
+    const onlinekf::StateReader r(image, "OnlinePredictor", 2);
+    const std::size_t cursor = r.get_bool("spread_active") ? r.get_u64("spread_cursor") : 0;
+    // Caught up: every complete sample t <= k is in (cursor = k + 1).
+    if (caught_up_at == 0 && k > 400 && cursor == k + 1) {
+      caught_up_at = k;
+      caught_up_rows = static_cast<int>(cursor - prev_cursor);
+    }
+    prev_cursor = cursor;
+  }
+  INFO("caught up in the update of k = " << caught_up_at << " with " << caught_up_rows << " rows");
+  REQUIRE(caught_up_at > 400);
+  REQUIRE(caught_up_at + 1 < N);
+  REQUIRE(caught_up_rows >= 2);
+  CHECK(stage[caught_up_at] == 1);      // still the rows
+  CHECK(stage[caught_up_at + 1] == 2);  // then Auto's first-half estimate
+}
+
 TEST_CASE("spread re-fit: the first epoch's fit is built during the warm-up, and a state saved there continues bit "
           "for bit",
           "[epoch_regression][spread]") {
