@@ -175,6 +175,16 @@ void back_substitute(const Scalar* R, Eigen::Index ld, Eigen::Index d, Scalar* B
   }
 }
 
+/// [R | S] as one row-major d x (d + m) matrix: the upper triangle of R
+/// (its strict lower part zero) beside S, the factor form that both states'
+/// assign() take from a batch re-fit's R and S.
+template <typename DR, typename DS>
+RowMatrix<typename DR::Scalar> stacked_factor(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S) {
+  RowMatrix<typename DR::Scalar> RS(R.rows(), R.rows() + S.cols());
+  RS << R.template triangularView<Eigen::Upper>().toDenseMatrix(), S;
+  return RS;
+}
+
 /// Sherman-Morrison form: P = V_bar^{-1} (d x d), G~^T (d x m), and the
 /// products the next step needs, g = P z_{k+1} and the prediction G~ z_{k+1}.
 ///
@@ -191,22 +201,13 @@ class ShermanMorrisonState {
  public:
   /// Initialises from a ridge factor: P = R^{-1} R^{-T} (two triangular
   /// solves against the identity, never an inverse of V_bar), G~^T = R^{-1} S.
-  /// `z_next` (d entries) is the regressor of the next update, which is also
-  /// the regressor to predict from.
-  template <typename DR, typename DS>
-  void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* z_next) {
-    assign(R, S, z_next, z_next);
-  }
-
-  /// As above, with a separate regressor `z_pred` (d entries) to predict
-  /// from: the f-step predictor (Section VI) updates with Z_{k-f} but
-  /// predicts from Z_k.
+  /// `z_next` (d entries) is the regressor of the next update; `z_pred`
+  /// (d entries; null: z_next) the regressor to predict from: the f-step
+  /// predictor (Section VI) updates with Z_{k-f} but predicts from Z_k.
   template <typename DR, typename DS>
   void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* z_next,
-              const Scalar* z_pred) {
-    RowMatrix<Scalar> RS(R.rows(), R.rows() + S.cols());
-    RS << R, S;
-    assign_factor(RS, S.cols(), z_next, z_pred);
+              const Scalar* z_pred = nullptr) {
+    assign_factor(stacked_factor(R, S), S.cols(), z_next, z_pred ? z_pred : z_next);
   }
 
   /// As above from the row-major factor [R | S] (d x (d + m)) of the
@@ -572,20 +573,12 @@ class SquareRootState {
  public:
   /// Takes the factor [R | S] of the batch re-fit (R upper triangular with a
   /// nonzero diagonal, as lambda > 0 guarantees).  `z_next` (d entries) is the
-  /// regressor of the next update, which is also the one to predict from.
+  /// regressor of the next update, `z_pred` (d entries; null: z_next) the one
+  /// to predict from; the square-root update itself does not need z_next.
   template <typename DR, typename DS>
-  void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* z_next) {
-    assign(R, S, z_next, z_next);
-  }
-
-  /// As above, predicting from `z_pred` (d entries); the square-root update
-  /// itself does not need z_next.
-  template <typename DR, typename DS>
-  void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* /*z_next*/,
-              const Scalar* z_pred) {
-    RowMatrix<Scalar> RS(R.rows(), R.rows() + S.cols());
-    RS << R.template triangularView<Eigen::Upper>().toDenseMatrix(), S;
-    assign_factor(RS, S.cols(), z_pred);
+  void assign(const Eigen::MatrixBase<DR>& R, const Eigen::MatrixBase<DS>& S, const Scalar* z_next,
+              const Scalar* z_pred = nullptr) {
+    assign_factor(stacked_factor(R, S), S.cols(), z_pred ? z_pred : z_next);
   }
 
   /// As above from the row-major factor [R | S] (d x (d + m), zero below
