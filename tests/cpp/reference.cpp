@@ -4,6 +4,8 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 
+#include <algorithm>
+
 namespace onlinekf_test {
 
 Eigen::VectorXcd eigen_solver_eigenvalues(const Eigen::MatrixXd& A) {
@@ -29,7 +31,17 @@ Eigen::MatrixXd triangular_factor_with_singular_values(const Eigen::MatrixXd& X,
 }
 
 Eigen::VectorXd jacobi_singular_values(const Eigen::MatrixXcd& M) {
-  return Eigen::JacobiSVD<Eigen::MatrixXcd>(M).singularValues();
+  // Through the real SVD (no second, complex JacobiSVD to compile): M = A + iB
+  // acts on R^2n as E = [A -B; B A], and M = U S V^H gives E = [Re U -Im U;
+  // Im U Re U] (S (+) S) [Re V -Im V; Im V Re V]^T with orthogonal outer
+  // factors, so E has each singular value of M twice.
+  const Eigen::Index r = M.rows(), c = M.cols();
+  Eigen::MatrixXd E(2 * r, 2 * c);
+  E << M.real(), -M.imag(), M.imag(), M.real();
+  const Eigen::VectorXd twice = Eigen::JacobiSVD<Eigen::MatrixXd>(E).singularValues();  // descending
+  Eigen::VectorXd sv(std::min(r, c));
+  for (Eigen::Index i = 0; i < sv.size(); ++i) sv(i) = twice(2 * i);
+  return sv;
 }
 
 Eigen::VectorXd self_adjoint_eigenvalues(const Eigen::MatrixXd& M) {

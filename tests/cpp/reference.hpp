@@ -39,7 +39,8 @@ Eigen::VectorXd jacobi_singular_values(const Eigen::MatrixXd& M);
 /// orientation).  The test matrices of the condition estimates.
 Eigen::MatrixXd triangular_factor_with_singular_values(const Eigen::MatrixXd& X, const Eigen::MatrixXd& Z,
                                                        const Eigen::VectorXd& sigma);
-/// Singular values of the complex matrix M, descending, by Eigen's JacobiSVD.
+/// Singular values of the complex matrix M, descending, by Eigen's JacobiSVD of its real
+/// representation [Re M, -Im M; Im M, Re M] (each of them twice there).
 Eigen::VectorXd jacobi_singular_values(const Eigen::MatrixXcd& M);
 
 /// Eigenvalues of the symmetric matrix M (its lower triangle), ascending, by
