@@ -87,6 +87,15 @@ def main():
     for name, y in series().items():
         agg, members = score_series(y)
         row(f"{name}, n = {len(y)}", "MSE, 2nd half", agg, members)
+    # Polylogarithmic regret of the aggregate on the paper's system to N = 1e5
+    # (monte_carlo, 20 runs, seed 0): R_N / ln^2 N should level off or fall.
+    res = onlinekf.monte_carlo(onlinekf.paper_system(), 100000, 20,
+                               {"agg": {"kind": "aggregated", "betas": list(BETAS), "t_init": 20}}, seed=0)
+    R, t0 = res.regret["agg"], res.t_init["agg"]
+    print("\nR_N / ln^2 N of the aggregate, paper's system, 20 runs: " + ", ".join(
+        f"N = {n}: {R[:, n - 1 - t0].mean() / np.log(n) ** 2:.2f} "
+        f"(sd of the mean {R[:, n - 1 - t0].std(ddof=1) / np.sqrt(len(R)) / np.log(n) ** 2:.2f})"
+        for n in (1000, 10000, 100000)))
     # Cost per step relative to one predictor (beta = 2), paper's system.
     Y = np.asarray(onlinekf.paper_system().simulate(200000, seed=1)).ravel()
     t = time.perf_counter(); onlinekf.OnlinePredictor(1, t_init=20).predict_sequence(Y); one = time.perf_counter() - t
