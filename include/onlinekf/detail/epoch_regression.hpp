@@ -336,10 +336,12 @@ class EpochRegression {
   /// boundary the re-fit.  If it throws (std::domain_error: the re-fit
   /// overflowed) the record is removed again and nothing has changed.
   /// The common step -- inside an epoch, no spread re-fit, no breakdown --
-  /// is inline; every other case is advance_general().
+  /// is inline (one comparison with step_.limit, see StepPlan); every other
+  /// case is advance_general().
   void advance() {
-    if (k_ + 1 != next_refit_ && ready() && options_.refit != RefitSchedule::Spread && rank_one_step(k_)) {
-      k_ = k_ + 1;
+    const std::size_t next = k_ + 1;
+    if (next < step_.limit && rank_one_step(k_)) {
+      k_ = next;
       return;
     }
     // A breakdown (rank_one_step() false) changed nothing: advance_general()
@@ -407,16 +409,46 @@ class EpochRegression {
   void prepare_refit_step(std::size_t k, bool refit_now);
   // Phase 2 of prepare_refit_step(); cannot throw.
   void apply_pending() noexcept;
-  // The rank-one update of advance() at time k with the sample t = k - f:
+  // The rank-one update of advance() at time k = k_ (record k just
+  // appended: the last of the history) with the sample t = k - f:
   // regressor records t - p ... t - 1, target right after it; the next
   // sample's regressor is one record later, and the next prediction's
-  // regressor is records k + 1 - p ... k.  False if it broke down.
-  bool rank_one_step(std::size_t k) {
-    const std::size_t r = static_cast<std::size_t>(layout_.record());
-    const Scalar* z = regressor(k - layout_.lead, p_);
-    const Scalar* y = z + p_ * r;
-    const Scalar* z_pred = z + (layout_.lead + 1) * r;  // regressor(k + 1, p_)
-    return active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z + r, z_pred) : sm_.update(z, y, z + r, z_pred);
+  // regressor is records k + 1 - p ... k.  The pointers are the history's
+  // end plus the offsets of step_ (the same as regressor(), without its
+  // products, its base and the record size).  False if it broke down.
+  bool rank_one_step([[maybe_unused]] std::size_t k) {
+    const History& h = hist();
+    const Scalar* end = h.data() + h.size();
+    const Scalar* z = end + step_.z;
+    const Scalar* z_pred = end + step_.z_pred;
+    eigen_assert(z == regressor(k - layout_.lead, p_) && z_pred == regressor(k + 1, p_));
+    const Scalar* y = end + step_.y;
+    const Scalar* z_next = end + step_.z_next;
+    return active_ == UpdateMethod::SquareRoot ? sr_.update(z, y, z_next, z_pred) : sm_.update(z, y, z_next, z_pred);
+  }
+  // What advance()'s common step reads, derived from the state (epoch,
+  // next_refit_, p, the options) so that the step tests one bound and adds
+  // four offsets; plan_step() sets it after every change of those (an
+  // epoch start or a recovery's commit, a steady epoch start, a restore).
+  // Not part of the saved state.
+  struct StepPlan {
+    // The inline step runs while k + 1 < limit: next_refit_ inside an
+    // epoch without the spread re-fit, else 0 (the warm-up, Spread: every
+    // update is advance_general()).
+    std::size_t limit = 0;
+    // Entries from the end of the history (record k appended) to Z_{k-f}
+    // (records k - f - p ... k - f - 1), y_{k-f}, Z_{k-f+1} and Z_{k+1}
+    // (records k + 1 - p ... k).
+    std::ptrdiff_t z = 0, y = 0, z_next = 0, z_pred = 0;
+  };
+  void plan_step() noexcept {
+    const auto r = static_cast<std::ptrdiff_t>(layout_.record());
+    const auto f = static_cast<std::ptrdiff_t>(layout_.lead), p = static_cast<std::ptrdiff_t>(p_);
+    step_.limit = ready() && options_.refit != RefitSchedule::Spread ? next_refit_ : 0;
+    step_.z = -(f + p + 1) * r;
+    step_.y = -(f + 1) * r;
+    step_.z_next = -(f + p) * r;
+    step_.z_pred = -p * r;
   }
 
   // reserve_record()'s uncommon case: no room for one more record.
@@ -950,6 +982,7 @@ class EpochRegression {
   Transient<Pending> pending_;                // a re-fit between its two phases
   Transient<std::vector<Scalar>> spread_undo_;  // Spread: a copy of the fit's factor (prepare_install_spread())
   std::size_t reserved_until_ = 0;            // reserve(): the history holds records 0 ... this - 1 without growing
+  StepPlan step_;                             // advance()'s common step (see StepPlan)
 };
 
 template <typename Scalar_>
@@ -1304,6 +1337,7 @@ void EpochRegression<Scalar_>::read_state(const StateReader& r, const Regression
   recoveries_ = static_cast<std::size_t>(recoveries);
   steady_ = steady;
   std::swap(spread_, spread);
+  plan_step();
 }
 
 template <typename Scalar_>
@@ -1347,6 +1381,7 @@ void EpochRegression<Scalar_>::advance_general() {
     T_ = k + 1;
     next_refit_ = 2 * T_;
     ++epoch_;
+    plan_step();
   }
   k_ = k + 1;
 }
@@ -1807,6 +1842,7 @@ void EpochRegression<Scalar_>::apply_commit(detail::ShermanMorrisonState<Scalar>
   } else {
     ++recoveries_;
   }
+  plan_step();
   clear_pending();  // frees what is left, as the commit's locals were
 }
 

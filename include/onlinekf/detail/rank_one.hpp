@@ -143,8 +143,10 @@ inline Scalar dot_lanes(const Scalar* ONLINEKF_RESTRICT x, const Scalar* ONLINEK
 /// multiply-adds do not form one serial dependency chain.
 /// (The four sums are the lanes of one fixed-size array, so that they run as
 /// SIMD packets: the same operations in the same order, lane by lane.)
+/// Always inlined: the kernels' common path must contain no call (see
+/// ShermanMorrisonState::Step), and GCC left it out of line there.
 template <int D, typename Scalar>
-inline Scalar dot(const Scalar* x, const Scalar* y) {
+EIGEN_ALWAYS_INLINE Scalar dot(const Scalar* x, const Scalar* y) {
   static_assert(D >= 1, "dot<D> needs a compile-time length");
   constexpr int kBody = D - D % 4;
   using Lanes = Eigen::Array<Scalar, 4, 1>;
@@ -337,50 +339,86 @@ class ShermanMorrisonState {
   // Step<D> for a compile-time d = D: plain loops, which the compiler
   // unrolls and vectorises for the size (Eigen's fixed-size expressions do
   // the same but cost seconds of compile time per size).  The full,
-  // L1-resident matrix is updated in one pass that also accumulates
-  // P_k z_next column by column.
+  // L1-resident matrix is updated column by column (see apply_fixed()).
+  //
+  // The fixed-size step is split so that its common path contains no call:
+  // run() forms zg = z^T g and, unless the breakdown test can hold, jumps
+  // to apply_fixed() (a tail call); only the rare case goes through
+  // run_tested(), which calls broken() first.  With the call to broken()
+  // inside the kernel, GCC kept the pointers in callee-saved registers and
+  // every step paid six pushes and pops (callgrind, d = 6).
   template <int D>
   struct Step {
     static bool run(ShermanMorrisonState& s, const Scalar* z, const Scalar* y, const Scalar* zn, const Scalar* zp) {
       if constexpr (D == Eigen::Dynamic) {
         return run_dynamic(s, z, y, zn, zp);
       } else {
-        return run_fixed(s, z, y, zn, zp);
+        const Scalar zg = dot<D>(z, s.g_.data());
+        // The breakdown test's common case (zg >= 0 and 1 + zg finite: not
+        // broken); the rest, with its two norms, only when it can hold.
+        if (EIGEN_PREDICT_FALSE(!(zg >= Scalar(0) && std::isfinite(Scalar(1) + zg))))
+          return run_tested(s, z, y, zn, zp, zg);
+        return apply_fixed(s, z, y, zn, zp, zg);
       }
     }
-    EIGEN_ALWAYS_INLINE static bool run_fixed(ShermanMorrisonState& s, const Scalar* z, const Scalar* y,
-                                              const Scalar* zn, const Scalar* zp) {
+    EIGEN_DONT_INLINE static bool run_tested(ShermanMorrisonState& s, const Scalar* z, const Scalar* y,
+                                             const Scalar* zn, const Scalar* zp, Scalar zg) {
+      if (broken(zg, z, s.g_.data(), D)) return false;
+      return apply_fixed(s, z, y, zn, zp, zg);
+    }
+    // Whether apply_fixed() forms gn = P_k z_next in a second pass over the
+    // stored columns rather than from the registers of the first.  The
+    // first pass keeps the new columns in registers until gn is summed,
+    // and where GCC unrolls the column loop completely it schedules every
+    // column before the sums: at d = 5 ... 9 that spills the columns (24
+    // stack accesses at d = 6).  Reading them back from P instead (loads
+    // that fold into the multiplies) counted 295 -> 279 instructions per
+    // step at d = 6, 467 -> 418 at d = 8, 586 -> 577 at d = 9; for d <= 4
+    // (no spills) and d >= 10 (the loop stays rolled) the one pass counted
+    // fewer, 594 against 624 at d = 10 (callgrind, m = 1, GCC 12 -O3
+    // SSE2).  The same products and sums in the same order: the same bits
+    // either way.
+    static constexpr bool kSecondPass = D >= 5 && D <= 9;
+    // One step after the breakdown test, zg = z^T g.  No call, so no
+    // callee-saved registers.
+    EIGEN_DONT_INLINE static bool apply_fixed(ShermanMorrisonState& s, const Scalar* z, const Scalar* y,
+                                              const Scalar* zn, const Scalar* zp, Scalar zg) {
       const Eigen::Index m = s.m_;
       const Scalar* ONLINEKF_RESTRICT g = s.g_.data();
       Scalar* ONLINEKF_RESTRICT P = s.P_.data();
       using Fixed = Eigen::Matrix<Scalar, D, 1>;
       using Col = Eigen::Map<Fixed>;
-      const Scalar zg = dot<D>(z, g);
-      // The breakdown test's common case inline (zg >= 0 and 1 + zg finite:
-      // not broken); the rest, with its two norms, only when it can hold.
-      if (!(zg >= Scalar(0) && std::isfinite(Scalar(1) + zg)) && broken(zg, z, g, D)) return false;
       const Scalar a = Scalar(1) / (Scalar(1) + zg);
       // h = a g and gn = P_k z_next are locals (registers): through the
       // heap vectors every column would store gn and load it back (a
       // store-to-load chain of D steps), since the maps lose the restrict.
-      // g and z_next are read into locals too, before P is written, so the
-      // column loop reads no memory through pointers that may alias P
-      // (GCC ignores the restrict of local pointers; before, it loaded
-      // g_j and z_next,j between the columns' stores).  By itself this
-      // changed no instruction count at d = 6 (callgrind); the gain of this
-      // kernel's layout is the two items below.
-      const Fixed gv = Eigen::Map<const Fixed>(g), znv = Eigen::Map<const Fixed>(zn);
-      const Fixed hv = a * gv;
+      // g_j and z_next,j are read per column from memory (one load and a
+      // broadcast each), not from local copies: the copies took six more
+      // registers for the whole loop.
+      const Fixed hv = a * Eigen::Map<const Fixed>(g);
       Fixed gnv = Fixed::Zero();
       // P <- P - h g^T and gn = P_k z_next, column by column (fixed-size
-      // vector operations: explicit SIMD packets, cheap to compile): each
-      // new column is formed once in registers, stored, and multiplied
-      // into gn from the registers.
-      for (int j = 0; j < D; ++j) {
-        Col Pj(P + j * D);
-        const Fixed v = Pj - gv[j] * hv;
-        Pj = v;
-        gnv += znv[j] * v;
+      // vector operations: explicit SIMD packets, cheap to compile).
+      if constexpr (kSecondPass) {
+        for (int j = 0; j < D; ++j) Col(P + j * D) -= g[j] * hv;
+        // The columns are read back from memory: `Pr` is P through an
+        // empty asm statement, so the compiler cannot replace the loads
+        // by the values just stored (which would bring the registers, and
+        // the spills, back).  Without GCC-style asm it is P itself.
+        const Scalar* Pr = P;
+#if defined(__GNUC__)
+        __asm__("" : "+r"(Pr));
+#endif
+        for (int j = 0; j < D; ++j) gnv += zn[j] * Eigen::Map<const Fixed>(Pr + j * D);
+      } else {
+        // Each new column is formed once in registers, stored, and
+        // multiplied into gn from the registers.
+        for (int j = 0; j < D; ++j) {
+          Col Pj(P + j * D);
+          const Fixed v = Pj - g[j] * hv;
+          Pj = v;
+          gnv += zn[j] * v;
+        }
       }
       // G~ <- G~ + a e g^T (= e z^T V_bar_k^{-1}, since V_bar_k^{-1} z = a g),
       // then the prediction for z_next.
@@ -392,8 +430,8 @@ class ShermanMorrisonState {
         Col(Gr) += e * hv;
         pred[r] = dot<D>(Gr, zp);
       }
-      // g <- P_k z_next, written over g itself: g was last read above (gv,
-      // hv, the breakdown test), so no second buffer and swap are needed
+      // g <- P_k z_next, written over g itself: g was last read above (hv,
+      // the breakdown test), so no second buffer and swap are needed
       // (gn_ is the dynamic-size kernel's scratch).
       Col(s.g_.data()) = gnv;
       return true;
