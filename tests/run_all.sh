@@ -41,10 +41,6 @@ VENV=build/venv
 SYSTEM_VENV=build/venv-system
 WHEELS=build/wheelhouse
 PIP=(-m pip --quiet --disable-pip-version-check)
-# pip install without compiling every installed module to bytecode (scipy,
-# pandas, sktime, dask: about 20 s of CPU on the 2-core VM); Python compiles
-# the modules the tests import when they are imported.
-INSTALL=(install --no-compile)
 TIMES=""
 CURRENT="start"
 
@@ -122,12 +118,12 @@ import tomllib
 project = tomllib.load(open("pyproject.toml", "rb"))["project"]
 extras = project["optional-dependencies"]
 print("\n".join(project["dependencies"] + extras["test"] + extras["all"]))' > build/requirements.txt 2>/dev/null; then
-    "$VENV/bin/python" "${PIP[@]}" "${INSTALL[@]}" -r build/requirements.txt &
+    "$VENV/bin/python" "${PIP[@]}" install -r build/requirements.txt &
     deps=$!
   fi
   CMAKE_BUILD_PARALLEL_LEVEL="$JOBS" "$VENV/bin/python" "${PIP[@]}" wheel --no-deps --wheel-dir "$WHEELS" .
   [[ -z "$deps" ]] || wait "$deps"
-  "$VENV/bin/python" "${PIP[@]}" "${INSTALL[@]}" "$(echo "$WHEELS"/onlinekf-*.whl)[test,all]"
+  "$VENV/bin/python" "${PIP[@]}" install "$(echo "$WHEELS"/onlinekf-*.whl)[test,all]"
 }
 
 python_tests() {
@@ -150,9 +146,9 @@ python_tests() {
   # The wheel fits when both interpreters are the same minor version; else compile again.
   if [[ "$("$system" -c 'import sys; print(sys.version_info[:2])')" == \
         "$("$VENV/bin/python" -c 'import sys; print(sys.version_info[:2])')" ]]; then
-    "$SYSTEM_VENV/bin/python" "${PIP[@]}" "${INSTALL[@]}" "$wheel"
+    "$SYSTEM_VENV/bin/python" "${PIP[@]}" install "$wheel"
   else
-    CMAKE_BUILD_PARALLEL_LEVEL="$JOBS" "$SYSTEM_VENV/bin/python" "${PIP[@]}" "${INSTALL[@]}" .
+    CMAKE_BUILD_PARALLEL_LEVEL="$JOBS" "$SYSTEM_VENV/bin/python" "${PIP[@]}" install .
   fi
   "$SYSTEM_VENV/bin/onlinekf" --version
   local rows
