@@ -65,6 +65,9 @@ lam, t_init, method, max_past_horizon, refit
       .def_property_readonly("m", &Agg::m, "Number of outputs.")
       .def_property_readonly("t_init", &Agg::t_init, "The first step with a prediction (the largest member T_init).")
       .def_property_readonly("n_observed", &Agg::n_observed, "Observations consumed so far.")
+      .def_property_readonly("history_owner", &Agg::history_owner,
+                             "Index of the member that stores the observations for all (the one whose history is\n"
+                             "released last under max_past_horizon; 0 when none is released).")
       .def_property_readonly("past_horizons", [](const Bound& p) {
         std::vector<std::size_t> out;
         for (std::size_t j = 0; j < p.size(); ++j) out.push_back(p.member(j).past_horizon());

@@ -138,6 +138,20 @@ def test_max_past_horizon_caps_p_and_bounds_the_state():
         onlinekf.OnlinePredictor(1, refit="sometimes")
 
 
+def test_history_owner_is_the_member_released_last():
+    # With T_init = 20 the epochs start at T = 20 * 2^i, and a member's history is released at the
+    # first of them with ceil(beta ln T) >= P = 8 (its p final): beta = 4 at T = 20 (ln T >= 2),
+    # beta = 2 at T = 80 (ln T >= 4), beta = 1 at T = 1280 (ln T >= 7), beta = 0.5 at
+    # T = 1310720 (ln T >= 14).  The owner is the one released last; the first of a tie; 0 when
+    # nothing is released.
+    def owner(betas, cap):
+        return onlinekf.AggregatedPredictor(1, betas=betas, t_init=20, max_past_horizon=cap).history_owner
+    assert owner((4.0, 2.0, 1.0, 0.5), 8) == 3
+    assert owner((2.0, 1.0, 4.0), 8) == 1
+    assert owner((4.0, 0.5, 0.5), 8) == 1
+    assert owner((4.0, 2.0, 1.0, 0.5), None) == 0
+
+
 @pytest.mark.parametrize("refit", ["epoch_start", "spread"])
 @pytest.mark.parametrize("t_init", [None, 20])
 def test_reserve_changes_no_result_and_rejects_bad_steps(refit, t_init):
