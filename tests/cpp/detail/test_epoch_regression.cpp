@@ -34,6 +34,14 @@ using onlinekf::RefitSchedule;
 using onlinekf::UpdateMethod;
 using Online = onlinekf::OnlinePredictor<double>;
 
+// predictor_options(method, t_init, beta = 2) with the spread re-fit: the
+// settings of the spread re-fit's test cases.
+OnlinePredictorOptions spread_options(UpdateMethod method, std::size_t t_init) {
+  OnlinePredictorOptions o = onlinekf_test::predictor_options(method, t_init, 2.0);
+  o.refit = RefitSchedule::Spread;
+  return o;
+}
+
 // The one-step prediction of y_k by the ridge fit (eq. 10) of y_t on
 // Z_t = [y_{t-p}; ...; y_{t-1}] over t = p ... k - 1, solved by
 // column-pivoting QR of the stacked [sqrt(lambda) I; Z^T] against [0; Y^T].
@@ -324,8 +332,7 @@ TEST_CASE("spread re-fit: predictions equal the re-fit at the epoch start", "[ep
 
 TEST_CASE("spread re-fit: a state saved mid-epoch continues bit for bit", "[epoch_regression][spread]") {
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 16, 2600);
-  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
-  o.refit = RefitSchedule::Spread;
+  OnlinePredictorOptions o = spread_options(UpdateMethod::Auto, 20);
   Online pred(1, o);
   for (Eigen::Index k = 0; k < 700; ++k) pred.update(Y.col(k));  // epoch T = 640: backlog half done
   Online restored = Online::deserialize(pred.serialize());
@@ -396,8 +403,7 @@ TEST_CASE("spread re-fit: a state saved after any update across an epoch start c
   const std::size_t N = 700, begin = 440, end = 660;
   SECTION("stable two-output system, Auto (Sherman-Morrison chosen)") {
     const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 21, N);
-    OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
-    o.refit = RefitSchedule::Spread;
+    OnlinePredictorOptions o = spread_options(UpdateMethod::Auto, 20);
     Online pred(2, o);
     const std::set<int> stages = check_restore_every_step(
         pred, "OnlinePredictor", N, begin, end, [&](Online& p, std::size_t k) { p.update(Y.col(Eigen::Index(k))); });
@@ -409,8 +415,7 @@ TEST_CASE("spread re-fit: a state saved after any update across an epoch start c
   }
   SECTION("paper's system, Auto with threshold 1e6 (square-root form chosen)") {
     const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 22, N);
-    OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
-    o.refit = RefitSchedule::Spread;
+    OnlinePredictorOptions o = spread_options(UpdateMethod::Auto, 20);
     o.auto_condition_threshold = 1e6;
     Online pred(1, o);
     const std::set<int> stages = check_restore_every_step(
@@ -424,8 +429,7 @@ TEST_CASE("spread re-fit: a state saved after any update across an epoch start c
   }
   SECTION("f-step predictor (f = 2), explicit Sherman-Morrison") {
     const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 23, N);
-    OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::ShermanMorrison, 20, 2.0);
-    o.refit = RefitSchedule::Spread;
+    OnlinePredictorOptions o = spread_options(UpdateMethod::ShermanMorrison, 20);
     onlinekf::MultiStepPredictor<double> pred(2, 2, o);
     const std::set<int> stages =
         check_restore_every_step(pred, "MultiStepPredictor", N, begin, end,
@@ -447,8 +451,7 @@ TEST_CASE("spread re-fit: the update that absorbs the last backlog rows leaves t
   // step of the epoch.  The next update, with its one new row, starts it.
   const std::size_t N = 560;
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 21, N);
-  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 20, 2.0);
-  o.refit = RefitSchedule::Spread;
+  OnlinePredictorOptions o = spread_options(UpdateMethod::Auto, 20);
   Online pred(2, o);
   std::size_t prev_cursor = 0, caught_up_at = 0;
   int caught_up_rows = 0;
@@ -484,8 +487,7 @@ TEST_CASE("spread re-fit: the first epoch's fit is built during the warm-up, and
   // the conversion, the replay) and the first epoch start.
   const std::size_t N = 160;
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 25, N);
-  OnlinePredictorOptions o = onlinekf_test::predictor_options(UpdateMethod::Auto, 80, 2.0);
-  o.refit = RefitSchedule::Spread;
+  OnlinePredictorOptions o = spread_options(UpdateMethod::Auto, 80);
   Online pred(2, o);
   const std::set<int> stages = check_restore_every_step(
       pred, "OnlinePredictor", N, 0, 100, [&](Online& p, std::size_t k) { p.update(Y.col(Eigen::Index(k))); });
