@@ -1478,26 +1478,24 @@ void EpochRegression<Scalar_>::spread_step(std::size_t newest, bool final, int p
     spread_rows(newest, final ? std::numeric_limits<std::size_t>::max() : SpreadFit::kRowsPerStep);
   }
   if (!(parts & kSpreadStages)) return;
-  // An update that rotated in backlog rows (more than its own new sample)
-  // leaves the stages to the next one: the update that absorbs the last of
-  // the backlog would otherwise also start Auto's first-half estimate, the
-  // largest step of the epoch (its rows, the estimate's start and its
-  // first iterations, with their code cold in the caches).  The stages
-  // still finish well before the epoch start (lead_steps() has a margin of
-  // 8 updates), and the forms and the predictions are unchanged.
-  if (!final && (parts & kSpreadRows) && s.cursor > cursor_before + 1 &&
-      s.span(*this) >= 2 * s.lead_steps(*this))
-    return;
   // The stages start once every complete sample is in: not while the
   // backlog lasts, and in the warm-up not before the first sample
   // (cursor = p' > newest + 1) nor before Auto's first half.  In a short
   // epoch (fewer than 2 L updates: T_init in the warm-up, T' / 2 after it)
   // Auto's first-half estimate already runs while the backlog lasts, which
   // leaves the rest more updates; in a long one the backlog's three rows a
-  // step and the estimate would add up in the same updates.  The snapshot
-  // always waits for every complete sample.
+  // step and the estimate would add up in the same updates, so there the
+  // stages also skip the update that absorbs the last backlog rows (it
+  // rotated in more than its own new sample): it would otherwise also
+  // start Auto's first-half estimate, the largest step of the epoch (its
+  // rows, the estimate's start and its first iterations, with their code
+  // cold in the caches).  They still finish well before the epoch start
+  // (lead_steps() has a margin of 8 updates).  The snapshot always waits
+  // for every complete sample.
   const bool caught_up = s.cursor == newest + 1;
   const bool short_epoch = s.span(*this) < 2 * s.lead_steps(*this);
+  const bool backlog_update = !final && (parts & kSpreadRows) && s.cursor > cursor_before + 1;
+  if (backlog_update && !short_epoch) return;
   if (!(caught_up && (!s.choose || s.have_half)) && !(s.choose && s.have_half && short_epoch)) return;
   const Eigen::Index d = s.dim(*this);
   const std::size_t rec = static_cast<std::size_t>(layout_.record());
