@@ -24,11 +24,13 @@ using onlinekf::AggregatedPredictor;
 using onlinekf::AggregationOptions;
 using Online = onlinekf::OnlinePredictor<double>;
 
-AggregationOptions small_options(std::vector<double> betas) {
+AggregationOptions small_options(std::vector<double> betas,
+                                 onlinekf::RefitSchedule refit = onlinekf::RefitSchedule::AtEpochStart) {
   AggregationOptions o;
   o.betas = std::move(betas);
   o.member.lambda = 1.0;
   o.member.t_init = 20;
+  o.member.refit = refit;
   return o;
 }
 
@@ -338,8 +340,7 @@ TEST_CASE("AggregatedPredictor: members released at the same epoch start as the 
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 26, 300);
   for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
     INFO(schedule_name(refit));
-    AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0});
-    o.member.refit = refit;
+    AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0}, refit);
     o.member.max_past_horizon = 2;
     AggregatedPredictor<double> agg(1, o);
     std::vector<Online> members = separate_members(o, 1);
@@ -381,8 +382,7 @@ TEST_CASE("AggregatedPredictor: copies own their histories", "[aggregated]") {
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::paper_system<double>(), 24, 1500);
   for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
     INFO(schedule_name(refit));
-    AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0});
-    o.member.refit = refit;
+    AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0}, refit);
     std::optional<AggregatedPredictor<double>> agg(std::in_place, 1, o);
     onlinekf::OnlinePredictorOptions mo = o.member;
     mo.beta = 2.0;
@@ -474,8 +474,7 @@ TEST_CASE("AggregatedPredictor: reserve() changes no result, and a rejected step
   const Eigen::MatrixXd Y = onlinekf_test::simulate_outputs(onlinekf::stable_two_output_system<double>(), 22, 1300);
   for (const RefitSchedule refit : {RefitSchedule::AtEpochStart, RefitSchedule::Spread}) {
     INFO(schedule_name(refit));
-    AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0});
-    o.member.refit = refit;
+    AggregationOptions o = small_options({0.5, 1.0, 2.0, 4.0}, refit);
     AggregatedPredictor<double> plain(2, o), reserved(2, o);
     reserved.reserve(600);   // covers the first epochs only
     reserved.reserve(1300);  // extended
